@@ -1,0 +1,77 @@
+"""Loading GLSL stages from ``gpu_shaders/`` (one file per stage), with readable errors.
+
+A stage file may start with ``#version``; :func:`shader_source` can prepend ``#define`` lines
+(after the ``#version`` line) so one file serves several program variants. Compile errors are
+re-raised as :class:`ShaderError` naming the file and the line in it.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+SHADER_DIR = Path(__file__).resolve().parent.parent.parent / "gpu_shaders"
+
+
+class ShaderError(RuntimeError):
+    """A shader failed to compile or link; the message names the file and line."""
+
+
+def shader_source(name: str, defines: dict | None = None) -> str:
+    """Text of ``gpu_shaders/<name>`` with ``defines`` inserted after ``#version``.
+
+    A ``#line`` directive restores the file's own line numbers for error messages.
+    """
+    path = SHADER_DIR / name
+    if not path.is_file():
+        raise ShaderError(f"shader file not found: {path}")
+    text = path.read_text()
+    lines = text.splitlines()
+    head, body_start = "", 0
+    if lines and lines[0].startswith("#version"):
+        head, body_start = lines[0] + "\n", 1
+    extra = "".join(f"#define {k} {v}\n" for k, v in (defines or {}).items())
+    return head + extra + f"#line {body_start + 1}\n" + "\n".join(lines[body_start:]) + "\n"
+
+
+_LINE_PATTERNS = (
+    re.compile(r"^\s*\d+:(\d+)\(\d+\)"),  # Mesa: 0:12(5): error
+    re.compile(r"ERROR:\s*\d+:(\d+)"),  # NVIDIA/AMD style
+    re.compile(r"^\s*\d+\((\d+)\)"),  # NVIDIA: 0(12) : error
+)
+
+
+
+
+def load_program(ctx, *, vertex: str, fragment: str | None = None, geometry: str | None = None,
+                 defines: dict | None = None, varyings: tuple = ()):
+    """Compile and link a moderngl program from stage files in ``gpu_shaders/``.
+
+    Each stage is compiled alone first so that an error names the stage's file and line
+    (``hapt.geom:42: ...``).
+    """
+    import moderngl
+
+    files = {"vertex": vertex, "geometry": geometry, "fragment": fragment}
+    files = {k: v for k, v in files.items() if v}
+    sources = {k: shader_source(v, defines) for k, v in files.items()}
+    try:
+        return ctx.program(
+            vertex_shader=sources["vertex"],
+            geometry_shader=sources.get("geometry"),
+            fragment_shader=sources.get("fragment"),
+            varyings=varyings,
+        )
+    except moderngl.Error as exc:
+        msg = str(exc)
+        stage = next((s for s in files if s.upper() + "_SHADER" in msg.upper()), None)
+        where = files.get(stage) if stage else None
+        lines = []
+        for line in msg.splitlines():
+            for pat in _LINE_PATTERNS:
+                m = pat.search(line)
+                if m and where:
+                    line = f"{where}:{m.group(1)}: {line.strip()}"
+                    break
+            lines.append(line)
+        prefix = f"{where}: " if where else ", ".join(files.values()) + ": "
+        raise ShaderError(prefix + "compile/link error\n" + "\n".join(lines)) from exc

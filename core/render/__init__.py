@@ -1,0 +1,1 @@
+"""GPU cell-projection renderers (HAPT, PTINT, IPTINT), one module per algorithm."""

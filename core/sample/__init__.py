@@ -1,0 +1,1 @@
+"""SAMPLE: similarity-based mesh processing (thesis chapter 4)."""
