@@ -25,6 +25,18 @@ def shader_source(name: str, defines: dict | None = None) -> str:
     if not path.is_file():
         raise ShaderError(f"shader file not found: {path}")
     text = path.read_text()
+    if "#include" in text:  # '#include "file.glsl"' lines are replaced by that file's text
+        out = []
+        for number, line in enumerate(text.splitlines(), start=1):
+            m = re.match(r'^\s*#include\s+"([^"]+)"\s*$', line)
+            if m:
+                inc = SHADER_DIR / m.group(1)
+                if not inc.is_file():
+                    raise ShaderError(f"{name}:{number}: included file not found: {inc}")
+                out += inc.read_text().splitlines() + [f"#line {number + 1}"]
+            else:
+                out.append(line)
+        text = "\n".join(out)
     lines = text.splitlines()
     head, body_start = "", 0
     if lines and lines[0].startswith("#version"):

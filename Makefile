@@ -1,0 +1,72 @@
+# VolSample: the README's two commands are `make demo` and `make test`.
+# Every target installs what it needs and is idempotent (stamps in .venv/ and build/).
+
+PYTHON_SYS ?= $(shell command -v python3.11 || command -v python3)
+VENV       := .venv
+PY         := $(VENV)/bin/python
+SCRATCH    := $(CURDIR)/.scratch
+# Sandbox: nothing is written into the user's real Blender config or caches.
+SANDBOX    := HOME=$(SCRATCH)/home XDG_CACHE_HOME=$(SCRATCH)/cache \
+              XDG_CONFIG_HOME=$(SCRATCH)/config BLENDER_USER_RESOURCES=$(SCRATCH)/blender-user
+EXT_ZIP    := build/ext/volsample-$(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml).zip
+SOURCES    := $(shell git ls-files '*.py' '*.toml' 'gpu_shaders/*' 2>/dev/null)
+
+.PHONY: demo test test-core test-blender package bench sysdeps venv ext clean
+
+demo: sysdeps venv ext
+	@mkdir -p out $(SCRATCH)/home $(SCRATCH)/cache $(SCRATCH)/config $(SCRATCH)/blender-user
+	$(SANDBOX) $(PY) tools/demo.py --zip $(EXT_ZIP) --out out
+
+test: sysdeps venv
+	@mkdir -p $(SCRATCH)
+	$(SANDBOX) VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests $(PY) -m pytest tests -q -p no:cacheprovider
+
+test-core: sysdeps venv
+	$(SANDBOX) $(PY) -m pytest tests/core -q -p no:cacheprovider
+
+test-blender: sysdeps venv
+	$(SANDBOX) $(PY) -m pytest tests/blender -q -p no:cacheprovider
+
+package: sysdeps venv
+	$(PY) tools/package.py --out dist
+
+bench: sysdeps venv $(VENV)/.bench-stamp
+	@mkdir -p out/bench
+	for script in bench/*.py; do $(SANDBOX) VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow $(PY) $$script || exit 1; done
+
+ext: $(EXT_ZIP)
+
+$(EXT_ZIP): venv $(SOURCES)
+	@mkdir -p build/ext
+	rm -f build/ext/*.zip
+	$(PY) tools/blender_ext.py build --source-dir . --output-dir build/ext
+	$(PY) tools/blender_ext.py validate $(EXT_ZIP)
+
+# Debian packages for headless OpenGL (EGL + Mesa llvmpipe).
+sysdeps: build/.sysdeps-stamp
+build/.sysdeps-stamp:
+	@mkdir -p build
+	@if ldconfig -p | grep -q 'libEGL.so.1' && ldconfig -p | grep -q 'libEGL_mesa.so.0' \
+	   && ldconfig -p | grep -q 'libGL.so.1' && ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1; then \
+	  echo "headless OpenGL libraries present"; \
+	else \
+	  echo "installing Debian packages for headless OpenGL"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+	    libegl1 libegl-mesa0 libgl1-mesa-dri libgl1; \
+	fi
+	@touch $@
+
+venv: $(VENV)/.stamp
+$(VENV)/.stamp: requirements.txt
+	test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.txt
+	@touch $@
+
+$(VENV)/.bench-stamp: requirements-bench.txt $(VENV)/.stamp
+	$(PY) -m pip install -q -r requirements-bench.txt
+	@touch $@
+
+clean:
+	rm -rf build dist out .scratch
