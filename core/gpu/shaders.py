@@ -16,12 +16,12 @@ class ShaderError(RuntimeError):
     """A shader failed to compile or link; the message names the file and line."""
 
 
-def shader_source(name: str, defines: dict | None = None) -> str:
+def shader_source(name: str, defines: dict | None = None, directory: Path | None = None) -> str:
     """Text of ``gpu_shaders/<name>`` with ``defines`` inserted after ``#version``.
 
     A ``#line`` directive restores the file's own line numbers for error messages.
     """
-    path = SHADER_DIR / name
+    path = Path(directory or SHADER_DIR) / name
     if not path.is_file():
         raise ShaderError(f"shader file not found: {path}")
     text = path.read_text()
@@ -55,17 +55,17 @@ _LINE_PATTERNS = (
 
 
 def load_program(ctx, *, vertex: str, fragment: str | None = None, geometry: str | None = None,
-                 defines: dict | None = None, varyings: tuple = ()):
+                 defines: dict | None = None, varyings: tuple = (), directory: Path | None = None):
     """Compile and link a moderngl program from stage files in ``gpu_shaders/``.
 
-    Each stage is compiled alone first so that an error names the stage's file and line
-    (``hapt.geom:42: ...``).
+    On failure the driver's log is rewritten so each message names the failing stage's file and
+    line (``hapt.geom:42: ...``), and :class:`ShaderError` is raised.
     """
     import moderngl
 
     files = {"vertex": vertex, "geometry": geometry, "fragment": fragment}
     files = {k: v for k, v in files.items() if v}
-    sources = {k: shader_source(v, defines) for k, v in files.items()}
+    sources = {k: shader_source(v, defines, directory) for k, v in files.items()}
     try:
         return ctx.program(
             vertex_shader=sources["vertex"],
