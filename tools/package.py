@@ -8,7 +8,8 @@
 3. Stages the extension source with a generated manifest listing the wheels
    (``build/package/src/blender_manifest.toml``; the source manifest stays wheel-free) and
    builds one zip per platform with Blender's tool (``--split-platforms``), then validates each.
-Prints one JSON object: zips with their sizes, and missing wheels per platform and Python.
+Prints one JSON object: zips with their sizes, missing wheels per platform and Python, and the
+pins replaced by the newest release that has a wheel there (e.g. moderngl on macos-x64).
 """
 from __future__ import annotations
 
@@ -108,13 +109,21 @@ def main(argv=None) -> int:
     pins = runtime_pins()
     wheels: set[str] = set()
     missing: dict[str, dict[str, list[str]]] = {}
+    substituted: dict[str, dict[str, list[str]]] = {}
     for platform in PLATFORM_TAGS:
         for python in PYTHONS:
             for pin in pins:
                 files, err = download(pin, platform, python, cache)
+                if err:  # no wheel of the pinned version: take the newest release that has one
+                    name = pin.split("==")[0]
+                    files, err2 = download(name, platform, python, cache)
+                    if err2:
+                        missing.setdefault(platform, {}).setdefault(python, []).append(f"{pin}: {err}")
+                    else:
+                        got = sorted(f for f in files if f.split("-")[0].lower() == name.replace("-", "_").lower())
+                        substituted.setdefault(platform, {}).setdefault(python, []).append(
+                            f"{pin} has no wheel; bundled {got[0] if got else name}")
                 wheels.update(files)
-                if err:
-                    missing.setdefault(platform, {}).setdefault(python, []).append(f"{pin}: {err}")
 
     stage = ROOT / "build" / "package" / "src"
     stage_source(stage)
@@ -136,7 +145,7 @@ def main(argv=None) -> int:
         valid = v.returncode == 0 and "Success" in v.stdout
         ok &= valid
         zips[z.name] = {"bytes": z.stat().st_size, "mib": round(z.stat().st_size / 2**20, 1), "valid": valid}
-    print(json.dumps({"zips": zips, "missing_wheels": missing, "wheels": len(wheels)}, indent=1))
+    print(json.dumps({"zips": zips, "missing_wheels": missing, "substituted": substituted, "wheels": len(wheels)}, indent=1))
     return 0 if ok and zips else 1
 
 
