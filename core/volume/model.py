@@ -37,7 +37,7 @@ class VolumeError(ValueError):
 
 #: Local vertex indices of face ``i`` (the face opposite vertex ``i``), ordered so that the
 #: face normal (right-hand rule) points *out* of a positively oriented tetrahedron.
-TET_FACES = np.array([[1, 3, 2], [0, 2, 3], [0, 3, 1], [0, 1, 2]], dtype=np.int64)
+TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
 
 
 def signed_volumes(positions: np.ndarray, tets: np.ndarray) -> np.ndarray:
