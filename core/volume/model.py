@@ -47,6 +47,15 @@ def signed_volumes(positions: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a)
 
 
+def _longest_tet_edges(positions: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(M,) float64 longest edge length of each tetrahedron."""
+    p = np.asarray(positions, dtype=np.float64)
+    best = np.zeros(len(tets))
+    for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
+        np.maximum(best, np.linalg.norm(p[tets[:, i]] - p[tets[:, j]], axis=1), out=best)
+    return best
+
+
 def _where(source: str | None) -> str:
     return f"{source}: " if source else ""
 
@@ -92,7 +101,7 @@ class TetVolume:
         mask_nonfinite: bool = False,
         drop_degenerate: bool = True,
         grid_dims: tuple[int, ...] | None = None,
-        degenerate_tolerance: float = 1e-12,
+        degenerate_tolerance: float = 1e-10,
     ) -> "TetVolume":
         """Validate arrays and build a volume.
 
@@ -100,8 +109,10 @@ class TetVolume:
         * Non-finite scalars are an error unless ``mask_nonfinite``: then they are replaced by
           the minimum finite scalar (the transparent end of most transfer functions) and a
           warning is issued.
-        * Tetrahedra with ``|6 V| <= degenerate_tolerance * longest_edge**3`` are dropped
-          (counted); negatively oriented ones get two vertices swapped (counted).
+        * Tetrahedra with ``|6 V| <= degenerate_tolerance * e**3``, ``e`` the tetrahedron's own
+          longest edge (a scale-free shape measure, so one corrupt coordinate elsewhere does not
+          flag every cell), are dropped (counted); negatively oriented ones get two vertices
+          swapped (counted). Thin but valid slivers (measure ~1e-7 at the blunt fin's wall) stay.
         """
         where = _where(source)
         pos = np.asarray(positions)
@@ -143,9 +154,7 @@ class TetVolume:
             raise VolumeError(f"{where}the volume has no tetrahedra")
 
         vol6 = signed_volumes(pos, t)
-        edge = float(np.ptp(pos, axis=0).max()) if n else 0.0
-        tol = degenerate_tolerance * max(edge, 1e-30) ** 3
-        degenerate = np.abs(vol6) <= tol
+        degenerate = np.abs(vol6) <= degenerate_tolerance * _longest_tet_edges(pos, t) ** 3
         removed = int(np.count_nonzero(degenerate)) if drop_degenerate else 0
         if drop_degenerate:
             t, vol6 = t[~degenerate], vol6[~degenerate]
@@ -195,12 +204,7 @@ class TetVolume:
     @cached_property
     def longest_edge(self) -> float:
         """Length of the longest tetrahedron edge."""
-        p = self.positions.astype(np.float64)
-        t = self.tets
-        best = 0.0
-        for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
-            best = max(best, float(np.linalg.norm(p[t[:, i]] - p[t[:, j]], axis=1).max()))
-        return best
+        return float(_longest_tet_edges(self.positions, self.tets).max())
 
     @cached_property
     def centroids(self) -> np.ndarray:
@@ -369,7 +373,7 @@ class RegularVolume:
         return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1).astype(np.float32)
 
     def to_tets(self) -> TetVolume:
-        """Five tetrahedra per cell with alternating parity, so faces conform (thesis 3.5)."""
+        """Five tetrahedra per cell with alternating parity, so faces conform (thesis 3.2, appendix C)."""
         from .tetrahedralize import grid_to_tets
 
         return TetVolume.from_arrays(

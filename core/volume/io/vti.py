@@ -1,0 +1,366 @@
+"""VTK XML structured files: ``.vti`` ImageData (and ``.vts`` StructuredGrid, ``.vtr``
+RectilinearGrid, same machinery). Our own parser: xml.etree + base64 + zlib/lzma + numpy.
+
+DataArray encodings: ``format="ascii"``; ``format="binary"`` (inline base64, header and data
+encoded together or separately); ``format="appended"`` with ``<AppendedData encoding="raw">``
+(raw bytes after ``_``) or ``encoding="base64"``. Compression: none, ``vtkZLibDataCompressor`` or
+``vtkLZMADataCompressor`` with VTK's block header ``[nblocks, block_size, last_block_size,
+compressed sizes...]``. ``header_type`` UInt32 (default) or UInt64; ``byte_order`` Little/BigEndian.
+Multi-piece files are assembled into the whole extent. A non-identity ``Direction`` turns an image
+into a :class:`CurvilinearVolume` (explicit positions).
+"""
+from __future__ import annotations
+
+import base64
+import binascii
+import lzma
+import math
+import re
+import warnings
+import xml.etree.ElementTree as ET
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..model import CurvilinearVolume, RegularVolume
+from ._common import choose_field, fail, finite_or_masked, grid_cell_to_point, read_bytes, to_scalar
+
+XML_TYPES = {
+    "Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4", "UInt32": "u4",
+    "Int64": "i8", "UInt64": "u8", "Float32": "f4", "Float64": "f8", "Char": "i1", "UChar": "u1",
+}
+_B64_STRIP = re.compile(rb"\s+")
+
+
+class _XMLReader:
+    def __init__(self, path: Path, data: bytes):
+        self.path = path
+        self.appended = b""
+        self.appended_b64 = False
+        start = data.find(b"<AppendedData")
+        if start >= 0:
+            tag_end = data.find(b">", start)
+            if tag_end < 0:
+                raise fail(path, "truncated <AppendedData> tag")
+            tag = data[start:tag_end + 1]
+            under = data.find(b"_", tag_end)
+            if under < 0:
+                raise fail(path, "AppendedData without the '_' marker")
+            end = data.rfind(b"</AppendedData>")
+            if end < under:
+                raise fail(path, "truncated appended data (no </AppendedData>)")
+            self.appended = data[under + 1:end]
+            m = re.search(rb'encoding\s*=\s*"([^"]*)"', tag)
+            enc = m.group(1).decode("latin-1") if m else "raw"
+            if enc not in ("raw", "base64"):
+                raise fail(path, f"unknown AppendedData encoding {enc!r}")
+            self.appended_b64 = enc == "base64"
+            if self.appended_b64:
+                self.appended = _B64_STRIP.sub(b"", self.appended)
+            if data.rfind(b"</VTKFile>") < end:
+                raise fail(path, "truncated: no </VTKFile> after the appended data")
+            xml_text = data[:tag_end + 1] + b"</AppendedData></VTKFile>"
+        else:
+            xml_text = data
+        try:
+            self.root = ET.fromstring(xml_text)
+        except ET.ParseError as exc:
+            raise fail(path, f"malformed XML ({exc})") from None
+        if self.root.tag != "VTKFile":
+            raise fail(path, f"not a VTK XML file (root element <{self.root.tag}>)")
+        bo = self.root.get("byte_order", "LittleEndian")
+        if bo not in ("LittleEndian", "BigEndian"):
+            raise fail(path, f"unknown byte_order {bo!r}")
+        self.endian = "<" if bo == "LittleEndian" else ">"
+        ht = self.root.get("header_type", "UInt32")
+        if ht not in ("UInt32", "UInt64"):
+            raise fail(path, f"unsupported header_type {ht!r} (UInt32 or UInt64)")
+        self.header = np.dtype(self.endian + ("u4" if ht == "UInt32" else "u8"))
+        comp = self.root.get("compressor", "")
+        if comp in ("", None):
+            self.decompress = None
+        elif comp == "vtkZLibDataCompressor":
+            self.decompress = zlib.decompress
+        elif comp == "vtkLZMADataCompressor":
+            self.decompress = lzma.decompress
+        else:
+            raise fail(path, f"unsupported compressor {comp!r} (zlib and lzma are supported)")
+
+    # ------------------------------------------------------------------ decoding
+    def _b64(self, text: bytes, what: str) -> bytes:
+        try:
+            return base64.b64decode(text, validate=True)
+        except (binascii.Error, ValueError):
+            raise fail(self.path, f"{what}: corrupt base64 data") from None
+
+    def _split_b64(self, text: bytes, header_bytes: int, body_bytes, what: str) -> tuple[bytes, bytes]:
+        """Decode a header and the payload after it from base64 text that may run on (appended
+        data holds the next arrays too). VTK encodes header and payload separately (the header
+        padded with '='); a single stream for both is accepted as well. ``body_bytes(head)``
+        gives the payload length from the decoded header."""
+        hc = 4 * math.ceil(header_bytes / 3)
+        if len(text) < hc:
+            raise fail(self.path, f"{what}: truncated base64 header")
+        head = self._b64(text[:hc], what)[:header_bytes]
+        nbody = body_bytes(head)
+        if header_bytes % 3 == 0 or text[hc - 1:hc] == b"=":  # separate streams
+            bc = 4 * math.ceil(nbody / 3)
+            if len(text) < hc + bc:
+                raise fail(self.path, f"{what}: truncated base64 data ({nbody} bytes announced)")
+            return head, self._b64(text[hc:hc + bc], what)[:nbody]
+        tc = 4 * math.ceil((header_bytes + nbody) / 3)
+        if len(text) < tc:
+            raise fail(self.path, f"{what}: truncated base64 data ({nbody} bytes announced)")
+        allb = self._b64(text[:tc], what)
+        return allb[:header_bytes], allb[header_bytes:header_bytes + nbody]
+
+    def _blocks_header(self, raw: bytes, what: str, need: int) -> tuple[int, int, int]:
+        hs = self.header.itemsize
+        if len(raw) < 3 * hs:
+            raise fail(self.path, f"{what}: truncated compression header")
+        nb, bs, last = (int(x) for x in np.frombuffer(raw, self.header, 3))
+        total = bs * nb if last == 0 else bs * (nb - 1) + last
+        if nb > 2**31 or last > bs or total != need:
+            raise fail(
+                self.path,
+                f"{what}: compression header announces {nb} blocks of {bs} bytes (last {last}), "
+                f"the array needs {need} bytes",
+            )
+        return nb, bs, last
+
+    def decode(self, payload: bytes, b64: bool, dtype: np.dtype, count: int, what: str) -> np.ndarray:
+        hs = self.header.itemsize
+        need = count * dtype.itemsize
+        if self.decompress is None:
+            def body_bytes(head):
+                if len(head) < hs:
+                    raise fail(self.path, f"{what}: truncated data header")
+                nbytes = int(np.frombuffer(head, self.header, 1)[0])
+                if nbytes < need:
+                    raise fail(self.path, f"{what}: header says {nbytes} bytes, the array needs {need}")
+                return nbytes
+
+            if b64:
+                head, body = self._split_b64(payload, hs, body_bytes, what)
+            else:
+                head = payload[:hs]
+                body = payload[hs:hs + body_bytes(head)]
+            if len(body) < need:
+                raise fail(self.path, f"{what}: truncated: {len(body)} bytes present, the array needs {need}")
+            raw = body[:need]
+        else:
+            first = self._b64(payload[: 4 * hs], what) if b64 else payload[: 3 * hs]  # 3 words
+            nb, bs, last = self._blocks_header(first, what, need)
+            hbytes = (3 + nb) * hs
+
+            def sizes_of(head):
+                if len(head) < hbytes:
+                    raise fail(self.path, f"{what}: truncated compression header")
+                return np.frombuffer(head, self.header, nb, offset=3 * hs).astype(np.int64)
+
+            if b64:
+                head, body = self._split_b64(payload, hbytes, lambda h: int(sizes_of(h).sum()), what)
+            else:
+                head = payload[:hbytes]
+                body = payload[hbytes:hbytes + int(sizes_of(head).sum())]
+            sizes = sizes_of(head)
+            if sizes.sum() > len(body):
+                raise fail(self.path, f"{what}: truncated: {int(sizes.sum())} compressed bytes announced, {len(body)} present")
+            chunks, pos = [], 0
+            for i, sz in enumerate(sizes):
+                try:
+                    chunk = self.decompress(body[pos:pos + int(sz)])
+                except (zlib.error, lzma.LZMAError, ValueError) as exc:
+                    raise fail(self.path, f"{what}: corrupt compressed block {i} ({exc})") from None
+                want = last if (i == nb - 1 and last) else bs
+                if len(chunk) != want:
+                    raise fail(self.path, f"{what}: block {i} decompressed to {len(chunk)} bytes, expected {want}")
+                chunks.append(chunk)
+                pos += int(sz)
+            raw = b"".join(chunks)
+        need = count * dtype.itemsize
+        if len(raw) < need:
+            raise fail(self.path, f"{what}: has {len(raw) // dtype.itemsize} values, expected {count}")
+        return np.frombuffer(raw, dtype, count).astype(np.float64)
+
+    def array(self, el: ET.Element, tuples: int, what: str) -> tuple[str, np.ndarray]:
+        name = el.get("Name", "")
+        label = f"{what} {name!r}" if name else what
+        t = el.get("type")
+        if t not in XML_TYPES:
+            raise fail(self.path, f"{label}: unsupported DataArray type {t!r}")
+        dtype = np.dtype(self.endian + XML_TYPES[t])
+        try:
+            nc = int(el.get("NumberOfComponents", "1"))
+        except ValueError:
+            raise fail(self.path, f"{label}: bad NumberOfComponents") from None
+        if not 1 <= nc <= 64:
+            raise fail(self.path, f"{label}: bad NumberOfComponents {nc}")
+        count = tuples * nc
+        fmt = el.get("format", "ascii")
+        if fmt == "ascii":
+            tokens = (el.text or "").encode("latin-1", "replace").split()
+            if len(tokens) < count:
+                raise fail(self.path, f"{label}: expected {count} ascii values, found {len(tokens)}")
+            from ._common import tokens_to_array
+
+            vals = tokens_to_array(self.path, tokens[:count], label)
+        elif fmt == "binary":
+            text = _B64_STRIP.sub(b"", (el.text or "").encode("latin-1", "replace"))
+            vals = self.decode(text, True, dtype, count, label)
+        elif fmt == "appended":
+            try:
+                off = int(el.get("offset", ""))
+            except ValueError:
+                raise fail(self.path, f"{label}: appended DataArray without a valid offset") from None
+            if off < 0 or off >= len(self.appended):
+                raise fail(self.path, f"{label}: appended offset {off} outside the appended data ({len(self.appended)} bytes)")
+            vals = self.decode(self.appended[off:], self.appended_b64, dtype, count, label)
+        else:
+            raise fail(self.path, f"{label}: unknown DataArray format {fmt!r}")
+        return name, vals.reshape(tuples, nc)
+
+
+def _extent(path, text, what) -> tuple[int, int, int, int, int, int]:
+    try:
+        e = tuple(int(x) for x in (text or "").split())
+    except ValueError:
+        raise fail(path, f"{what} must be six integers, got {text!r}") from None
+    if len(e) != 6 or e[1] < e[0] or e[3] < e[2] or e[5] < e[4]:
+        raise fail(path, f"{what} must be six integers x0 x1 y0 y1 z0 z1, got {text!r}")
+    if (e[1] - e[0] + 1) * (e[3] - e[2] + 1) * (e[5] - e[4] + 1) > 2**31:
+        raise fail(path, f"{what} {text!r} is too large")
+    return e  # type: ignore[return-value]
+
+
+def _floats(path, text, n, what, default):
+    if text is None:
+        return default
+    try:
+        v = tuple(float(x) for x in text.split())
+    except ValueError:
+        raise fail(path, f"{what} must be numbers, got {text!r}") from None
+    if len(v) != n or not all(np.isfinite(v)):
+        raise fail(path, f"{what} must be {n} finite numbers, got {text!r}")
+    return v
+
+
+def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name: str | None = None):
+    """Read a ``.vti`` (RegularVolume), ``.vts`` or ``.vtr`` (CurvilinearVolume / RegularVolume)."""
+    path = Path(path)
+    rd = _XMLReader(path, read_bytes(path))
+    kind = rd.root.get("type")
+    if kind not in ("ImageData", "StructuredGrid", "RectilinearGrid"):
+        raise fail(path, f"VTK XML type {kind!r} is not a structured grid (ImageData, StructuredGrid, RectilinearGrid)")
+    ds = rd.root.find(kind)
+    if ds is None:
+        raise fail(path, f"no <{kind}> element")
+    whole = _extent(path, ds.get("WholeExtent"), "WholeExtent")
+    dims = (whole[1] - whole[0] + 1, whole[3] - whole[2] + 1, whole[5] - whole[4] + 1)
+    nx, ny, nz = dims
+    npts = nx * ny * nz
+    cdims = (max(nx - 1, 1), max(ny - 1, 1), max(nz - 1, 1))
+    ncells = cdims[0] * cdims[1] * cdims[2]
+    pieces = ds.findall("Piece")
+    if not pieces:
+        raise fail(path, "no <Piece> element")
+
+    point_full: dict[str, np.ndarray] = {}
+    cell_full: dict[str, np.ndarray] = {}
+    order_p: list[str] = []
+    order_c: list[str] = []
+    points_full = np.full((nz, ny, nx, 3), np.nan) if kind == "StructuredGrid" else None
+    coords_full = [np.full(n, np.nan) for n in dims] if kind == "RectilinearGrid" else None
+    covered = np.zeros((nz, ny, nx), dtype=bool)
+    for pi, piece in enumerate(pieces):
+        ext = _extent(path, piece.get("Extent", ds.get("WholeExtent")), f"Piece {pi} Extent")
+        if ext[0] < whole[0] or ext[1] > whole[1] or ext[2] < whole[2] or ext[3] > whole[3] or ext[4] < whole[4] or ext[5] > whole[5]:
+            raise fail(path, f"Piece {pi} extent {ext} outside WholeExtent {whole}")
+        pd = (ext[1] - ext[0] + 1, ext[3] - ext[2] + 1, ext[5] - ext[4] + 1)
+        sl = (slice(ext[4] - whole[4], ext[5] - whole[4] + 1), slice(ext[2] - whole[2], ext[3] - whole[2] + 1),
+              slice(ext[0] - whole[0], ext[1] - whole[0] + 1))
+        csl = tuple(slice(s.start, s.start + max(n - 1, 1)) for s, n in zip(sl, pd[::-1]))
+        pnp = pd[0] * pd[1] * pd[2]
+        pnc = max(pd[0] - 1, 1) * max(pd[1] - 1, 1) * max(pd[2] - 1, 1)
+        covered[sl] = True
+        for sec, count, full, order, shape, slc in (
+            ("PointData", pnp, point_full, order_p, (nz, ny, nx), sl),
+            ("CellData", pnc, cell_full, order_c, cdims[::-1], csl),
+        ):
+            el = piece.find(sec)
+            if el is None:
+                continue
+            for i, arr_el in enumerate(el.findall("DataArray")):
+                nm, vals = rd.array(arr_el, count, f"Piece {pi} {sec} array {i}")
+                nm = nm or f"{sec}{i}"
+                if nm not in full:
+                    full[nm] = np.full(shape + (vals.shape[1],), np.nan)
+                    order.append(nm)
+                if full[nm].shape[-1] != vals.shape[1]:
+                    raise fail(path, f"array {nm!r} changes its number of components between pieces")
+                sub_shape = tuple(s.stop - s.start for s in slc)
+                full[nm][slc] = vals.reshape(sub_shape + (vals.shape[1],))
+        if kind == "StructuredGrid":
+            pts = piece.find("Points/DataArray")
+            if pts is None:
+                raise fail(path, f"Piece {pi}: StructuredGrid without <Points>")
+            _, pv = rd.array(pts, pnp, f"Piece {pi} Points")
+            if pv.shape[1] != 3:
+                raise fail(path, f"Piece {pi}: Points need 3 components, got {pv.shape[1]}")
+            points_full[sl] = pv.reshape(pd[2], pd[1], pd[0], 3)
+        elif kind == "RectilinearGrid":
+            co = piece.find("Coordinates")
+            arrs = co.findall("DataArray") if co is not None else []
+            if len(arrs) != 3:
+                raise fail(path, f"Piece {pi}: RectilinearGrid needs 3 coordinate arrays")
+            for a in range(3):
+                _, cv = rd.array(arrs[a], pd[a], f"Piece {pi} {'XYZ'[a]} coordinates")
+                coords_full[a][ext[2 * a] - whole[2 * a]: ext[2 * a + 1] - whole[2 * a] + 1] = cv[:, 0]
+    if not covered.all():
+        raise fail(path, "the pieces do not cover the WholeExtent")
+
+    pa = [(k, point_full[k].reshape(npts, -1)) for k in order_p]
+    ca = [(k, cell_full[k].reshape(ncells, -1)) for k in order_c]
+    # a default "Scalars" attribute names the active array
+    if field is None:
+        pd_el = pieces[0].find("PointData")
+        active = pd_el.get("Scalars") if pd_el is not None else None
+        if active and active in point_full:
+            field = active
+    kind_, fname, vals = choose_field(path, pa, ca, field)
+    if kind_ == "point":
+        scalars, fname = to_scalar(path, fname, vals, npts)
+    else:
+        s, fname = to_scalar(path, fname, vals, ncells)
+        warnings.warn(f"{path}: {fname!r} is cell data; averaged to the grid points", stacklevel=2)
+        scalars = grid_cell_to_point(dims, s)
+        fname = f"{fname} (cell data)"
+    scalars = finite_or_masked(path, scalars, mask_nonfinite)
+    nm = name or path.stem
+
+    if kind == "ImageData":
+        origin = _floats(path, ds.get("Origin"), 3, "Origin", (0.0, 0.0, 0.0))
+        spacing = _floats(path, ds.get("Spacing"), 3, "Spacing", (1.0, 1.0, 1.0))
+        direction = np.array(_floats(path, ds.get("Direction"), 9, "Direction", tuple(np.eye(3).ravel()))).reshape(3, 3)
+        o = np.array(origin) + direction @ (np.array(spacing) * np.array(whole[0::2]))
+        if np.allclose(direction, np.eye(3)) and min(spacing) > 0:
+            return RegularVolume(dims, tuple(spacing), tuple(float(x) for x in o), scalars, name=nm,
+                                 source=str(path), field_name=fname)
+        if np.any(np.array(spacing) == 0) or abs(np.linalg.det(direction)) < 1e-12:
+            raise fail(path, f"degenerate image axes: Spacing {spacing}, Direction {direction.ravel().tolist()}")
+        k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+        ijk = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1) * np.array(spacing)
+        pts = o + ijk @ direction.T
+        return CurvilinearVolume(dims, pts, scalars, name=nm, source=str(path), field_name=fname)
+    if kind == "StructuredGrid":
+        pts = points_full.reshape(npts, 3)
+        if not np.all(np.isfinite(pts)):
+            raise fail(path, "Points contain NaN or infinite values")
+        return CurvilinearVolume(dims, pts, scalars, name=nm, source=str(path), field_name=fname)
+    for a, c in enumerate(coords_full):
+        if not np.all(np.isfinite(c)):
+            raise fail(path, f"{'XYZ'[a]} coordinates contain NaN or infinite values")
+    z, y, x = np.meshgrid(coords_full[2], coords_full[1], coords_full[0], indexing="ij")
+    pts = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    return CurvilinearVolume(dims, pts, scalars, name=nm, source=str(path), field_name=fname)
