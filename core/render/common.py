@@ -1,0 +1,120 @@
+"""Shared pieces of the GPU cell-projection renderers (thesis 2.1.1, 3.2-3.4).
+
+* :func:`tf_texture` -- the transfer function as a 256 x 1 RGBA32F texture (rgb = colour,
+  a = attenuation tau per unit length, the convention of ``TransferFunction.table()``).
+* :func:`psi_texture` -- the partial pre-integration table psi(gamma_f, gamma_b) (Moreland &
+  Angel 2004; thesis 2.1.1) as an R x R R32F texture, linear filtering, clamped. Row ``jb``,
+  column ``if``; sample at ``(gamma_f + .5/R, gamma_b + .5/R)``.
+* :func:`composite_background` -- premultiplied image over an opaque or premultiplied background.
+* :func:`transfer_table` -- the (256, 4) float32 table from a TransferFunction (or an array).
+* :func:`transparent_tets` -- the CPU early-discard test of HAPT (thesis 3.4, "Time-Varying
+  Rendering"): cells whose whole scalar interval maps to zero attenuation and crosses no
+  iso-value.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+TF_SIZE = 256
+
+
+def transfer_table(tf) -> np.ndarray:
+    """(256, 4) float32 ``(r, g, b, tau)`` of a TransferFunction (``tf.table()``) or of an array."""
+    table = tf.table() if hasattr(tf, "table") else tf
+    table = np.ascontiguousarray(np.asarray(table, dtype=np.float32))
+    if table.ndim != 2 or table.shape[1] != 4 or len(table) < 2:
+        raise ValueError(f"transfer function table must be (N, 4) with N >= 2, got {table.shape}")
+    if not np.all(np.isfinite(table)) or np.any(table[:, 3] < 0):
+        raise ValueError("transfer function table has non-finite values or negative attenuation")
+    return table
+
+
+def tf_texture(ctx, tf, texture=None):
+    """Upload the transfer function as an ``N x 1`` RGBA32F texture (linear filter, clamp).
+
+    Reuses ``texture`` when it has the right size. Sample it at ``s * (N-1)/N + .5/N`` so that
+    s = 0 and s = 1 hit the first and last entries' centres.
+    """
+    table = transfer_table(tf)
+    n = len(table)
+    if texture is None or texture.size != (n, 1):
+        if texture is not None:
+            texture.release()
+        import moderngl
+
+        texture = ctx.texture((n, 1), 4, dtype="f4")
+        texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        texture.repeat_x = texture.repeat_y = False
+    texture.write(table.tobytes())
+    return texture
+
+
+def psi_values(resolution: int = 512) -> np.ndarray:
+    """The (R, R) float32 psi table of ``core.volume.psi_table`` (T[jb, if])."""
+    from ..volume.psi_table import psi_table
+
+    table = np.ascontiguousarray(np.asarray(psi_table(resolution), dtype=np.float32))
+    if table.shape != (resolution, resolution):
+        raise ValueError(f"psi table must be ({resolution}, {resolution}), got {table.shape}")
+    return table
+
+
+def psi_texture(ctx, resolution: int = 512, table: np.ndarray | None = None):
+    """The psi table as an R x R R32F texture with linear filtering, clamped to edge."""
+    import moderngl
+
+    table = psi_values(resolution) if table is None else np.ascontiguousarray(table, dtype=np.float32)
+    r = table.shape[0]
+    tex = ctx.texture((r, r), 1, data=table.tobytes(), dtype="f4")
+    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    tex.repeat_x = tex.repeat_y = False
+    return tex
+
+
+def composite_background(image: np.ndarray, background=None) -> np.ndarray:
+    """``image`` (premultiplied RGBA, H x W x 4) over ``background``.
+
+    ``background``: None (returned unchanged), an RGB or RGBA colour (straight alpha; opaque if
+    RGB), or a premultiplied (H, W, 4) image. Result is premultiplied RGBA.
+    """
+    img = np.asarray(image, dtype=np.float32)
+    if background is None:
+        return img
+    bg = np.asarray(background, dtype=np.float32)
+    if bg.ndim == 1:
+        if bg.size == 3:
+            bg = np.append(bg, 1.0)
+        if bg.size != 4:
+            raise ValueError(f"background colour must be RGB or RGBA, got {bg.size} values")
+        bg = np.concatenate([bg[:3] * bg[3], bg[3:]])  # premultiply
+    elif bg.shape != img.shape:
+        raise ValueError(f"background image shape {bg.shape} does not match {img.shape}")
+    return (img + (1.0 - img[..., 3:4]) * bg).astype(np.float32)
+
+
+def opaque_tau_flags(table: np.ndarray) -> np.ndarray:
+    """Prefix counts of entries with non-zero attenuation (for interval queries)."""
+    nz = (table[:, 3] > 0).astype(np.int64)
+    return np.concatenate([[0], np.cumsum(nz)])
+
+
+def transparent_tets(smin: np.ndarray, smax: np.ndarray, table: np.ndarray, iso=()) -> np.ndarray:
+    """True for cells whose normalised scalar interval [smin, smax] sees zero attenuation in the
+    (linearly interpolated) table and contains no iso-value: they can be skipped (thesis 3.4).
+
+    Conservative: the interval is widened to the table entries that linear filtering touches.
+    """
+    n = len(table)
+    prefix = opaque_tau_flags(table)
+    lo = np.clip(np.floor(np.asarray(smin) * (n - 1)).astype(np.int64), 0, n - 1)
+    hi = np.clip(np.ceil(np.asarray(smax) * (n - 1)).astype(np.int64), 0, n - 1)
+    empty = (prefix[hi + 1] - prefix[lo]) == 0
+    for v in iso:
+        empty &= ~((smin <= v) & (v <= smax))
+    return empty
+
+
+def image_stats(image: np.ndarray) -> dict:
+    """Small summary of an output image (coverage, mean alpha) for logs and the CLI."""
+    a = image[..., 3]
+    return {"coverage": float(np.mean(a > 1e-6)), "mean_alpha": float(a.mean())}

@@ -1,0 +1,400 @@
+"""HAPT: Hardware-Assisted Projected Tetrahedra (thesis 3.4, Fig. 3.13-3.14; appendices C, D).
+
+Pipeline (one pass after sorting): the sorted tetrahedra are streamed as one point primitive
+each; the vertex stage (``hapt.vert``) transforms the four vertices; the geometry stage
+classifies the projection with the four cross products and the Ternary Truth Table
+(:mod:`core.render.classification`), computes the thick vertex and its
+(scalar_front, scalar_back, thickness) and emits 1-4 triangles (``hapt_dvr.geom``), or marching
+tetrahedra iso-surface triangles (``hapt_iso.geom``); the fragment stage integrates the segment
+by partial pre-integration or PT averaging (``hapt.frag``), blended back to front
+(ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target.
+
+Modes: ``'dvr'``, ``'iso'`` (marching tetrahedra, flat normals, head light) and ``'dvr+iso'``
+(one program: the DVR fragments split the ray integral at every iso-value the segment crosses
+and composite the cell's shaded iso colour between the pieces, which orders DVR and surface
+exactly inside the cell; the iso-surface's coverage is that of the crossing segments).
+
+Data paths for the four vertices (``fetch``): ``'attributes'`` (four vec4 attributes per point,
+64 bytes per cell streamed per frame) or ``'ssbo'`` (the vertices resident in a storage buffer,
+a per-cell ivec4 of indices streamed, 16 bytes per cell; the GL 4.3 analogue of buffer
+textures). Both stream through ONE fixed-size buffer (orphaned and refilled per chunk) so the
+GPU holds at most ``budget_bytes`` in all (stream buffer, resident vertices for 'ssbo', psi and
+TF textures, the render target reserved for ``max_image_pixels``) whatever the mesh size. On
+llvmpipe the two fetch paths measure the same (docs/benchmarks.md, "HAPT"); 'attributes' is the
+default (nothing resident), 'ssbo' streams 4x fewer bytes.
+
+Early discard is a CPU pre-filter per transfer function (numpy over the cells' scalar intervals,
+skipped when the TF has no zero-attenuation entry): a discarded cell costs neither upload nor a
+shader invocation, which a vertex-stage test could not avoid.
+
+Orthographic and perspective: classification after the perspective divide; the thick vertex's
+front/back points are found on the eye ray (perspective-correct weights) and, in perspective,
+the fragment stage recomputes the back scalar and the thickness exactly along its own eye ray
+(``PERSPECTIVE``). Cells with a vertex behind the eye (clip w <= 0) are not drawn.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..gpu import RenderTarget, get_context, gl_info, load_program
+from ..volume.model import TetVolume
+from .classification import glsl_table
+from .common import composite_background, psi_texture, tf_texture, transfer_table
+
+MODES = ("dvr", "iso", "dvr+iso")
+INTEGRATIONS = ("psi", "average")
+SORTS = ("centroid", "exact")
+FETCHES = ("attributes", "ssbo")
+MAX_ISO = 4
+#: ambient, diffuse, specular, shininess of the head light on iso-surfaces
+DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
+
+
+class HaptError(ValueError):
+    """Bad renderer arguments (mode, iso-values, budget...)."""
+
+
+def parse_iso(iso, scalar_range) -> tuple[np.ndarray, np.ndarray]:
+    """Iso-values in DATA units with RGBA colours -> (normalised values sorted ascending (K,),
+    colours (K, 4)). ``iso``: sequence of ``(value, (r, g, b, a))`` or ``value`` (white, opaque)."""
+    items = []
+    for it in iso:
+        if np.isscalar(it):
+            value, rgba = float(it), (1.0, 1.0, 1.0, 1.0)
+        else:
+            value, rgba = it
+            value = float(value)
+        rgba = tuple(float(x) for x in rgba)
+        if len(rgba) == 3:
+            rgba = rgba + (1.0,)
+        if len(rgba) != 4 or min(rgba) < 0 or max(rgba) > 1:
+            raise HaptError(f"iso colour must be RGB(A) in [0, 1], got {rgba}")
+        items.append((value, rgba))
+    if len(items) > MAX_ISO:
+        raise HaptError(f"at most {MAX_ISO} iso-values, got {len(items)}")
+    lo, hi = scalar_range
+    span = hi - lo if hi > lo else 1.0
+    vals = np.array([(v - lo) / span for v, _ in items], dtype=np.float64)
+    cols = np.array([c for _, c in items], dtype=np.float64).reshape(-1, 4)
+    order = np.argsort(vals, kind="stable")
+    return vals[order], cols[order]
+
+
+def _sort(volume: TetVolume, camera, sort: str) -> np.ndarray:
+    from ..volume import visibility
+
+    if sort == "centroid":
+        order = visibility.centroid_order(volume, camera)
+    elif sort == "exact":
+        order = visibility.mpvonc_order(volume, camera)
+        if isinstance(order, tuple):
+            order = order[0]
+    else:
+        raise HaptError(f"sort must be one of {SORTS}, got {sort!r}")
+    return np.asarray(order, dtype=np.int64)
+
+
+class HaptRenderer:
+    """GPU resources of HAPT for one volume: programs, the streaming buffer, TF/psi textures.
+
+    ``render(camera, tf, ...)`` -> ``(image, timings)``; image float32 (H, W, 4) premultiplied,
+    row 0 bottom. Reuse one renderer across frames and views (the sort is redone per call; a
+    time step changes scalars only: :meth:`set_scalars`).
+    """
+
+    def __init__(self, volume: TetVolume, *, fetch: str = "attributes", budget_bytes: int = 256 << 20,
+                 psi_resolution: int = 512, chunk_cells: int | None = None,
+                 max_image_pixels: int = 1024 * 1024, ctx=None):
+        if fetch not in FETCHES:
+            raise HaptError(f"fetch must be one of {FETCHES}, got {fetch!r}")
+        if volume.n_tets == 0:
+            raise HaptError(f"{volume.source or volume.name}: the volume has no tetrahedra")
+        self.ctx = ctx or get_context()
+        self.volume = volume
+        self.fetch = fetch
+        self.budget_bytes = int(budget_bytes)
+        self._programs: dict = {}
+        self._vaos: dict = {}
+        self._tf_tex = None
+        self._psi_tex = psi_texture(self.ctx, psi_resolution)
+        self.psi_resolution = psi_resolution
+        self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
+        self._target = None
+        self._vertex_ssbo = None
+        self.set_scalars(volume.normalized_scalars)
+        per_cell = 64 if fetch == "attributes" else 16
+        resident = self._allocated.get("vertex_ssbo", 0)
+        # the budget covers everything allocated here: resident vertices, psi and TF textures,
+        # the RGBA32F target (reserved for up to max_image_pixels) and the streaming buffer
+        self._target_reserve = int(max_image_pixels) * 16
+        room = (self.budget_bytes - resident - self._allocated["psi_texture"] - 256 * 16
+                - self._target_reserve)
+        if room < per_cell * 1024:
+            raise HaptError(
+                f"budget of {self.budget_bytes} bytes leaves no room to stream cells "
+                f"({resident} bytes of resident vertices)"
+            )
+        self.chunk_cells = int(min(volume.n_tets, room // per_cell))
+        if chunk_cells is not None:  # a smaller fixed chunk (tests of the streaming path)
+            self.chunk_cells = max(1, min(self.chunk_cells, int(chunk_cells)))
+        self.per_cell_bytes = per_cell
+        self._stream = self.ctx.buffer(reserve=self.chunk_cells * per_cell, dynamic=True)
+        self._allocated["stream_buffer"] = self.chunk_cells * per_cell
+
+    # ------------------------------------------------------------------ data
+    def set_scalars(self, normalized_scalars: np.ndarray):
+        """Replace the per-vertex normalised scalars (one frame of a time series)."""
+        s = np.asarray(normalized_scalars, dtype=np.float32)
+        if s.shape != (self.volume.n_vertices,):
+            raise HaptError(f"expected {self.volume.n_vertices} scalars, got {s.shape}")
+        verts = np.empty((self.volume.n_vertices, 4), dtype=np.float32)
+        verts[:, :3] = self.volume.positions
+        verts[:, 3] = s
+        self._scalars = s
+        if self.fetch == "attributes":
+            self._cells = verts[self.volume.tets]  # (M, 4, 4): the streamed per-cell records
+        else:
+            self._cells = np.ascontiguousarray(self.volume.tets, dtype=np.int32)
+            if self._vertex_ssbo is None:
+                self._vertex_ssbo = self.ctx.buffer(verts.tobytes())
+                self._allocated["vertex_ssbo"] = verts.nbytes
+            else:
+                self._vertex_ssbo.write(verts.tobytes())
+        self._smin = self._scalars[self.volume.tets].min(axis=1)
+        self._smax = self._scalars[self.volume.tets].max(axis=1)
+
+    # ------------------------------------------------------------------ GL objects
+    def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False):
+        key = (mode, integration, null, perspective)
+        if key in self._programs:
+            return self._programs[key]
+        defines = {"TTT_TABLE": glsl_table()}
+        if self.fetch == "ssbo":
+            defines["FETCH_SSBO"] = 1
+        if integration == "average":
+            defines["INTEGRATION_AVERAGE"] = 1
+        if mode == "dvr+iso":
+            defines["ISO_IN_DVR"] = 1
+        if perspective:
+            defines["PERSPECTIVE"] = 1
+        if null == "emit":
+            geom, frag = "hapt_emit.geom", "hapt.frag"
+        elif null:
+            geom, frag = "hapt_null.geom", "hapt.frag"
+        elif mode == "iso":
+            geom, frag = "hapt_iso.geom", "hapt_iso.frag"
+        else:
+            geom, frag = "hapt_dvr.geom", "hapt.frag"
+        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines)
+        if self.fetch == "attributes":
+            vao = self.ctx.vertex_array(prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")])
+        else:
+            vao = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")])
+        self._programs[key] = prog
+        self._vaos[key] = vao
+        return prog
+
+    def _target_for(self, camera) -> RenderTarget:
+        t = self._target
+        if t is None or (t.width, t.height) != (camera.width, camera.height):
+            if camera.width * camera.height * 16 > self._target_reserve:
+                raise HaptError(
+                    f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
+                    f"({self._target_reserve // 16} pixels); pass max_image_pixels"
+                )
+            if t is not None:
+                t.release()
+            t = self._target = RenderTarget(camera.width, camera.height, ctx=self.ctx)
+            self._allocated["render_target"] = camera.width * camera.height * 16
+        return t
+
+    @property
+    def gpu_bytes(self) -> int:
+        """Bytes of GPU memory this renderer allocated (buffers, textures, target)."""
+        return int(sum(self._allocated.values()))
+
+    # ------------------------------------------------------------------ rendering
+    def visible_cells(self, order: np.ndarray, tf_table: np.ndarray, iso_values=(), mode="dvr") -> np.ndarray:
+        """Early discard on the CPU (thesis 3.4): drop cells that cannot contribute -- in DVR a
+        scalar interval with zero attenuation and no iso-value; in 'iso' mode a cell crossing no
+        iso-value."""
+        smin, smax = self._smin[order], self._smax[order]
+        if mode == "iso":
+            keep = np.zeros(len(order), dtype=bool)
+            for v in iso_values:
+                keep |= (smin <= v) & (v <= smax)
+            return order[keep]
+        from .common import transparent_tets
+
+        empty = transparent_tets(smin, smax, tf_table, iso_values)
+        return order[~empty]
+
+    def render(self, camera, tf, *, mode: str = "dvr", iso=(), integration: str = "psi",
+               sort: str | np.ndarray = "centroid", background=None, discard: bool = True,
+               lighting=DEFAULT_LIGHTING, null: bool | str = False):
+        """Render one frame. ``null`` (bench probes): True = the null pass (geometry stage emits
+        nothing), 'emit' = unclassified 4-triangle strips (the emission floor).
+        ``sort``: 'centroid', 'exact' (MPVONC) or a precomputed order (back to front).
+        ``iso``: up to 4 ``(value_in_data_units, rgba)``. Returns ``(image, timings)``; timings
+        in ms: sort_ms, filter_ms, draw_ms (upload + GPU, finished), readback_ms, frame_ms, plus
+        cells_drawn, chunks, gpu_bytes."""
+        if mode not in MODES:
+            raise HaptError(f"mode must be one of {MODES}, got {mode!r}")
+        if integration not in INTEGRATIONS:
+            raise HaptError(f"integration must be one of {INTEGRATIONS}, got {integration!r}")
+        iso_values, iso_colours = parse_iso(iso, self.volume.scalar_range)
+        if mode != "dvr" and len(iso_values) == 0:
+            raise HaptError(f"mode {mode!r} needs at least one iso-value")
+        if mode == "dvr":
+            iso_values, iso_colours = iso_values[:0], iso_colours[:0]
+        t0 = time.perf_counter()
+        if isinstance(sort, str):
+            order = _sort(self.volume, camera, sort)
+        else:
+            order = np.asarray(sort, dtype=np.int64)
+        t1 = time.perf_counter()
+        table = transfer_table(tf)
+        if discard and not null and not (mode != "iso" and np.all(table[:, 3] > 0)):
+            order = self.visible_cells(order, table, iso_values, mode)
+        t2 = time.perf_counter()
+
+        ctx = self.ctx
+        persp = bool(camera.is_perspective)
+        prog = self._program(mode, integration, null, persp)
+        vao = self._vaos[(mode, integration, null, persp)]
+        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
+        self._allocated["tf_texture"] = table.nbytes
+        prog["view"].write(camera.gl_matrix(camera.view))
+        if "proj" in prog:
+            prog["proj"].write(camera.gl_matrix(camera.projection))
+        if "tf_texture" in prog:
+            self._tf_tex.use(0)
+            prog["tf_texture"].value = 0
+            prog["tf_size"].value = float(len(table))
+        if "psi_texture" in prog:
+            self._psi_tex.use(1)
+            prog["psi_texture"].value = 1
+            prog["psi_size"].value = float(self.psi_resolution)
+        if mode != "dvr" and not null:
+            n = len(iso_values)
+            vals = np.zeros(MAX_ISO, dtype=np.float32)
+            cols = np.zeros((MAX_ISO, 4), dtype=np.float32)
+            vals[:n], cols[:n] = iso_values, iso_colours
+            prog["n_iso"].value = n
+            prog["iso_value"].write(vals.tobytes())
+            prog["iso_rgba"].write(cols.tobytes())
+            prog["lighting"].value = tuple(float(x) for x in lighting)
+        if self.fetch == "ssbo":
+            self._vertex_ssbo.bind_to_storage_buffer(0)
+
+        target = self._target_for(camera)
+        target.use()
+        target.clear()
+        import moderngl
+
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.blend_equation = moderngl.FUNC_ADD
+        chunks = 0
+        for a in range(0, len(order), self.chunk_cells):
+            part = order[a:a + self.chunk_cells]
+            self._stream.orphan()
+            self._stream.write(np.ascontiguousarray(self._cells[part]).tobytes())
+            vao.render(moderngl.POINTS, vertices=len(part))
+            chunks += 1
+        ctx.finish()
+        t3 = time.perf_counter()
+        image = target.read()
+        ctx.disable(moderngl.BLEND)
+        t4 = time.perf_counter()
+        image = composite_background(image, background)
+        timings = {
+            "sort_ms": (t1 - t0) * 1e3,
+            "filter_ms": (t2 - t1) * 1e3,
+            "draw_ms": (t3 - t2) * 1e3,
+            "readback_ms": (t4 - t3) * 1e3,
+            "frame_ms": (t4 - t0) * 1e3,
+            "cells_drawn": int(len(order)),
+            "chunks": chunks,
+            "gpu_bytes": self.gpu_bytes,
+        }
+        return image, timings
+
+    def release(self):
+        for vao in self._vaos.values():
+            vao.release()
+        for prog in self._programs.values():
+            prog.release()
+        self._vaos.clear()
+        self._programs.clear()
+        for obj in (self._stream, self._vertex_ssbo, self._tf_tex, self._psi_tex):
+            if obj is not None:
+                obj.release()
+        if self._target is not None:
+            self._target.release()
+        self._stream = self._vertex_ssbo = self._tf_tex = self._psi_tex = self._target = None
+
+
+def render_hapt(volume, camera, tf, *, mode: str = "dvr", iso=(), integration: str = "psi",
+                sort="centroid", background=None, budget_bytes: int = 256 << 20,
+                fetch: str = "attributes", discard: bool = True):
+    """Render a TetVolume (or each frame of a TimeSeries: returns lists) with HAPT.
+
+    Returns ``(image, timings)``: float32 (H, W, 4) premultiplied RGBA, row 0 bottom.
+    """
+    from ..volume.model import TimeSeries
+
+    if isinstance(volume, TimeSeries):
+        return render_time_series(volume, camera, tf, mode=mode, iso=iso, integration=integration,
+                                  sort=sort, background=background, budget_bytes=budget_bytes,
+                                  fetch=fetch, discard=discard)
+    r = HaptRenderer(volume, fetch=fetch, budget_bytes=budget_bytes)
+    try:
+        return r.render(camera, tf, mode=mode, iso=iso, integration=integration, sort=sort,
+                        background=background, discard=discard)
+    finally:
+        r.release()
+
+
+def render_time_series(series, camera, tf, **kw):
+    """HAPT over a TimeSeries, frame by frame (thesis 3.4 "Time-Varying Rendering"): a series on
+    one mesh keeps one renderer and re-streams the cells with each frame's scalars (the visibility
+    order depends on the mesh only and is computed once); a series of meshes renders each one.
+    Returns ``(images, timings)`` lists."""
+    budget = kw.pop("budget_bytes", 256 << 20)
+    fetch = kw.pop("fetch", "attributes")
+    images, timings = [], []
+    if series.mesh is not None:
+        first = series.frame(0)
+        r = HaptRenderer(first, fetch=fetch, budget_bytes=budget)
+        try:
+            sort = kw.pop("sort", "centroid")
+            order = _sort(first, camera, sort) if isinstance(sort, str) else np.asarray(sort)
+            for i in range(len(series)):
+                if i:
+                    r.set_scalars(series.frame(i).normalized_scalars)
+                img, t = r.render(camera, tf, sort=order, **kw)
+                images.append(img)
+                timings.append(t)
+        finally:
+            r.release()
+    else:
+        for i in range(len(series)):
+            img, t = render_hapt(series.frame(i), camera, tf, budget_bytes=budget, fetch=fetch, **kw)
+            images.append(img)
+            timings.append(t)
+    return images, timings
+
+
+def renderer_info() -> dict:
+    return {"gl_renderer": gl_info().get("gl_renderer", "")}
+
+
+def register_cli(register_renderer) -> None:
+    """Hook called by ``core.volume.cli_render`` (``render --algorithm hapt``)."""
+    from .cli import register_cli as _register
+
+    _register(register_renderer)

@@ -1,0 +1,115 @@
+#version 430
+// HAPT geometry stage, direct volume rendering (thesis 3.4 "Projection", appendices C and D).
+// Classification after the perspective divide with the four cross products of appendix D and
+// the Ternary Truth Table TTT_TABLE (derived in core/render/classification.py). The thick vertex
+// X is the Radon point of the projected vertices (weights = signed minors); its front and back
+// points are found on the eye ray with perspective-correct weights and carry
+// (scalar_front, scalar_back, thickness) measured in view space; thin vertices carry (s, s, 0).
+// With ISO_IN_DVR the flat, head-lit iso-surface colours of this cell are passed on so the
+// fragment stage can split the ray integral at the iso-values (mode 'dvr+iso').
+layout(points) in;
+layout(triangle_strip, max_vertices = 8) out;
+
+uniform mat4 proj;
+
+in Tet {
+    vec4 clip[4];
+    vec4 view_s[4];
+} tet[];
+
+out vec3 f_segment;  // scalar_front, scalar_back, thickness
+// Exact perspective segments: over each fan triangle the front and back surfaces are planes
+// through (X_front | X_back, a, b); the front is interpolated perspective-correctly (gl_Position
+// is the front point), the back through noperspective (scalar_back / w_back, 1 / w_back).
+#ifdef PERSPECTIVE
+out vec3 f_front;                  // view-space front point
+noperspective out vec2 f_back;     // scalar_back / w_back, 1 / w_back
+#endif
+#ifdef ISO_IN_DVR
+uniform int n_iso;
+uniform float iso_value[4];
+uniform vec4 iso_rgba[4];
+uniform vec4 lighting;  // ambient, diffuse, specular, shininess
+flat out vec4 f_iso_colour[4];  // premultiplied, shaded
+#endif
+
+const int TTT[81] = TTT_TABLE;
+
+float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
+
+void put(vec4 pos, vec3 seg, vec3 front, float w_back) {
+    gl_Position = pos;
+    f_segment = seg;
+#ifdef PERSPECTIVE
+    f_front = front;
+    f_back = vec2(seg.y / w_back, 1.0 / w_back);
+#endif
+    EmitVertex();
+}
+
+#ifdef ISO_IN_DVR
+#include "hapt_lighting.glsl"
+#endif
+
+void main() {
+    vec4 c[4];
+    vec3 v[4];
+    float s[4];
+    vec2 p[4];
+    for (int i = 0; i < 4; ++i) {
+        c[i] = tet[0].clip[i];
+        if (c[i].w <= 0.0) return;  // behind the eye: not drawn
+        v[i] = tet[0].view_s[i].xyz;
+        s[i] = tet[0].view_s[i].w;
+        p[i] = c[i].xy / c[i].w;
+    }
+    float c1 = cross2(p[1] - p[0], p[2] - p[0]);
+    float c2 = cross2(p[1] - p[0], p[3] - p[0]);
+    float c3 = cross2(p[2] - p[0], p[3] - p[0]);
+    float c4 = cross2(p[1] - p[2], p[1] - p[3]);
+    int idx = 27 * (int(sign(c1)) + 1) + 9 * (int(sign(c2)) + 1) + 3 * (int(sign(c3)) + 1)
+              + (int(sign(c4)) + 1);
+    int code = TTT[idx];
+    int cls = code & 15;
+    if (cls == 0) return;
+    int q0 = (code >> 4) & 3, q1 = (code >> 6) & 3, q2 = (code >> 8) & 3, q3 = (code >> 10) & 3;
+
+    // Radon weights lambda = (D0, -D1, D2, -D3); perspective-correct on each side.
+    float lam[4] = float[4](c4, -c3, c2, -c1);
+    vec3 pa = vec3(0.0), pb = vec3(0.0);
+    float sa = 0.0, sb = 0.0, wa = 0.0, wb = 0.0;
+    for (int i = 0; i < 4; ++i) {
+        float a = max(lam[i], 0.0) / c[i].w;
+        float b = max(-lam[i], 0.0) / c[i].w;
+        pa += a * v[i]; sa += a * s[i]; wa += a;
+        pb += b * v[i]; sb += b * s[i]; wb += b;
+    }
+    pa /= wa; sa /= wa; pb /= wb; sb /= wb;
+    bool a_front = pa.z >= pb.z;
+    vec3 front = a_front ? pa : pb;
+    vec3 thick = vec3(a_front ? sa : sb, a_front ? sb : sa, distance(pa, pb));
+    vec3 back = a_front ? pb : pa;
+    vec4 X = proj * vec4(front, 1.0);
+    float Xwb = (proj * vec4(back, 1.0)).w;
+
+#ifdef ISO_IN_DVR
+    vec4 colours[4];
+    iso_colours(v, s, colours);
+    for (int k = 0; k < 4; ++k) f_iso_colour[k] = colours[k];
+#endif
+
+#define PUT(q) put(c[q], vec3(s[q], s[q], 0.0), v[q], c[q].w)
+#define PUTX put(X, thick, front, Xwb)
+    if (cls == 1) {         // (t; a, b, c): strip a b X c a
+        PUT(q1); PUT(q2); PUTX; PUT(q3); PUT(q1);
+    } else if (cls == 2) {  // edges ab x cd: strip a c X b d, then X d a
+        PUT(q0); PUT(q2); PUTX; PUT(q1); PUT(q3);
+        EndPrimitive();
+        PUTX; PUT(q3); PUT(q0);
+    } else if (cls == 3) {  // t on edge uw, z off: strip u z X w
+        PUT(q1); PUT(q3); PUTX; PUT(q2);
+    } else {                // t over t2: triangle X z1 z2
+        PUTX; PUT(q2); PUT(q3);
+    }
+    EndPrimitive();
+}

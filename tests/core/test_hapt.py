@@ -1,0 +1,389 @@
+"""HAPT (thesis 3.4) against independent expectations: per-pixel brute-force ray clipping with
+numerical quadrature of the emission model, analytic slabs through a cube, the analytic plane
+of a linear field's iso-surface, and the renderer's own invariants (chunking, time series)."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from core.gpu import GLContextError
+from core.volume.camera import Camera
+from core.volume.model import RegularVolume, TetVolume, TimeSeries
+from core.volume.transfer_function import TransferFunction
+
+try:
+    from core.gpu import get_context
+
+    get_context()
+except GLContextError as exc:  # pragma: no cover
+    pytest.skip(f"no headless GL: {exc}", allow_module_level=True)
+
+from core.render.hapt import HaptError, HaptRenderer, render_hapt  # noqa: E402
+
+UD = 0.5
+
+
+def linear_tf(c0=(1.0, 0.2, 0.0), c1=(0.0, 0.4, 1.0), tau0=0.6, tau1=3.0, opacity_scale=1.0):
+    """A TF whose colour and attenuation are both linear in s (so the partial pre-integration
+    model is exact and the brute-force quadrature has a closed-form target)."""
+    s = np.arange(256) / 255.0
+    rgba = np.empty((256, 4), dtype=np.float64)
+    rgba[:, :3] = np.outer(1 - s, c0) + np.outer(s, c1)
+    tau = tau0 * (1 - s) + tau1 * s
+    rgba[:, 3] = 1.0 - np.exp(-tau * UD)
+    return TransferFunction(rgba.astype(np.float32), unit_distance=UD, opacity_scale=opacity_scale)
+
+
+def constant_tf(colour=(0.8, 0.5, 0.2), tau=1.5):
+    rgba = np.zeros((256, 4), dtype=np.float32)
+    rgba[:, :3] = colour
+    rgba[:, 3] = 1.0 - np.exp(-tau * UD)
+    return TransferFunction(rgba, unit_distance=UD)
+
+
+# ------------------------------------------------------------------ brute-force reference
+def clip_tet(origins, dirs, verts):
+    """Entry/exit parameters (P,) of rays against one tetrahedron by plane clipping."""
+    t0 = np.full(len(origins), -np.inf)
+    t1 = np.full(len(origins), np.inf)
+    for i in range(4):
+        f = [j for j in range(4) if j != i]
+        a, b, c = verts[f]
+        n = np.cross(b - a, c - a)
+        if np.dot(n, verts[i] - a) > 0:
+            n = -n
+        denom = dirs @ n
+        num = (a - origins) @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = num / denom
+        par = np.abs(denom) < 1e-14
+        outside = par & (num < 0)
+        t0 = np.where(~par & (denom < 0), np.maximum(t0, t), t0)
+        t1 = np.where(~par & (denom > 0), np.minimum(t1, t), t1)
+        t1 = np.where(outside, -np.inf, t1)
+    return t0, t1
+
+
+def quadrature_segment(sf, sb, l, tf, integration="psi", steps=400):
+    """Premultiplied RGBA of segments: numerical quadrature of L = int tau C exp(-int tau) with s
+    linear along the segment (or eqs 2.2-2.3 for 'average')."""
+    if integration == "average":
+        cf, tauf = tf.sample(sf)
+        cb, taub = tf.sample(sb)
+        a = 1 - np.exp(-(tauf + taub) / 2 * l)
+        return np.concatenate([(cf + cb) / 2 * a[:, None], a[:, None]], axis=1)
+    x = (np.arange(steps) + 0.5) / steps
+    s = sf[:, None] * (1 - x) + sb[:, None] * x  # (P, steps)
+    c, tau = tf.sample(s)
+    dt = (l / steps)[:, None]
+    optical = np.cumsum(tau * dt, axis=1) - tau * dt / 2
+    w = tau * dt * np.exp(-optical)
+    rgb = np.einsum("ps,psc->pc", w, c)
+    alpha = 1 - np.exp(-(tau * dt).sum(axis=1))
+    return np.concatenate([rgb, alpha[:, None]], axis=1)
+
+
+def brute_force(volume, camera, tf, integration="psi"):
+    """Per-pixel ray clipping against every tetrahedron, segments composited front to back."""
+    o, d = camera.pixel_rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    P = len(o)
+    segs = []
+    s_all = volume.normalized_scalars.astype(np.float64)
+    pos = volume.positions.astype(np.float64)
+    for tet in volume.tets:
+        v = pos[tet]
+        t0, t1 = clip_tet(o, d, v)
+        hit = np.flatnonzero(t1 > t0)
+        if not hit.size:
+            continue
+        M = np.vstack([v.T, np.ones(4)])
+        Minv = np.linalg.inv(M)
+        pf = o[hit] + t0[hit, None] * d[hit]
+        pb = o[hit] + t1[hit, None] * d[hit]
+        bf = np.concatenate([pf, np.ones((len(hit), 1))], 1) @ Minv.T
+        bb = np.concatenate([pb, np.ones((len(hit), 1))], 1) @ Minv.T
+        rgba = quadrature_segment(bf @ s_all[tet], bb @ s_all[tet], t1[hit] - t0[hit], tf, integration)
+        segs.append((hit, t0[hit], rgba))
+    img = np.zeros((P, 4))
+    if segs:
+        pix = np.concatenate([s[0] for s in segs])
+        depth = np.concatenate([s[1] for s in segs])
+        rgba = np.concatenate([s[2] for s in segs])
+        order = np.lexsort((depth, pix))
+        for p, c in zip(pix[order], rgba[order]):  # front to back ("under")
+            img[p] += (1 - img[p, 3]) * c
+    return img.reshape(camera.height, camera.width, 4), coverage(volume, camera)
+
+
+def coverage(volume, camera):
+    o, d = camera.pixel_rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    cov = np.zeros(len(o), dtype=bool)
+    for tet in volume.tets:
+        t0, t1 = clip_tet(o, d, volume.positions[tet].astype(np.float64))
+        cov |= t1 > t0
+    return cov.reshape(camera.height, camera.width)
+
+
+def interior(mask, pixels=2):
+    return ndimage.binary_erosion(mask, iterations=pixels)
+
+
+def random_tet(rng):
+    while True:
+        v = rng.uniform(-1.0, 1.0, size=(4, 3))
+        vol = np.linalg.det(v[1:] - v[0])
+        edges = [np.linalg.norm(v[i] - v[j]) for i in range(4) for j in range(i + 1, 4)]
+        if abs(vol) > 0.08 * max(edges) ** 3 and max(edges) > 1.2:
+            return v
+
+
+def random_view(rng, size=64, fov=None):
+    return Camera.orbit(float(rng.uniform(0, 360)), float(rng.uniform(-80, 80)), size=size, fov=fov)
+
+
+# ------------------------------------------------------------------ tests
+@pytest.mark.parametrize("integration,fov", [("psi", None), ("average", None), ("psi", 60.0)])
+def test_single_tet_random_views_match_quadrature(integration, fov):
+    rng = np.random.default_rng(11)
+    tf = linear_tf()
+    r = None
+    worst = 0.0
+    for k in range(6):
+        v = random_tet(rng)
+        vol = TetVolume.from_arrays(v, [[0, 1, 2, 3]], rng.uniform(0, 1, 4), scalar_range=(0.0, 1.0))
+        cam = random_view(rng, size=80, fov=fov)
+        r = HaptRenderer(vol)
+        img, _ = r.render(cam, tf, integration=integration)
+        r.release()
+        ref, cov = brute_force(vol, cam, tf, integration)
+        inner = interior(cov)
+        assert inner.sum() > 15
+        err = np.abs(img - ref)[inner].max()
+        worst = max(worst, err)
+        # nothing drawn outside the footprint (one pixel of rasterisation slack)
+        outside = ~ndimage.binary_dilation(cov, iterations=1)
+        assert img[outside].max() == 0.0
+    # psi: bilinear 512^2 table lookup in float32 (measured ~2e-6); average: float32 only.
+    # Perspective too: the back surface is interpolated through noperspective 1/w.
+    assert worst < 1e-3, worst
+
+
+def test_cube_of_five_tets_constant_scalar_is_analytic():
+    grid = RegularVolume(dims=(2, 2, 2), spacing=(1.6, 1.6, 1.6), origin=(-0.8, -0.8, -0.8),
+                         scalars=np.full(8, 0.5), scalar_range=(0.0, 1.0))
+    vol = grid.to_tets()
+    assert vol.n_tets == 5
+    tau = 1.7
+    tf = constant_tf(tau=tau)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        cam = random_view(rng, size=96)
+        img, _ = render_hapt(vol, cam, tf)
+        o, d = cam.pixel_rays()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (-0.8 - o) / d
+            tb = (0.8 - o) / d
+        depth = np.clip(np.maximum(ta, tb).min(-1) - np.minimum(ta, tb).max(-1), 0, None)
+        alpha = 1 - np.exp(-tau * depth)
+        inner = interior(depth > 0)
+        assert np.abs(img[..., 3] - alpha)[inner].max() < 2e-4
+        assert np.abs(img[..., :3] - alpha[..., None] * np.array([0.8, 0.5, 0.2]))[inner].max() < 2e-4
+
+
+def _x_field_grid(n=3):
+    g = np.linspace(-0.8, 0.8, n)
+    grid = RegularVolume(dims=(n, n, n), spacing=(g[1] - g[0],) * 3, origin=(-0.8,) * 3,
+                         scalars=np.zeros(n ** 3), scalar_range=(0.0, 1.0))
+    vol = grid.to_tets()
+    x = vol.positions[:, 0].astype(np.float64)
+    return vol.with_scalars(x, scalar_range=(-0.8, 0.8))
+
+
+def test_iso_surface_of_linear_field_is_the_plane():
+    vol = _x_field_grid()
+    x0 = 0.3  # iso-value in data units = the plane x = 0.3
+    cam = Camera.orbit(55, 25, size=96)
+    r = HaptRenderer(vol)
+    img, t = r.render(cam, constant_tf(), mode="iso", iso=[(x0, (1.0, 0.5, 0.25, 1.0))],
+                      lighting=(0.0, 1.0, 0.0, 1.0))
+    r.release()
+    o, d = cam.pixel_rays()
+    tp = (x0 - o[..., 0]) / d[..., 0]
+    hit = o + tp[..., None] * d
+    on = (np.abs(hit[..., 1]) <= 0.8) & (np.abs(hit[..., 2]) <= 0.8)
+    drawn = img[..., 3] > 0.5
+    assert (drawn == on)[interior(on) | ~ndimage.binary_dilation(on, iterations=2)].all()
+    # flat normal = x axis; diffuse head light = |n . view direction|
+    expect = abs(cam.view_direction[0]) * np.array([1.0, 0.5, 0.25])
+    assert np.allclose(img[interior(on)][:, :3], expect, atol=1e-4)
+    assert t["cells_drawn"] < vol.n_tets  # cells not crossing the iso-value are discarded
+
+
+def test_dvr_plus_iso_splits_the_ray_integral_at_the_surface():
+    vol = _x_field_grid()
+    x0 = 0.1
+    tau = 1.2
+    tf = constant_tf(colour=(0.2, 0.9, 0.4), tau=tau)
+    cam = Camera.orbit(35, 15, size=96)
+    iso_rgb = np.array([1.0, 0.0, 0.5])
+    r = HaptRenderer(vol)
+    dvr, _ = r.render(cam, tf, mode="dvr")
+    clear, _ = r.render(cam, tf, mode="dvr+iso", iso=[(x0, (1, 0, 0.5, 0.0))])
+    both, _ = r.render(cam, tf, mode="dvr+iso", iso=[(x0, (1, 0, 0.5, 1.0))], lighting=(1.0, 0, 0, 1))
+    r.release()
+    assert np.abs(clear - dvr).max() < 1e-5  # a fully transparent surface changes nothing
+    o, d = cam.pixel_rays()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (-0.8 - o) / d, (0.8 - o) / d
+    t_in = np.minimum(ta, tb).max(-1)
+    t_out = np.maximum(ta, tb).min(-1)
+    tp = (x0 - o[..., 0]) / d[..., 0]
+    crosses = (t_out > t_in) & (tp > t_in) & (tp < t_out)
+    front = np.clip(tp - t_in, 0, None)
+    a_front = 1 - np.exp(-tau * front)
+    expect = np.concatenate([np.array([0.2, 0.9, 0.4]) * a_front[..., None] + (1 - a_front[..., None]) * iso_rgb,
+                             np.ones_like(a_front)[..., None]], axis=-1)
+    inner = interior(crosses, 3)
+    assert inner.sum() > 200
+    assert np.abs(both - expect)[inner].max() < 2e-3
+
+
+def test_chunked_streaming_equals_one_draw():
+    vol = _x_field_grid(4)
+    tf = TransferFunction.preset("hapt")
+    cam = Camera.orbit(30, 20, size=64)
+    whole = HaptRenderer(vol)
+    img1, t1 = whole.render(cam, tf)
+    order = np.argsort(-cam.depth(vol.centroids))  # one fixed back-to-front order for both
+    img1, t1 = whole.render(cam, tf, sort=order)
+    whole.release()
+    for fetch in ("attributes", "ssbo"):
+        parts = HaptRenderer(vol, chunk_cells=7, fetch=fetch)
+        img2, t2 = parts.render(cam, tf, sort=order)
+        parts.release()
+        assert t1["chunks"] == 1 and t2["chunks"] == -(-t2["cells_drawn"] // 7) > 1
+        assert np.array_equal(img1, img2)
+
+
+def test_mesh_perspective_and_orthographic_match_brute_force():
+    vol = _x_field_grid(3)  # 40 tetrahedra, scalar = x
+    tf = linear_tf(tau0=0.4, tau1=2.0)
+    for fov in (None, 40.0):
+        cam = Camera.orbit(40, 30, size=64, fov=fov)
+        img, _ = render_hapt(vol, cam, tf, sort="exact")
+        ref, cov = brute_force(vol, cam, tf)
+        inner = interior(cov)
+        err = np.abs(img - ref)[inner]
+        # both: exact segments per pixel; what remains is the psi lookup and float32
+        assert err.max() < 1e-3, (fov, err.max())
+        assert err.mean() < 1e-4
+
+
+def test_time_series_frame_by_frame():
+    base = _x_field_grid(3)
+    frames = [base.scalars * 0.5, base.scalars, -base.scalars]
+    series = TimeSeries(mesh=base, scalars=frames)
+    tf = linear_tf()
+    cam = Camera.orbit(20, 10, size=48)
+    images, timings = render_hapt(series, cam, tf)
+    assert len(images) == 3 and len(timings) == 3
+    for i in range(3):
+        alone, _ = render_hapt(series.frame(i), cam, tf)
+        assert np.abs(images[i] - alone).max() < 1e-6
+    assert np.abs(images[0] - images[2]).max() > 1e-2
+
+
+def test_background_and_errors():
+    vol = _x_field_grid(2)
+    tf = linear_tf()
+    cam = Camera.orbit(10, 10, size=32)
+    img, _ = render_hapt(vol, cam, tf)
+    over, _ = render_hapt(vol, cam, tf, background=(0.0, 0.0, 1.0))
+    assert np.allclose(over[..., 3], 1.0)
+    assert np.allclose(over[..., 2], img[..., 2] + (1 - img[..., 3]), atol=1e-6)
+    with pytest.raises(HaptError, match="mode"):
+        render_hapt(vol, cam, tf, mode="mip")
+    with pytest.raises(HaptError, match="iso-value"):
+        render_hapt(vol, cam, tf, mode="iso")
+    with pytest.raises(HaptError, match="at most 4"):
+        render_hapt(vol, cam, tf, mode="iso", iso=[0.1, 0.2, 0.3, 0.4, 0.5])
+    with pytest.raises(HaptError, match="budget"):
+        render_hapt(vol, cam, tf, budget_bytes=1000)
+
+
+def test_against_reference_renderer_hapt_preset():
+    """A jittered 4^3 grid with a non-linear field and the original HAPT transfer function
+    against core.volume.reference (exact, splitting segments at TF entries). HAPT integrates
+    each cell segment with the TF's end values only, so the error is the cell-size error of
+    partial pre-integration; PT averaging must be worse."""
+    from core.volume.reference import render_reference
+
+    rng = np.random.default_rng(2)
+    base = _x_field_grid(5)
+    p = base.positions.astype(np.float64)
+    inner_pts = np.all(np.abs(p) < 0.79, axis=1)
+    p[inner_pts] += rng.uniform(-0.06, 0.06, size=(inner_pts.sum(), 3))
+    s = np.sin(2.0 * p[:, 0]) + p[:, 1] * p[:, 2]
+    vol = TetVolume.from_arrays(p, base.tets, s)
+    tf = TransferFunction.preset("hapt")
+    for fov in (None, 35.0):
+        cam = Camera.orbit(30, 20, size=64, fov=fov)
+        ref = render_reference(vol, cam, tf)
+        inner = interior(ref[..., 3] > 0, 2)
+        errs = {}
+        for integration in ("psi", "average"):
+            img, _ = render_hapt(vol, cam, tf, integration=integration, sort="exact")
+            mse = np.mean((img - ref)[inner] ** 2)
+            errs[integration] = 10 * np.log10(1.0 / mse)
+        assert errs["psi"] > 40.0, errs
+        assert errs["psi"] > errs["average"] + 1.0, errs
+
+
+def test_early_discard_changes_nothing_but_the_work():
+    vol = _x_field_grid(4)
+    s = np.arange(256) / 255.0
+    rgba = np.zeros((256, 4), dtype=np.float32)
+    rgba[:, 0] = s
+    rgba[:, 1] = 1 - s
+    rgba[:, 3] = np.where(s > 0.6, 0.5, 0.0)  # transparent below 0.6
+    tf = TransferFunction(rgba)
+    cam = Camera.orbit(30, 20, size=48)
+    r = HaptRenderer(vol)
+    order = np.argsort(-cam.depth(vol.centroids))
+    on, t_on = r.render(cam, tf, sort=order, discard=True)
+    off, t_off = r.render(cam, tf, sort=order, discard=False)
+    r.release()
+    assert t_off["cells_drawn"] == vol.n_tets
+    # kept cells = those TransferFunction.transparent (an independent implementation) rejects
+    sc = vol.normalized_scalars[vol.tets]
+    expected = int(np.count_nonzero(~tf.transparent(sc.min(axis=1), sc.max(axis=1))))
+    assert 0 < t_on["cells_drawn"] == expected < vol.n_tets
+    assert np.abs(on - off).max() < 1e-6
+
+
+def test_cli_render_hapt(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = Path("/work/shared/data/volumes/tetraMesh.vtk")
+    if not src.is_file():
+        pytest.skip("tetraMesh.vtk not available")
+    root = Path(__file__).resolve().parents[2]
+    npy = tmp_path / "out.npy"
+    cmd = [sys.executable, "-m", "core.volume", "render", str(src), "--algorithm", "hapt", "--size", "48",
+           "--frames", "2", "--rotate", "36", "--mode", "dvr+iso", "--iso", "0.5:1,0,0,0.5",
+           "--out", str(tmp_path / "out.png"), "--npy", str(npy)]
+    res = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    d = json.loads(res.stdout.strip().splitlines()[-1])
+    for key in ("algorithm", "tetrahedra", "size", "frames", "sort_ms", "draw_ms", "frame_ms",
+                "mtets_per_s", "gl_renderer"):
+        assert key in d
+    assert d["algorithm"] == "hapt" and d["frames"] == 2 and d["size"] == 48
+    img = np.load(npy)
+    assert img.shape == (48, 48, 4) and img[..., 3].max() > 0
+    bad = subprocess.run(cmd[:-4] + ["--iso", "oops"], cwd=root, capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "--iso" in bad.stderr
