@@ -1,0 +1,98 @@
+"""Detail transfer (thesis 4.2, second application; figure 4.8).
+
+(a) The thesis's editing mask: a Gaussian-weighted extrusion of a fixed radius along the local
+normal ("crater").  Vertex i at distance d from the centre moves by
+
+    depth * g(d) * n_i,   g(d) = (exp(-d^2 / (2 sigma^2)) - exp(-r^2 / (2 sigma^2))) / (1 - exp(-r^2 / (2 sigma^2)))
+
+for d < r (zero beyond), sigma = r / 3 by default: g(0) = 1 and g is continuous at the radius r.
+Positive depth extrudes outwards along the normal, negative depth digs in.
+
+(b) Any edit: given the mesh before and after editing the exemplar (same topology), the
+displacement field of the exemplar region, expressed in the exemplar's local frame (u, v, w), is
+carried to every similar region and rotated into that region's frame
+(``propagate_attribute(kind="vector")``), so the propagated mesh equals editing each region by hand
+(thesis 4.2) up to the interpolation error.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .propagate import ExemplarRegion, PropagationError, exemplar_region, plan_propagation, propagate_attribute
+
+__all__ = ["crater_displacement", "edit_displacement", "propagate_displacement", "propagate_crater",
+           "propagate_edit"]
+
+
+def crater_displacement(vertices, normals, centre_position, radius, depth, sigma=None,
+                        vertex_set=None) -> np.ndarray:
+    """Gaussian-weighted extrusion along the per-vertex normals (thesis 4.2): (N, 3) displacement.
+
+    Only vertices within ``radius`` (Euclidean) of ``centre_position`` move; with ``vertex_set`` only
+    those vertices can move (the exemplar region, so a crater never leaks onto another sheet).
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    Nrm = np.asarray(normals, dtype=np.float64)
+    r = float(radius)
+    if not np.isfinite(r) or r <= 0:
+        raise PropagationError(f"crater radius must be positive, got {radius!r}")
+    s = r / 3.0 if sigma is None else float(sigma)
+    d2 = np.einsum("ij,ij->i", V - centre_position, V - centre_position)
+    floor = np.exp(-r * r / (2 * s * s))
+    g = np.clip((np.exp(-d2 / (2 * s * s)) - floor) / (1.0 - floor), 0.0, None)
+    g[d2 >= r * r] = 0.0
+    if vertex_set is not None:
+        keep = np.zeros(V.shape[0], dtype=bool)
+        keep[np.asarray(vertex_set, dtype=np.int64)] = True
+        g[~keep] = 0.0
+    return float(depth) * g[:, None] * Nrm
+
+
+def edit_displacement(original_vertices, edited_vertices, region_vertices) -> np.ndarray:
+    """The exemplar edit as a displacement field: edited - original on the region, 0 elsewhere."""
+    a = np.asarray(original_vertices, dtype=np.float64)
+    b = np.asarray(edited_vertices, dtype=np.float64)
+    if a.shape != b.shape:
+        raise PropagationError(f"edited mesh has {b.shape[0]} vertices, the original has {a.shape[0]}: "
+                               "the edit must keep the topology")
+    out = np.zeros_like(a)
+    rv = np.asarray(region_vertices, dtype=np.int64)
+    out[rv] = b[rv] - a[rv]
+    return out
+
+
+def propagate_displacement(space, exemplar, targets, displacement, plan=None, blend=True, **plan_options):
+    """Carry an exemplar displacement field to the targets in local frames; returns (new vertex
+    positions (N, 3), full displacement field (N, 3), plan).  The exemplar region keeps its own
+    displacement; target regions get the rotated field, faded by the border falloff."""
+    disp = np.asarray(displacement, dtype=np.float64)
+    base = np.zeros_like(disp)
+    if plan is None:
+        plan = plan_propagation(space, exemplar, targets, **plan_options)
+    base[plan.exemplar.vertices] = disp[plan.exemplar.vertices]
+    field, plan = propagate_attribute(space, exemplar, targets, disp, plan=plan, kind="vector",
+                                      base=base, blend=blend)
+    return np.asarray(space.vertices, dtype=np.float64) + field, field, plan
+
+
+def propagate_crater(space, exemplar, targets, radius=None, depth=None, sigma=None, plan=None,
+                     **plan_options):
+    """Crater the exemplar (radius default 0.75 x the region radius, depth default 0.3 x the region
+    radius) and propagate it.  Returns (new positions (N, 3), displacement (N, 3), plan)."""
+    if not isinstance(exemplar, ExemplarRegion):
+        exemplar = exemplar_region(space, exemplar) if plan is None else plan.exemplar
+    r = 0.75 * exemplar.radius if radius is None else float(radius)
+    dep = 0.3 * exemplar.radius if depth is None else float(depth)
+    V = np.asarray(space.vertices, dtype=np.float64)
+    disp = crater_displacement(V, space.normals, V[exemplar.centre], r, dep, sigma=sigma,
+                               vertex_set=exemplar.vertices)
+    return propagate_displacement(space, exemplar, targets, disp, plan=plan, **plan_options)
+
+
+def propagate_edit(space, exemplar, targets, edited_vertices, plan=None, **plan_options):
+    """Propagate an arbitrary edit of the exemplar (thesis 4.2): ``edited_vertices`` (N, 3) are the
+    cleaned-mesh positions after editing.  Returns (new positions, displacement, plan)."""
+    if not isinstance(exemplar, ExemplarRegion):
+        exemplar = exemplar_region(space, exemplar) if plan is None else plan.exemplar
+    disp = edit_displacement(space.vertices, edited_vertices, exemplar.vertices)
+    return propagate_displacement(space, exemplar, targets, disp, plan=plan, **plan_options)

@@ -1,0 +1,199 @@
+"""Local frame per vertex for the SAMPLE heightmap (thesis 4.1, Figure 4.2).
+
+The heightmap grid lies on the vertex tangent plane (position + normal) and is aligned with the two
+principal curvature directions.  The thesis notes that these directions are not robust, which does
+not matter for the descriptor (Zernike magnitudes are rotation invariant) but gives the
+propagation a starting alignment (thesis 4.1, "Propagating Mesh Processing").
+
+* normal ``w``: area-weighted average of the incident face normals (fallback where they cancel:
+  the normal of the largest incident face);
+* ``tangent_u``: a principal direction, projected onto the tangent plane: by default from
+  pymeshlab's quadric fitting, optionally the maximal-curvature direction of a least-squares shape
+  operator over each one ring (``method="shape_operator"``); where it is undefined
+  (flat or umbilic regions, degenerate fits, nearly parallel to the normal, or pymeshlab
+  unavailable/failed) a stable fallback: the world axis least aligned with the normal, projected
+  onto the tangent plane;
+* ``tangent_v = w x u`` so that (u, v, w) is right-handed (u x v = w).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["vertex_normals", "principal_directions", "shape_operator_directions", "vertex_frames",
+           "fallback_tangent"]
+
+
+def vertex_normals(vertices, faces) -> np.ndarray:
+    """Area-weighted vertex normals, unit length, (N, 3) float64."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
+    normals = np.zeros_like(v)
+    for c in range(3):
+        normals[:, c] = sum(np.bincount(f[:, k], weights=fn[:, c], minlength=len(v))
+                            for k in range(3))
+    length = np.linalg.norm(normals, axis=1)
+    face_len = np.linalg.norm(fn, axis=1)
+    bad = length <= 1e-9 * face_len.max(initial=0.0)
+    if np.any(bad):
+        # normals cancelled (inconsistent orientation, non-manifold fins): largest incident face
+        best = np.full(len(v), -1.0)
+        best_face = np.full(len(v), -1, dtype=np.int64)
+        for k in range(3):
+            idx = f[:, k]
+            order = np.lexsort((face_len, idx))  # per vertex, largest face last
+            last = np.r_[np.flatnonzero(np.diff(idx[order])), len(order) - 1]
+            cand = order[last]
+            upd = face_len[cand] > best[idx[cand]]
+            best[idx[cand][upd]] = face_len[cand][upd]
+            best_face[idx[cand][upd]] = cand[upd]
+        fix = bad & (best_face >= 0)
+        normals[fix] = fn[best_face[fix]]
+        length = np.linalg.norm(normals, axis=1)
+    out = np.zeros_like(v)
+    ok = length > 0
+    out[ok] = normals[ok] / length[ok, None]
+    out[~ok] = (0.0, 0.0, 1.0)
+    return out
+
+
+def fallback_tangent(normals) -> np.ndarray:
+    """The world axis least aligned with each normal, projected onto the tangent plane."""
+    n = np.asarray(normals, dtype=np.float64)
+    axis = np.zeros_like(n)
+    axis[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
+    t = axis - np.sum(axis * n, axis=1, keepdims=True) * n
+    return t / np.linalg.norm(t, axis=1, keepdims=True)
+
+
+def principal_directions(vertices, faces):
+    """First principal curvature direction per vertex by pymeshlab quadric fitting, (N, 3).
+
+    Returns None when pymeshlab is unavailable or fails (the caller falls back).  ``autoclean``
+    is off so pymeshlab keeps the vertex order and count.
+    """
+    try:
+        import pymeshlab  # lazily: inside Blender, bpy must be imported first (DEVELOPERS.md)
+    except ImportError:
+        return None
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int32)
+    try:
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f))
+        ms.compute_curvature_principal_directions_per_vertex(method="Quadric Fitting",
+                                                             autoclean=False)
+        d1 = np.asarray(ms.current_mesh().vertex_curvature_principal_dir1_matrix(),
+                        dtype=np.float64)
+    except Exception:
+        return None
+    if d1.shape != v.shape:
+        return None
+    return d1
+
+
+def shape_operator_directions(vertices, faces, normals, smoothing: int = 1):
+    """First principal direction (N, 3) from a least-squares shape operator per vertex.
+
+    For every edge (i, j) the change of normal n_j - n_i, expressed in vertex i's tangent basis,
+    is fitted by S (p_j - p_i) with S symmetric 2x2 (the shape operator / Weingarten map,
+    Rusinkiewicz 2004 style, solved per vertex over its one ring).  S is taken to 3-D as the
+    tensor B S B^T and averaged over the one ring ``smoothing`` times; the eigenvector of the
+    largest |eigenvalue| (the maximal-curvature direction) of the tangential part is returned.
+    Zero rows where the fit is degenerate (fewer than two independent edge directions).
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    n = np.asarray(normals, np.float64)
+    nv = len(v)
+    e1 = fallback_tangent(n)
+    e2 = np.cross(n, e1)
+    src = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    dst = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    dp = v[dst] - v[src]
+    dn = n[dst] - n[src]
+    a = np.einsum("ij,ij->i", dp, e1[src])
+    b = np.einsum("ij,ij->i", dp, e2[src])
+    c = np.einsum("ij,ij->i", dn, e1[src])
+    d = np.einsum("ij,ij->i", dn, e2[src])
+    # rows [a, b, 0] -> c and [0, a, b] -> d for x = (s11, s12, s22)
+    def acc(w):
+        return np.bincount(src, weights=w, minlength=nv)
+    ata = np.empty((nv, 3, 3))
+    ata[:, 0, 0] = acc(a * a)
+    ata[:, 0, 1] = ata[:, 1, 0] = acc(a * b)
+    ata[:, 1, 1] = acc(b * b + a * a)
+    ata[:, 1, 2] = ata[:, 2, 1] = acc(a * b)
+    ata[:, 0, 2] = ata[:, 2, 0] = 0.0
+    ata[:, 2, 2] = acc(b * b)
+    aty = np.stack([acc(a * c), acc(b * c + a * d), acc(b * d)], axis=1)
+    scale = np.trace(ata, axis1=1, axis2=2)
+    ok = scale > 0
+    ata[ok] /= scale[ok, None, None]
+    aty[ok] /= scale[ok, None]
+    good = ok & (np.linalg.det(ata) > 1e-9)
+    x = np.zeros((nv, 3))
+    x[good] = np.linalg.solve(ata[good], aty[good][..., None])[..., 0]
+    # 3-D tensor T = s11 e1e1 + s12 (e1e2 + e2e1) + s22 e2e2
+    t = (x[:, 0, None, None] * e1[:, :, None] * e1[:, None, :]
+         + x[:, 1, None, None] * (e1[:, :, None] * e2[:, None, :] + e2[:, :, None] * e1[:, None, :])
+         + x[:, 2, None, None] * e2[:, :, None] * e2[:, None, :])
+    t[~good] = 0.0
+    for _ in range(int(smoothing)):
+        flat = t.reshape(nv, 9)
+        summed = flat + np.stack([np.bincount(src, weights=flat[dst, k], minlength=nv)
+                                  for k in range(9)], axis=1)
+        count = 1.0 + np.bincount(src, minlength=nv)
+        t = (summed / count[:, None]).reshape(nv, 3, 3)
+    # back to each vertex's own tangent basis
+    s11 = np.einsum("ni,nij,nj->n", e1, t, e1)
+    s12 = np.einsum("ni,nij,nj->n", e1, t, e2)
+    s22 = np.einsum("ni,nij,nj->n", e2, t, e2)
+    # eigenvector of the largest |eigenvalue| of [[s11, s12], [s12, s22]]
+    half = 0.5 * (s11 + s22)
+    rad = np.hypot(0.5 * (s11 - s22), s12)
+    lam = np.where(half >= 0, half + rad, half - rad)
+    vx, vy = s12, lam - s11
+    alt = np.abs(vx) + np.abs(vy) < 1e-12 * (np.abs(lam) + 1e-300)
+    vx = np.where(alt, lam - s22, vx)
+    vy = np.where(alt, s12, vy)
+    direction = vx[:, None] * e1 + vy[:, None] * e2
+    length = np.linalg.norm(direction, axis=1)
+    defined = (rad > 1e-6 * (np.abs(half) + rad + 1e-300)) & (length > 0) & good
+    out = np.zeros_like(v)
+    out[defined] = direction[defined] / length[defined, None]
+    return out
+
+
+def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "pymeshlab"):
+    """Local frames: (normals, tangent_u, tangent_v, curvature_used), each (N, 3) / (N,) bool.
+
+    ``method``: "pymeshlab" (default, ``principal_directions``: pymeshlab's quadric fitting) or
+    "shape_operator" (``shape_operator_directions``).  Measured: pymeshlab 2025.7's quadric fitting
+    returns directions that depend on the triangulation's aspect ratio (on a regular cylinder
+    25 to 90 degrees off the true principal directions); the shape operator finds them exactly
+    there.  The descriptor does not depend on the choice (Zernike magnitudes); the default stays
+    pymeshlab's because the propagation tests were tuned with it.
+
+    ``curvature_used[i]`` is False where the fallback tangent was taken (principal direction
+    missing, non-finite, or its tangential part shorter than ``min_projection``).
+    """
+    normals = vertex_normals(vertices, faces)
+    if method == "shape_operator":
+        d1 = shape_operator_directions(vertices, faces, normals)
+    elif method == "pymeshlab":
+        d1 = principal_directions(vertices, faces)
+    else:
+        raise ValueError(f"vertex_frames: unknown method {method!r}")
+    tangent_u = fallback_tangent(normals)
+    used = np.zeros(len(normals), dtype=bool)
+    if d1 is not None:
+        d1 = np.where(np.isfinite(d1), d1, 0.0)
+        proj = d1 - np.sum(d1 * normals, axis=1, keepdims=True) * normals
+        plen = np.linalg.norm(proj, axis=1)
+        dlen = np.linalg.norm(d1, axis=1)
+        used = (dlen > 0) & (plen > min_projection * np.maximum(dlen, 1e-300))
+        tangent_u[used] = proj[used] / plen[used, None]
+    tangent_v = np.cross(normals, tangent_u)
+    tangent_v /= np.linalg.norm(tangent_v, axis=1, keepdims=True)
+    return normals, tangent_u, tangent_v, used
