@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib
 
 #: Sub-modules with register()/unregister(), in registration order.
-MODULE_NAMES = ("preferences", "operators_gl", "panels")
+MODULE_NAMES = ("preferences", "operators_gl", "panels", "similarity", "volume")
 
 
 def _modules():

@@ -204,3 +204,55 @@ def array_from_image(img: bpy.types.Image) -> np.ndarray:
     px = np.empty(w * h * 4, dtype=np.float32)
     img.pixels.foreach_get(px)
     return px.reshape(h, w, 4)
+
+
+# ---------------------------------------------------------------------- vector attributes
+def point_vectors(mesh: bpy.types.Mesh, name: str) -> np.ndarray | None:
+    """(N, 3) float64 values of a FLOAT_VECTOR point attribute, or None if absent."""
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_VECTOR":
+        return None
+    v = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    attr.data.foreach_get("vector", v)
+    return v.reshape(-1, 3).astype(np.float64)
+
+
+def set_point_vectors(mesh: bpy.types.Mesh, name: str, vectors):
+    """Write (N, 3) vectors into a FLOAT_VECTOR point attribute (created if missing)."""
+    v = np.ascontiguousarray(vectors, dtype=np.float32)
+    if v.shape != (len(mesh.vertices), 3):
+        raise ValueError(f"expected ({len(mesh.vertices)}, 3) vectors, got {v.shape}")
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_VECTOR":
+        if attr is not None:
+            mesh.attributes.remove(attr)
+        attr = mesh.attributes.new(name=name, type="FLOAT_VECTOR", domain="POINT")
+    attr.data.foreach_set("vector", v.reshape(-1))
+    mesh.update()
+    return attr
+
+
+def shape_key_positions(mesh: bpy.types.Mesh, name: str) -> np.ndarray | None:
+    """(N, 3) float64 positions of shape key ``name``, or None if the mesh has no such key."""
+    keys = mesh.shape_keys
+    block = keys.key_blocks.get(name) if keys is not None else None
+    if block is None:
+        return None
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    block.data.foreach_get("co", co)
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def set_shape_key_positions(block: bpy.types.ShapeKey, positions) -> None:
+    """Write (N, 3) positions into a shape key block."""
+    p = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1)
+    if p.size != len(block.data) * 3:
+        raise ValueError(f"expected {len(block.data)} positions, got {p.size // 3}")
+    block.data.foreach_set("co", p)
+
+
+def polygon_loop_starts(mesh: bpy.types.Mesh) -> np.ndarray:
+    """(F,) int64 first loop of each polygon (for per-face reductions over loops)."""
+    starts = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    return starts.astype(np.int64)
