@@ -1,0 +1,38 @@
+"""Volume import and preview (issue 8): File > Import > VolSample Volume, the Volume Preview panel
+(sidebar tab "VolSample" and Object properties), Render Preview / Render Animation operators,
+live re-render and the frame-change handler for time series.
+
+Modules, registered in this order (and unregistered in reverse):
+
+* :mod:`.properties` -- the per-object settings (``Object.volsample_volume``), which also keep
+  the link to the data (path + load options), so a saved .blend can reload it;
+* :mod:`.data_cache` -- the in-memory cache object -> loaded core volume (lazily reloaded);
+* :mod:`.import_op` -- ``volsample.volume_import`` and the reload operator;
+* :mod:`.preview` -- ``volsample.preview_render``, ``volsample.preview_render_animation``, the
+  transfer-function preset operator, live re-render and the frame-change handler;
+* :mod:`.panels` -- the Volume Preview panels.
+"""
+from __future__ import annotations
+
+import importlib
+
+MODULE_NAMES = ("properties", "data_cache", "import_op", "preview", "panels")
+
+
+def _modules():
+    return [importlib.import_module(f".{name}", __name__) for name in MODULE_NAMES]
+
+
+#: All classes of the sub-modules, in registration order (the add-on's registration checks walk
+#: each module's ``CLASSES``).
+CLASSES = tuple(cls for _mod in _modules() for cls in getattr(_mod, "CLASSES", ()))
+
+
+def register():
+    for mod in _modules():
+        mod.register()
+
+
+def unregister():
+    for mod in reversed(_modules()):
+        mod.unregister()

@@ -1,0 +1,94 @@
+"""The volume part of ``make demo``: import the blunt fin (PLOT3D), frame it with a scene camera,
+render its previews (volume, and volume + iso-surfaces) and save them with the .blend.
+
+Called from the demo driver inside Blender with the extension installed::
+
+    from bl_ext.user_default.volsample.addon.volume.demo import build_volume_demo
+    written = build_volume_demo("out", "sample_data")
+
+Returns the paths written: ``volume_demo.blend`` and ``volume_preview_<name>.png`` per preview.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+import bpy
+
+
+def _find(data_dirs, name):
+    for d in data_dirs:
+        p = os.path.join(d, name)
+        if os.path.exists(p):
+            return p
+    raise FileNotFoundError(f"{name} not found in {', '.join(data_dirs)}")
+
+
+def frame_camera(scene, bbox, *, direction=(1.0, -1.4, 0.8), lens=50.0, name="VolSample Camera"):
+    """A perspective scene camera looking at the box centre from ``direction``, far enough for the
+    box's bounding sphere to fit the vertical field of view."""
+    from mathutils import Vector
+
+    lo, hi = np.asarray(bbox, dtype=np.float64)
+    centre = (lo + hi) / 2.0
+    radius = float(np.linalg.norm(hi - lo)) / 2.0
+    data = bpy.data.cameras.new(name)
+    data.lens = lens
+    obj = bpy.data.objects.new(name, data)
+    scene.collection.objects.link(obj)
+    half_fov = np.arctan(data.sensor_width / 2.0 / lens) * min(1.0, scene.render.resolution_y
+                                                                / scene.render.resolution_x)
+    dist = radius / np.sin(half_fov) * 1.02
+    d = np.asarray(direction, dtype=np.float64)
+    d /= np.linalg.norm(d)
+    obj.location = Vector(centre + dist * d)
+    obj.rotation_euler = (Vector(centre) - obj.location).to_track_quat("-Z", "Y").to_euler()
+    data.clip_start = max(dist - radius * 1.5, dist * 1e-3)
+    data.clip_end = dist + radius * 1.5
+    scene.camera = obj
+    bpy.context.view_layer.update()
+    return obj
+
+
+def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: int = 512) -> list[str]:
+    from . import data_cache, preview
+
+    out_dir = os.path.abspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    here = os.path.dirname(os.path.abspath(__file__))
+    dirs = [d for d in (data_dir, os.path.join(here, "..", "..", "sample_data")) if d]
+    xyz = os.path.abspath(_find(dirs, "bluntfinxyz.bin"))
+
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = resolution, resolution
+    result = bpy.ops.volsample.volume_import(filepath=xyz)
+    if result != {"FINISHED"}:
+        raise RuntimeError(f"importing {xyz} failed: {result}")
+    obj = bpy.context.view_layer.objects.active
+    s = obj.volsample_volume
+    s.resolution = resolution
+    frame_camera(scene, data_cache.entry_for(obj).first.bbox)
+
+    written = []
+
+    def render(tag):
+        img = preview.render_object(bpy.context, obj)
+        path = os.path.join(out_dir, f"volume_preview_{tag}.png")
+        preview.save_preview(img, path, "PNG")
+        written.append(path)
+
+    s.mode = "dvr"
+    render("bluntfin_hapt")
+    lo, hi = s.scalar_min, s.scalar_max
+    s.iso_0.enabled, s.iso_0.value, s.iso_0.color = True, lo + 0.55 * (hi - lo), (1.0, 1.0, 1.0, 0.6)
+    s.mode = "dvr+iso"
+    render("bluntfin_hapt_iso")
+    s.mode = "dvr"
+    s.iso_0.enabled = False
+    if s.image is not None:
+        s.image.pack()  # the last preview travels inside the .blend (generated images do not)
+    blend = os.path.join(out_dir, "volume_demo.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    written.append(blend)
+    return written

@@ -1,0 +1,100 @@
+"""The transfer function as a Blender colour ramp (thesis 2.1: C(s) and the opacity behind tau(s)).
+
+A ColorRamp must live in an ID, so each volume object owns a hidden BLEND texture
+(``.VolSample TF <object>``, ``use_color_ramp``) referenced by ``settings.tf_texture`` and drawn
+with ``layout.template_color_ramp``. The 256-entry table of
+:class:`core.volume.transfer_function.TransferFunction` is the ramp evaluated at ``i / 255``
+(ramp colour = emission colour, ramp alpha = opacity of a slab of ``unit_distance``).
+
+A preset (256 entries) is put into the ramp as at most 32 stops (Blender's limit) chosen greedily
+where the piecewise-linear interpolation of the stops is worst, which is exact for the
+piecewise-linear presets of the core (HAPT: 8 knots; grayscale, cool-warm: 2-3).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import bpy
+
+TF_SIZE = 256
+MAX_STOPS = 32  # Blender's colour ramp limit
+
+
+def texture_name(obj) -> str:
+    return f".VolSample TF {obj.name}"
+
+
+def ensure_texture(obj, preset: str | None = "hapt") -> bpy.types.Texture:
+    """The object's transfer-function texture, created (with ``preset``) if missing."""
+    settings = obj.volsample_volume
+    tex = settings.tf_texture
+    if tex is None:
+        tex = bpy.data.textures.new(texture_name(obj), type="BLEND")
+        tex.use_color_ramp = True
+        settings.tf_texture = tex
+        if preset:
+            set_ramp_table(tex.color_ramp, preset_table(preset))
+    elif not tex.use_color_ramp:
+        tex.use_color_ramp = True
+    return tex
+
+
+def ramp_table(ramp: bpy.types.ColorRamp) -> np.ndarray:
+    """(256, 4) float32: the ramp evaluated at ``i / 255`` (clipped to [0, 1])."""
+    table = np.array([ramp.evaluate(i / (TF_SIZE - 1)) for i in range(TF_SIZE)], dtype=np.float64)
+    return np.clip(table, 0.0, 1.0).astype(np.float32)
+
+
+def preset_table(name: str) -> np.ndarray:
+    from ...core.volume.transfer_function import TransferFunction
+
+    return np.asarray(TransferFunction.preset(name).rgba, dtype=np.float32)
+
+
+def fit_stops(table: np.ndarray, max_stops: int = MAX_STOPS, tol: float = 1e-5):
+    """Indices (sorted) of at most ``max_stops`` table entries whose piecewise-linear
+    interpolation reproduces ``table`` (256, 4) best (greedy: add the worst entry until within
+    ``tol``)."""
+    t = np.asarray(table, dtype=np.float64)
+    x = np.arange(len(t))
+    knots = [0, len(t) - 1]
+    while len(knots) < max_stops:
+        k = np.array(sorted(knots))
+        approx = np.stack([np.interp(x, k, t[k, c]) for c in range(t.shape[1])], axis=1)
+        err = np.abs(approx - t).max(axis=1)
+        worst = int(np.argmax(err))
+        if err[worst] <= tol:
+            break
+        knots.append(worst)
+    return sorted(set(knots))
+
+
+def set_ramp_table(ramp: bpy.types.ColorRamp, table: np.ndarray) -> None:
+    """Replace the ramp's stops by a piecewise-linear fit of ``table`` (256, 4), linear RGB
+    interpolation."""
+    t = np.clip(np.asarray(table, dtype=np.float64), 0.0, 1.0)
+    knots = fit_stops(t)
+    ramp.color_mode = "RGB"
+    ramp.interpolation = "LINEAR"
+    elems = ramp.elements
+    while len(elems) > 1:
+        elems.remove(elems[-1])
+    first = elems[0]
+    first.position = knots[0] / (TF_SIZE - 1)
+    first.color = tuple(t[knots[0]])
+    for k in knots[1:]:
+        e = elems.new(k / (TF_SIZE - 1))
+        e.color = tuple(t[k])
+
+
+def transfer_function(settings):
+    """The core TransferFunction of an object's settings (ramp + unit distance + opacity scale)."""
+    from ...core.volume.transfer_function import TransferFunction
+
+    tex = settings.tf_texture
+    if tex is None or not tex.use_color_ramp or tex.color_ramp is None:
+        rgba = preset_table("hapt")
+    else:
+        rgba = ramp_table(tex.color_ramp)
+    return TransferFunction(rgba, unit_distance=float(settings.unit_distance),
+                            opacity_scale=float(settings.opacity_scale))

@@ -1,0 +1,621 @@
+"""Volume import and preview in background Blender (issue 8), through the installed extension.
+
+Expectations are computed independently of the add-on's camera/TF plumbing: the camera from
+Blender's own matrices composed here by hand (object transform, normalisation, the scale moved
+into the projection), the transfer function from the colour-ramp stops by linear interpolation,
+and the image by calling the installed core renderer directly.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED = ROOT.parent / "shared" / "data" / "volumes"
+PKG = "bl_ext.user_default.volsample"
+SIZE = 64
+
+
+def _data(name: str) -> Path:
+    for folder in (ROOT / "sample_data", SHARED):
+        if (folder / name).exists():
+            return folder / name
+    pytest.skip(f"{name} not found in sample_data/ or {SHARED}")
+
+
+def _core():
+    import importlib
+
+    return importlib.import_module(f"{PKG}.core")
+
+
+def _import(path, **kw):
+    before = set(bpy.data.objects)
+    result = bpy.ops.volsample.volume_import(filepath=str(path), **kw)
+    assert result == {"FINISHED"}, result
+    new = set(bpy.data.objects) - before
+    assert len(new) == 1
+    obj = new.pop()
+    bpy.context.view_layer.objects.active = obj
+    return obj
+
+
+def _look_at_camera(scene, target, offset, *, ortho_scale=None, lens=50.0, name="Cam"):
+    from mathutils import Vector
+
+    cam_data = bpy.data.cameras.new(name)
+    if ortho_scale is not None:
+        cam_data.type = "ORTHO"
+        cam_data.ortho_scale = ortho_scale
+    else:
+        cam_data.lens = lens
+    cam_data.clip_start, cam_data.clip_end = 0.01, 1000.0
+    cam = bpy.data.objects.new(name, cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = Vector(target) + Vector(offset)
+    cam.rotation_euler = (Vector(target) - cam.location).to_track_quat("-Z", "Y").to_euler()
+    scene.camera = cam
+    scene.render.resolution_x = scene.render.resolution_y = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    bpy.context.view_layer.update()
+    return cam
+
+
+def _expected_camera(scene, obj, volume, w=SIZE, h=SIZE):
+    """Blender camera -> core Camera for the normalised volume, composed by hand."""
+    Camera = _core().volume.camera.Camera
+    cam = scene.camera
+    dg = bpy.context.evaluated_depsgraph_get()
+    proj = np.array(cam.calc_matrix_camera(dg, x=w, y=h, scale_x=1.0, scale_y=1.0))
+    view = np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64))
+    model = np.array(obj.matrix_world) @ np.block(
+        [[np.eye(3) * volume.scale, np.asarray(volume.center).reshape(3, 1)], [np.zeros((1, 3)), np.ones((1, 1))]])
+    k = abs(np.linalg.det(model[:3, :3])) ** (1.0 / 3.0)
+    proj_k = proj @ np.diag([k, k, k, 1])
+    if cam.data.type == "PERSP":  # w must stay -z_view: divide the whole matrix by k
+        proj_k = proj_k / k
+    return Camera.from_matrices(np.diag([1 / k, 1 / k, 1 / k, 1]) @ view @ model, proj_k, w, h)
+
+
+def _render(obj):
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        result = bpy.ops.volsample.preview_render()
+    assert result == {"FINISHED"}, result
+    img = bpy.data.images[obj.name]
+    assert obj.volsample_volume.image == img
+    from bl_ext.user_default.volsample.addon import bridge
+
+    return bridge.array_from_image(img)
+
+
+def _expected_image(obj, tf=None, **kw):
+    core = _core()
+    s = obj.volsample_volume
+    vol = core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
+    cam = _expected_camera(bpy.context.scene, obj, vol)
+    if tf is None:
+        tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    img, _ = core.render.hapt.render_hapt(vol, cam, tf, **kw)
+    return img
+
+
+@pytest.fixture
+def scene(clean_scene):
+    for coll in (bpy.data.cameras, bpy.data.textures):
+        for item in list(coll):
+            coll.remove(item)
+    sc = bpy.context.scene
+    sc.frame_start, sc.frame_end = 1, 3
+    sc.frame_set(1)
+    return sc
+
+
+@pytest.fixture
+def spx(scene):
+    obj = _import(_data("spx.vtk"))
+    obj.volsample_volume.resolution = SIZE
+    _look_at_camera(scene, (0, 0, 0), (9.0, -12.0, 7.0), lens=35.0)
+    return obj
+
+
+# ---------------------------------------------------------------------- import
+def test_import_bluntfin_plot3d_object_and_data(scene):
+    core = _core()
+    xyz = _data("bluntfinxyz.bin")
+    obj = _import(xyz)
+    s = obj.volsample_volume
+    truth = core.volume.io.load_tet_volume(str(xyz))
+    assert s.is_volume and s.filepath == str(xyz)
+    assert (s.n_vertices, s.n_tets) == (truth.n_vertices, truth.n_tets) == (40960, truth.n_tets)
+    assert 187395 - 77 <= s.n_tets <= 187395
+    assert s.field_name == "density"
+    assert s.scalar_min == pytest.approx(0.1926, abs=1e-4) and s.scalar_max == pytest.approx(4.9775, abs=1e-4)
+    # the mesh is the boundary surface in the data's coordinates
+    mesh = obj.data
+    assert len(mesh.polygons) == len(truth.boundary_faces)
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    np.testing.assert_allclose([co.min(0), co.max(0)], truth.bbox, rtol=0, atol=1e-5)
+    assert len(mesh.vertices) == len(np.unique(truth.boundary_faces))
+    # data cached; its render equals the core's
+    s.resolution = SIZE
+    lo, hi = truth.bbox
+    c = (lo + hi) / 2
+    _look_at_camera(scene, c, (hi - lo).max() * np.array([1.2, -1.6, 0.9]), lens=35.0)
+    np.testing.assert_allclose(_render(obj), _expected_image(obj), rtol=0, atol=1e-6)
+
+
+def test_import_field_selection(scene):
+    xyz = _data("bluntfinxyz.bin")
+    obj = _import(xyz, field="energy")
+    assert obj.volsample_volume.field_name == "energy"
+    truth = _core().volume.io.load_tet_volume(str(xyz), field="energy")
+    assert obj.volsample_volume.scalar_max == pytest.approx(truth.scalar_range[1], rel=1e-6)
+    # change the field of the existing object (the panel's reload button)
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        assert bpy.ops.volsample.volume_reload(field="momentum-x") == {"FINISHED"}
+        before = obj.volsample_volume.load_options
+        with pytest.raises(RuntimeError, match="no-such-field"):
+            bpy.ops.volsample.volume_reload(field="no-such-field")
+    s = obj.volsample_volume
+    assert s.field_name == "momentum-x" and s.load_options == before
+    truth = _core().volume.io.load_tet_volume(str(xyz), field="momentum-x")
+    assert (s.scalar_min, s.scalar_max) == pytest.approx(truth.scalar_range, rel=1e-6)
+
+
+def test_import_raw_with_file_browser_options(scene, tmp_path):
+    """dims / dtype / byte order / spacing from the import options reach the reader."""
+    values = (np.arange(4 * 3 * 2) * 7).astype(">u2")  # x fastest, big-endian uint16
+    raw = tmp_path / "ramp.raw"
+    raw.write_bytes(values.tobytes())
+    with pytest.raises(RuntimeError, match="dimensions"):  # a raw file needs its dims
+        bpy.ops.volsample.volume_import(filepath=str(raw))
+    obj = _import(raw, raw_dims=(4, 3, 2), raw_dtype="uint16", raw_endian="big",
+                  raw_spacing=(2.0, 1.0, 0.5))
+    s = obj.volsample_volume
+    assert s.n_vertices == 24 and s.n_tets == 5 * 3 * 2 * 1
+    assert (s.scalar_min, s.scalar_max) == (0.0, 7.0 * 23)
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    np.testing.assert_allclose(co.reshape(-1, 3).max(0), [6.0, 2.0, 0.5])
+    assert s.options_dict() == {"dims": [4, 3, 2], "dtype": "uint16", "endian": "big",
+                                "spacing": [2.0, 1.0, 0.5]}
+
+
+def test_corrupted_file_reports_error_and_creates_nothing(scene, tmp_path):
+    bad = tmp_path / "broken.off"
+    bad.write_text("4 1\n0 0 0 1\n1 0 0 oops\n")
+    n_obj, n_mesh = len(bpy.data.objects), len(bpy.data.meshes)
+    with pytest.raises(RuntimeError, match="broken.off"):
+        bpy.ops.volsample.volume_import(filepath=str(bad))
+    assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj, n_mesh)
+    with pytest.raises(RuntimeError, match="no such file|missing.vtk"):
+        bpy.ops.volsample.volume_import(filepath=str(tmp_path / "missing.vtk"))
+    unsupported = tmp_path / "notes.txt"
+    unsupported.write_text("hello volume\n")
+    with pytest.raises(RuntimeError, match="notes.txt"):
+        bpy.ops.volsample.volume_import(filepath=str(unsupported))
+    assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj, n_mesh)
+
+
+# ---------------------------------------------------------------------- render preview
+def test_render_preview_equals_core(spx):
+    got = _render(spx)
+    assert got.shape == (SIZE, SIZE, 4)
+    expected = _expected_image(spx)
+    assert expected[..., 3].max() > 0.2  # the volume is in view
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+
+
+def test_object_transform_and_orthographic_camera(spx, scene):
+    """Moving, rotating and scaling the object moves the preview; a scaled object seen from a
+    proportionally farther camera gives the same image (the opacity unit is in normalised units)."""
+    from mathutils import Vector
+
+    first = _render(spx)
+    spx.location = (1.0, 2.0, -0.5)
+    spx.rotation_euler = (0.3, -0.2, 0.5)
+    bpy.context.view_layer.update()
+    moved = _render(spx)
+    assert np.abs(moved - first).max() > 0.05
+    np.testing.assert_allclose(moved, _expected_image(spx), rtol=0, atol=1e-6)
+    # scale x2 and camera offset x2 about the object's origin: same picture
+    cam = scene.camera
+    offset = cam.location - spx.location
+    spx.scale = (2.0, 2.0, 2.0)
+    cam.location = spx.location + 2.0 * Vector(offset)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(_render(spx), moved, rtol=0, atol=2e-4)
+    # orthographic
+    scene.camera.data.type = "ORTHO"
+    scene.camera.data.ortho_scale = 30.0
+    bpy.context.view_layer.update()
+    ortho = _render(spx)
+    np.testing.assert_allclose(ortho, _expected_image(spx), rtol=0, atol=1e-6)
+    assert ortho[..., 3].max() > 0.2
+
+
+def test_colour_ramp_edit_changes_image_as_core_predicts(spx):
+    core = _core()
+    before = _render(spx)
+    ramp = spx.volsample_volume.tf_texture.color_ramp
+    stops = [(0.0, (0.1, 0.2, 0.9, 0.05)), (0.4, (0.9, 0.9, 0.1, 0.5)), (1.0, (1.0, 0.1, 0.0, 0.9))]
+    while len(ramp.elements) > 1:
+        ramp.elements.remove(ramp.elements[-1])
+    ramp.elements[0].position, ramp.elements[0].color = stops[0]
+    for pos, col in stops[1:]:
+        ramp.elements.new(pos).color = col
+    spx.volsample_volume.opacity_scale = 1.5
+    after = _render(spx)
+    assert np.abs(after - before).max() > 0.05
+    x = np.arange(256) / 255.0
+    rgba = np.stack([np.interp(x, [p for p, _ in stops], [c[i] for _, c in stops]) for i in range(4)], 1)
+    tf = core.volume.transfer_function.TransferFunction(rgba.astype(np.float32), unit_distance=0.5,
+                                                         opacity_scale=1.5)
+    np.testing.assert_allclose(after, _expected_image(spx, tf), rtol=0, atol=1e-5)
+
+
+def test_preset_operator_sets_core_preset(spx):
+    core = _core()
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        assert bpy.ops.volsample.tf_preset(preset="cool-warm") == {"FINISHED"}
+    tf = core.volume.transfer_function.TransferFunction.preset("cool-warm")
+    ramp = spx.volsample_volume.tf_texture.color_ramp
+    table = np.array([ramp.evaluate(i / 255) for i in range(256)])
+    np.testing.assert_allclose(table, tf.rgba, atol=1e-5)
+    np.testing.assert_allclose(_render(spx), _expected_image(spx, tf), rtol=0, atol=1e-5)
+
+
+def test_iso_values(spx):
+    s = spx.volsample_volume
+    s.mode = "iso"
+    with pytest.raises(RuntimeError, match="iso-value"):  # none enabled: a clear error
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            bpy.ops.volsample.preview_render()
+    s.iso_0.enabled, s.iso_0.value, s.iso_0.color = True, 0.8, (1.0, 0.5, 0.2, 1.0)
+    s.iso_2.enabled, s.iso_2.value, s.iso_2.color = True, 1.6, (0.2, 0.6, 1.0, 0.5)
+    iso = [(0.8, (1.0, 0.5, 0.2, 1.0)), (1.6, (0.2, 0.6, 1.0, 0.5))]
+    got = _render(spx)
+    assert got[..., 3].max() > 0.5
+    np.testing.assert_allclose(got, _expected_image(spx, mode="iso", iso=iso), rtol=0, atol=1e-5)
+    s.mode = "dvr+iso"
+    np.testing.assert_allclose(_render(spx), _expected_image(spx, mode="dvr+iso", iso=iso),
+                               rtol=0, atol=1e-5)
+
+
+def test_no_camera_error_keeps_image(spx, scene):
+    first = _render(spx)
+    scene.camera = None
+    with pytest.raises(RuntimeError, match="no active camera"):
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            bpy.ops.volsample.preview_render()
+    from bl_ext.user_default.volsample.addon import bridge
+
+    np.testing.assert_array_equal(bridge.array_from_image(bpy.data.images[spx.name]), first)
+    assert "no active camera" in spx.volsample_volume.last_error
+
+
+def test_live_rerender_after_debounce(spx):
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    s = spx.volsample_volume
+    first = _render(spx)
+    s.live = True
+    s.opacity_scale = 3.0  # the update callback queues a request
+    assert spx.name in preview._pending
+    t = preview._pending[spx.name]
+    preview.live_step(bpy.context, now=t + 0.01)  # inside the debounce: nothing yet
+    assert spx.name in preview._pending
+    preview.live_step(bpy.context, now=t + preview.DEBOUNCE_S + 0.01)
+    from bl_ext.user_default.volsample.addon import bridge
+
+    live = bridge.array_from_image(bpy.data.images[spx.name])
+    assert np.abs(live - first).max() > 0.05
+    core = _core()
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=3.0)
+    np.testing.assert_allclose(live, _expected_image(spx, tf), rtol=0, atol=1e-5)
+    assert s.last_frame_ms > 0
+    # unchanged inputs: further requests (e.g. from the depsgraph handler reacting to the new
+    # image) render nothing new, and the queue drains
+    ms = s.last_frame_ms
+    preview.request_live_render(spx)
+    for _ in range(5):
+        if spx.name not in preview._pending:
+            break
+        preview.live_step(bpy.context, now=max(preview._pending.values()) + 1.0)
+    assert spx.name not in preview._pending
+    assert s.last_frame_ms == ms
+    s.live = False
+
+
+# ---------------------------------------------------------------------- time series
+def _write_off(path, positions, tets, scalars):
+    lines = [f"{len(positions)} {len(tets)}"]
+    lines += [f"{x!r} {y!r} {z!r} {v!r}" for (x, y, z), v in zip(positions.tolist(), scalars.tolist())]
+    lines += [" ".join(str(i) for i in t) for t in tets.tolist()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _series(tmp_path):
+    core = _core()
+    base = core.volume.io.load_tet_volume(str(_data("spx.vtk")))
+    p = base.positions.astype(np.float64)
+    files = []
+    for k in range(3):  # three different scalar fields on one mesh
+        s = np.sin(p[:, 0] * (0.5 + 0.4 * k)) + 0.3 * k * p[:, 2] / 5.0
+        f = tmp_path / f"blob_{k:03d}.off"
+        _write_off(f, p, base.tets.astype(np.int64), s)
+        files.append(f)
+    return files
+
+
+def test_time_series_follows_frame(scene, tmp_path):
+    core = _core()
+    files = _series(tmp_path)
+    obj = _import(files[1], use_sequence=True)
+    s = obj.volsample_volume
+    assert s.n_frames == 3 and obj.name.startswith("blob")
+    s.resolution = SIZE
+    _look_at_camera(scene, (0, 0, 0), (9.0, -12.0, 7.0), lens=35.0)
+    vols = [core.volume.io.load_tet_volume(str(f)) for f in files]
+    series = core.volume.model.TimeSeries(mesh=vols[0], scalars=[v.scalars for v in vols])
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    from bl_ext.user_default.volsample.addon import bridge
+
+    images = []
+    for frame in (1, 2, 3):
+        scene.frame_set(frame)  # the frame-change handler renders the current time step
+        got = bridge.array_from_image(bpy.data.images[obj.name])
+        vol = series.frame(frame - 1).normalized()
+        cam = _expected_camera(scene, obj, vol)
+        exp, _ = core.render.hapt.render_hapt(vol, cam, tf)
+        np.testing.assert_allclose(got, exp, rtol=0, atol=1e-6)
+        images.append(got)
+    for a in range(3):
+        for b in range(a + 1, 3):
+            assert np.abs(images[a] - images[b]).max() > 0.02
+
+    # the same series from a multiple selection in the file browser (files + directory)
+    again = _import(files[0], directory=str(tmp_path), files=[{"name": f.name} for f in reversed(files)])
+    assert again.volsample_volume.n_frames == 3
+    assert [Path(f).name for f in again.volsample_volume.files()] == [f.name for f in files]
+
+    out = tmp_path / "anim" / "frame_"
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        assert bpy.ops.volsample.preview_render_animation(filepath=str(out)) == {"FINISHED"}
+    written = sorted(os.listdir(tmp_path / "anim"))
+    assert written == ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
+    assert scene.frame_current == 3
+
+
+# ---------------------------------------------------------------------- persistence
+def test_save_and_reopen_keeps_the_link(spx, scene, tmp_path):
+    from bl_ext.user_default.volsample.addon.volume import data_cache
+
+    first = _render(spx)
+    name = spx.name
+    blend = tmp_path / "volume.blend"
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+    obj = bpy.data.objects[name]
+    assert obj.volsample_volume.is_volume and obj.volsample_volume.filepath.endswith("spx.vtk")
+    assert not data_cache.is_loaded(obj)  # reloaded lazily from the stored path
+    assert obj.volsample_volume.tf_texture is not None
+    bpy.context.view_layer.objects.active = obj
+    again = _render(obj)
+    assert data_cache.is_loaded(obj)
+    np.testing.assert_allclose(again, first, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------------- algorithms
+def test_algorithm_menu_lists_what_core_has(spx):
+    import importlib
+
+    from bl_ext.user_default.volsample.addon.volume import renderers
+
+    expected = []
+    for ids, module, fn in ((["HAPT"], "render.hapt", "render_hapt"),
+                            (["PTINT", "IPTINT", "PT"], "render.ptint", "render_ptint"),
+                            (["REFERENCE"], "volume.reference", "render_reference")):
+        try:
+            ok = callable(getattr(importlib.import_module(f"{PKG}.core.{module}"), fn, None))
+        except ImportError:
+            ok = False
+        if ok:
+            expected += ids
+    items = [i[0] for i in renderers.ENUM_ITEMS]
+    assert sorted(items) == sorted(expected)
+    for ident in items:  # each is a valid value of the property
+        spx.volsample_volume.algorithm = ident
+        assert spx.volsample_volume.algorithm == ident
+    with pytest.raises(TypeError):
+        spx.volsample_volume.algorithm = "NO_SUCH_RENDERER"
+    assert "HAPT" in expected and "REFERENCE" in expected
+
+
+def test_reference_and_ptint_algorithms_equal_core(spx):
+    core = _core()
+    s = spx.volsample_volume
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    s.algorithm = "REFERENCE"
+    vol = core.volume.io.load_tet_volume(s.filepath).normalized()
+    cam = _expected_camera(bpy.context.scene, spx, vol)
+    np.testing.assert_allclose(_render(spx), core.volume.reference.render_reference(vol, cam, tf),
+                               rtol=0, atol=1e-6)
+    s.mode = "iso"
+    with pytest.raises(RuntimeError, match="Reference cannot show"):
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            s.iso_0.enabled = True
+            bpy.ops.volsample.preview_render()
+    ptint = getattr(core.render, "ptint", None)
+    if ptint is None:
+        pytest.skip("core.render.ptint is not in this build")
+    s.algorithm = "IPTINT"
+    s.iso_0.value, s.iso_0.color = 1.0, (0.9, 0.8, 0.2, 1.0)
+    exp, _ = ptint.render_ptint(vol, cam, tf, variant="iptint", iso=[(1.0, (0.9, 0.8, 0.2, 1.0))],
+                                iso_units="data", iso_only=True)
+    np.testing.assert_allclose(_render(spx), exp, rtol=0, atol=1e-6)
+    s.mode = "dvr"
+    s.algorithm = "PTINT"
+    exp, _ = ptint.render_ptint(vol, cam, tf, variant="ptint")
+    np.testing.assert_allclose(_render(spx), exp, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------------- clear errors
+def test_no_gl_context_is_reported(spx, monkeypatch):
+    core = _core()
+    first = _render(spx)
+
+    def no_context(*a, **k):
+        raise core.gpu.GLContextError("EGL is not available: install libegl1 and libegl-mesa0")
+
+    from bl_ext.user_default.volsample.addon.volume import data_cache
+
+    data_cache.clear()  # a fresh session: the renderer (and its GL context) is made anew
+    monkeypatch.setattr(core.render.hapt, "get_context", no_context)
+    with pytest.raises(RuntimeError, match="No OpenGL context.*libegl1"):
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            bpy.ops.volsample.preview_render()
+    from bl_ext.user_default.volsample.addon import bridge
+
+    np.testing.assert_array_equal(bridge.array_from_image(bpy.data.images[spx.name]), first)
+
+
+def test_out_of_memory_is_reported_and_creates_nothing(scene, monkeypatch):
+    core = _core()
+
+    def too_big(*a, **k):
+        raise MemoryError()
+
+    monkeypatch.setattr(core.volume.io, "load_tet_volume", too_big)
+    n = len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.textures)
+    with pytest.raises(RuntimeError, match="Out of memory"):
+        bpy.ops.volsample.volume_import(filepath=str(_data("spx.vtk")))
+    assert (len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.textures)) == n
+
+
+def test_viewport_camera_source(spx):
+    """Camera = the 3D viewport's view and window matrices (the factory startup has one)."""
+    core = _core()
+    area = next((a for w in bpy.context.window_manager.windows for a in w.screen.areas
+                 if a.type == "VIEW_3D"), None)
+    if area is None:
+        pytest.skip("no 3D viewport in this session")
+    r3d = area.spaces.active.region_3d
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    # (the factory view looks at the origin, where spx sits; RegionView3D.update() needs a drawn
+    # viewport and is not called in background mode)
+    s = spx.volsample_volume
+    s.camera_source = "VIEWPORT"
+    got = _render(spx)
+    aspect = region.width / region.height
+    w, h = (SIZE, round(SIZE / aspect)) if aspect >= 1 else (round(SIZE * aspect), SIZE)
+    assert got.shape == (h, w, 4)
+    vol = core.volume.io.load_tet_volume(s.filepath).normalized()
+    view = np.array(r3d.view_matrix, dtype=np.float64)
+    proj = np.array(r3d.window_matrix, dtype=np.float64)
+    model = np.array(spx.matrix_world, dtype=np.float64) @ np.block(
+        [[np.eye(3) * vol.scale, np.asarray(vol.center).reshape(3, 1)], [np.zeros((1, 3)), np.ones((1, 1))]])
+    k = abs(np.linalg.det(model[:3, :3])) ** (1.0 / 3.0)
+    proj_k = proj @ np.diag([k, k, k, 1])
+    if r3d.is_perspective:
+        proj_k /= k
+    cam = core.volume.camera.Camera.from_matrices(np.diag([1 / k, 1 / k, 1 / k, 1]) @ view @ model,
+                                                  proj_k, w, h)
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    exp, _ = core.render.hapt.render_hapt(vol, cam, tf)
+    assert exp[..., 3].max() > 0.2
+    np.testing.assert_allclose(got, exp, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------------- panels
+class _Layout:
+    """Records a panel's draw calls and checks every property and operator it names exists."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = self.use_property_decorate = self.active = False
+        self.scale_y = 1.0
+
+    def _child(self, *a, **k):
+        return _Layout(self.log)
+
+    row = column = box = split = _child
+
+    def label(self, text="", icon="NONE"):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kw):
+        assert name in data.bl_rna.properties, (data, name)
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kw):
+        mod, op = idname.split(".")
+        assert hasattr(getattr(bpy.ops, mod), op), idname
+        self.log.append(("operator", idname))
+
+    def operator_menu_enum(self, idname, prop, **kw):
+        self.operator(idname)
+
+    def template_color_ramp(self, data, name, **kw):
+        assert name in data.bl_rna.properties
+        self.log.append(("ramp", data.name))
+
+    def template_ID(self, data, name, **kw):
+        assert name in data.bl_rna.properties
+        self.log.append(("template_ID", name))
+
+    def template_icon(self, **kw):
+        self.log.append(("icon", kw.get("icon_value")))
+
+    def icon(self, data):
+        return 0
+
+
+def test_panel_draws_existing_fields(spx):
+    from bl_ext.user_default.volsample.addon.volume import panels
+
+    _render(spx)
+    spx.volsample_volume.algorithm = "HAPT"
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    props = {n for kind, n in log if kind == "prop"}
+    assert {"algorithm", "mode", "resolution", "camera_source", "sort", "integration",
+            "opacity_scale", "unit_distance", "live", "enabled", "value", "color"} <= props
+    assert ("ramp", spx.volsample_volume.tf_texture.name) in log
+    assert ("operator", "volsample.preview_render") in log and ("template_ID", "image") in log
+    assert sum(1 for kind, n in log if kind == "prop" and n == "value") == 4  # four iso slots
+    assert any(kind == "label" and "Last frame" in n for kind, n in log)
+    # an algorithm without integration modes does not show the integration field
+    from bl_ext.user_default.volsample.addon.volume import renderers
+
+    if "REFERENCE" in renderers.BY_ID:
+        spx.volsample_volume.algorithm = "REFERENCE"
+        log.clear()
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            panels.draw_volume_panel(_Layout(log), bpy.context)
+        assert ("prop", "integration") not in log
+
+
+def test_demo_writes_blend_and_previews(scene, tmp_path):
+    from bl_ext.user_default.volsample.addon.volume.demo import build_volume_demo
+
+    _data("bluntfinxyz.bin")
+    data_dir = str(ROOT / "sample_data") if (ROOT / "sample_data" / "bluntfinxyz.bin").exists() else str(SHARED)
+    written = build_volume_demo(str(tmp_path), data_dir, resolution=SIZE)
+    names = sorted(Path(p).name for p in written)
+    assert names == ["volume_demo.blend", "volume_preview_bluntfin_hapt.png",
+                     "volume_preview_bluntfin_hapt_iso.png"]
+    for p in written:
+        assert Path(p).stat().st_size > 0
+    a = bpy.data.images.load(written[0], check_existing=False)
+    b = bpy.data.images.load(written[1], check_existing=False)
+    pa, pb = (np.array(i.pixels[:]).reshape(SIZE, SIZE, 4) for i in (a, b))
+    assert pa[..., 3].max() > 0.3 and np.abs(pa - pb).max() > 0.05  # the iso-surface shows
