@@ -605,7 +605,11 @@ def test_panel_draws_existing_fields(spx):
 
 
 def test_demo_writes_blend_and_previews(scene, tmp_path):
-    from bl_ext.user_default.volsample.addon.volume.demo import build_volume_demo
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+    from demo_volume import build_volume_demo
 
     _data("bluntfinxyz.bin")
     data_dir = str(ROOT / "sample_data") if (ROOT / "sample_data" / "bluntfinxyz.bin").exists() else str(SHARED)

@@ -1,20 +1,23 @@
 """The volume part of ``make demo``: import the blunt fin (PLOT3D), frame it with a scene camera,
 render its previews (volume, and volume + iso-surfaces) and save them with the .blend.
 
-Called from the demo driver inside Blender with the extension installed::
+Called from the demo driver (tools/demo.py) inside Blender with the extension installed, through
+the installed extension's operators and modules (``bl_ext.user_default.volsample``)::
 
-    from bl_ext.user_default.volsample.addon.volume.demo import build_volume_demo
     written = build_volume_demo("out", "sample_data")
 
 Returns the paths written: ``volume_demo.blend`` and ``volume_preview_<name>.png`` per preview.
 """
 from __future__ import annotations
 
+import importlib
 import os
 
 import numpy as np
 
 import bpy
+
+EXT_MODULE = "bl_ext.user_default.volsample"
 
 
 def _find(data_dirs, name):
@@ -51,13 +54,15 @@ def frame_camera(scene, bbox, *, direction=(1.0, -1.4, 0.8), lens=50.0, name="Vo
     return obj
 
 
-def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: int = 512) -> list[str]:
-    from . import data_cache, preview
+def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: int = 512,
+                      ext_module: str = EXT_MODULE) -> list[str]:
+    data_cache = importlib.import_module(f"{ext_module}.addon.volume.data_cache")
+    preview = importlib.import_module(f"{ext_module}.addon.volume.preview")
 
     out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     here = os.path.dirname(os.path.abspath(__file__))
-    dirs = [d for d in (data_dir, os.path.join(here, "..", "..", "sample_data")) if d]
+    dirs = [d for d in (data_dir, os.path.join(here, "..", "sample_data")) if d]
     xyz = os.path.abspath(_find(dirs, "bluntfinxyz.bin"))
 
     scene = bpy.context.scene
@@ -92,3 +97,9 @@ def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: 
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     written.append(blend)
     return written
+
+
+def run(out_dir, ext_module: str = EXT_MODULE) -> dict:
+    """The demo driver's entry: the blunt fin scene and its previews in ``out_dir``."""
+    written = build_volume_demo(str(out_dir), None, ext_module=ext_module)
+    return {os.path.splitext(os.path.basename(p))[0]: p for p in written}
