@@ -1,0 +1,720 @@
+"""PTINT and IPTINT: projected tetrahedra in two fragment-shader steps (thesis 3.3, Fig. 3.9-3.11;
+appendix D), with the PT averaging ('pt', the thesis's "Basic"), partial pre-integration
+('ptint', "+INT") or partial pre-integration plus per-fragment, gradient-lit iso-surfaces
+('iptint', "+ISO", Table 5.8).
+
+Pipeline per frame:
+
+1. **Step 1** (``ptint_step1.vert|frag``): the mesh lives on the GPU as textures -- the
+   Tetrahedra Texture (RGBA32I vertex indices), the Vertices Texture (RGBA32F x, y, z, normalised
+   scalar) and, for IPTINT, the Gradients Texture (per-vertex gradients,
+   :func:`core.volume.gradients.vertex_gradients`). One fragment per tetrahedron classifies its
+   projection (appendix D's four cross products and the Ternary Truth Table of
+   :mod:`core.render.classification`, the same as HAPT's), computes the thick vertex, its
+   (scalar_front, scalar_back, thickness), the centroid depth and, for IPTINT, the front and back
+   gradients, into 2 (PTINT) or 4 (IPTINT) RGBA32F render targets (MRT).
+2. **CPU**: the targets are read back; the tetrahedra are sorted by the step-1 centroid depth
+   (``sort='centroid'``: a full sort, the thesis's merge sort for still frames; ``'slices'``: the
+   thesis's cheap bucket sort for rotation -- the depth range cut into ``slices`` intervals,
+   tetrahedra unsorted inside each) and, as in HAPT, cells that cannot contribute are dropped
+   (:func:`core.render.common.transparent_tets`). The thick vertices are written after the mesh
+   vertices in the vertex buffers and the index buffer of triangle fans is built (vectorised):
+   per tetrahedron up to 6 indices (thick vertex first, 3-6 vertices for classes 4-1/2) padded
+   with primitive-restart indices to 7 -- the primitive-restart equivalent of the thesis's
+   ``glMultiDrawElements`` with its indices and count arrays.
+3. **Step 2** (``ptint_step2.vert|frag``): the fans are drawn back to front, blended
+   (ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target; the fragment stage integrates each segment
+   and, for IPTINT, detects the iso-values between scalar_front and scalar_back and Phong-shades
+   them with the normal blended from the front and back gradients (thesis 3.3 "Rendering
+   Iso-surfaces"); several iso-values, opaque or translucent, DVR + ISO or ISO alone.
+
+The thin vertices are the mesh's own vertices (shared by all their tetrahedra, not copied per
+tetrahedron as in the original), so the GPU holds per tetrahedron: one texel of the Tetrahedra
+Texture (16 B), 2 or 4 step-1 texels (32 / 64 B), one thick vertex (32 / 64 B) and 7 indices
+(28 B), plus per vertex 16 B of texture (32 B with gradients) and 32 B (64 B) of thin vertex:
+:attr:`PtintRenderer.gpu_bytes`.
+
+Orthographic and perspective cameras, the same conventions as HAPT: float32 (H, W, 4)
+premultiplied RGBA, row 0 bottom; in perspective the segment is measured along each pixel's
+eye ray (front surface perspective-correct, back surface through ``noperspective``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..gpu import RenderTarget, get_context, gl_info, load_program
+from ..volume.model import TetVolume
+from .classification import fan_triangles, glsl_table
+from .common import composite_background, psi_texture, tf_texture, transfer_table, transparent_tets
+from .hapt import HaptError, parse_iso
+
+VARIANTS = ("pt", "ptint", "iptint")
+SORTS = ("centroid", "slices", "exact")
+#: Texels per row of the Tetrahedra / Vertices textures and of the step-1 targets.
+TEXTURE_WIDTH = 2048
+#: Indices per tetrahedron in the fan index buffer (at most 6 fan vertices + a restart).
+FAN_SLOTS = 7
+RESTART = 0xFFFFFFFF
+DEFAULT_SLICES = 256
+
+
+class PtintError(HaptError):
+    """Bad PTINT/IPTINT arguments (variant, iso-values, sort, light...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Light:
+    """Phong lighting of the iso-surfaces (thesis 3.3): ``colour = rgb (ambient + diffuse
+    max(n.L, 0)) + specular max(R.V, 0)^shininess`` with the normal turned towards the viewer
+    (two-sided), ``R`` the reflection of ``L`` about ``n``. ``direction``: world-space direction
+    *towards* the light (a directional light); None = a head light (``L = V``)."""
+
+    ambient: float = 0.25
+    diffuse: float = 0.75
+    specular: float = 0.3
+    shininess: float = 32.0
+    direction: tuple | None = None
+
+    @classmethod
+    def coerce(cls, light) -> "Light":
+        """A :class:`Light` from a Light, None (default), a dict of its fields or HAPT's
+        ``(ambient, diffuse, specular, shininess)`` tuple."""
+        if light is None:
+            return cls()
+        if isinstance(light, cls):
+            out = light
+        elif isinstance(light, dict):
+            out = cls(**light)
+        else:
+            vals = tuple(float(x) for x in light)
+            if len(vals) != 4:
+                raise PtintError(f"light must be (ambient, diffuse, specular, shininess), got {light!r}")
+            out = cls(*vals)
+        if out.direction is not None:
+            d = np.asarray(out.direction, dtype=np.float64).reshape(-1)
+            if d.size != 3 or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise PtintError(f"light direction must be a non-zero 3-vector, got {out.direction!r}")
+        if min(out.ambient, out.diffuse, out.specular) < 0 or not out.shininess > 0:
+            raise PtintError(f"light coefficients must be >= 0 and shininess > 0, got {out}")
+        return out
+
+
+def _fan_template() -> np.ndarray:
+    """(5, FAN_SLOTS) int64 per class: the triangle fan as positions in the TTT permutation
+    (0-3), 4 = the thick vertex, -1 = primitive restart; derived from
+    :func:`core.render.classification.fan_triangles` (consecutive triangles share the edge from
+    the thick vertex, so they form one fan)."""
+    out = np.full((5, FAN_SLOTS), -1, dtype=np.int64)
+    for cls in range(1, 5):
+        tris = fan_triangles(cls, (0, 1, 2, 3))
+        fan = [4, tris[0][1], tris[0][2]]
+        for a, b, c in tris[1:]:
+            assert a == 4 and b == fan[-1], (cls, tris)
+            fan.append(c)
+        out[cls, :len(fan)] = fan
+    return out
+
+
+FAN_TEMPLATE = _fan_template()
+
+
+def _code_table() -> np.ndarray:
+    """(4096, FAN_SLOTS) int64: for every packed TTT code (``class | perm << 4 ..``) its fan as
+    columns of the extended cell table of :func:`extended_cells` (0-3 the tetrahedron's
+    vertices, 4 its thick vertex, 5 a primitive restart)."""
+    codes = np.arange(4096)
+    cls = codes & 15
+    perm = np.stack([(codes >> (4 + 2 * k)) & 3 for k in range(4)], axis=1)
+    tmpl = FAN_TEMPLATE[np.where(cls <= 4, cls, 0)]
+    local = np.take_along_axis(perm, np.clip(tmpl, 0, 3), axis=1)
+    return np.where(tmpl == 4, 4, np.where(tmpl < 0, 5, local))
+
+
+CODE_TABLE = _code_table()
+
+
+def extended_cells(tets: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(M, 6) uint32 per tetrahedron: its 4 mesh vertex ids, its thick vertex id
+    ``n_vertices + t`` and the restart index -- the rows the fan indices are gathered from."""
+    m = len(tets)
+    ext = np.empty((m, 6), dtype=np.uint32)
+    ext[:, :4] = tets
+    ext[:, 4] = n_vertices + np.arange(m, dtype=np.uint32)
+    ext[:, 5] = RESTART
+    return ext
+
+
+def fan_indices(codes: np.ndarray, cells: np.ndarray, tets: np.ndarray, n_vertices: int,
+                extended: np.ndarray | None = None) -> np.ndarray:
+    """uint32 index buffer (len(cells) * FAN_SLOTS) of the triangle fans of ``cells`` (in draw
+    order) from their packed TTT codes (``class | perm0 << 4 | ...``): thin vertices are mesh
+    vertex ids ``tets[cell, perm[k]]``, the thick vertex of cell ``t`` is vertex
+    ``n_vertices + t``, unused slots are primitive restarts. One gather per index
+    (``extended``: :func:`extended_cells`, cached by the renderer)."""
+    ext = extended_cells(tets, n_vertices) if extended is None else extended
+    cells = np.asarray(cells, dtype=np.int64)
+    flat = CODE_TABLE[np.asarray(codes, dtype=np.int64)] + (cells * 6)[:, None]
+    return ext.reshape(-1)[flat.reshape(-1)]
+
+
+def slices_order(depth: np.ndarray, slices: int = DEFAULT_SLICES) -> np.ndarray:
+    """The thesis's sorting by slices (3.3 "Preparing the Arrays"): the depth range is cut into
+    ``slices`` equal intervals, ordered far to near; inside an interval the tetrahedra keep their
+    index order (bucket sort: a stable radix sort of 16-bit keys, O(M))."""
+    if not 1 <= int(slices) <= 32767:
+        raise PtintError(f"slices must be in 1..32767, got {slices}")
+    d = np.asarray(depth, dtype=np.float64)
+    lo, hi = float(d.min()), float(d.max())
+    span = hi - lo if hi > lo else 1.0
+    key = np.minimum(((hi - d) / span * slices).astype(np.int64), slices - 1).astype(np.int16)
+    return np.argsort(key, kind="stable")
+
+
+def _grid(n: int, width: int = TEXTURE_WIDTH) -> tuple[int, int]:
+    w = max(1, min(width, n))
+    return w, max(1, -(-n // w))
+
+
+def _padded(a: np.ndarray, rows: int, width: int) -> np.ndarray:
+    out = np.zeros((rows * width,) + a.shape[1:], dtype=a.dtype)
+    out[:len(a)] = a
+    return out
+
+
+class PtintRenderer:
+    """GPU resources of PTINT / IPTINT for one volume (textures, targets, vertex/index buffers).
+
+    ``render(camera, tf, variant=..., ...)`` -> ``(image, timings)``. One renderer serves all three
+    variants; the gradient texture and buffers are allocated on the first IPTINT frame.
+    """
+
+    def __init__(self, volume: TetVolume, *, psi_resolution: int = 512, ctx=None):
+        if volume.n_tets == 0:
+            raise PtintError(f"{volume.source or volume.name}: the volume has no tetrahedra")
+        self.ctx = ctx or get_context()
+        max_tex = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384))
+        self.volume = volume
+        self.n_vertices = int(volume.n_vertices)
+        self.n_tets = int(volume.n_tets)
+        self.tet_grid = _grid(self.n_tets)
+        self.vertex_grid = _grid(self.n_vertices)
+        for what, (w, h) in (("tetrahedra", self.tet_grid), ("vertices", self.vertex_grid)):
+            if h > max_tex:
+                raise PtintError(f"{volume.source or volume.name}: too many {what} for a "
+                                 f"{TEXTURE_WIDTH} x {max_tex} texture")
+        self.n_slots = self.tet_grid[0] * self.tet_grid[1]  # thick vertices (padded)
+        self._programs: dict = {}
+        self._vaos: dict = {}
+        self._allocated: dict = {}
+        self._tf_tex = None
+        self.psi_resolution = psi_resolution
+        self._psi_tex = psi_texture(self.ctx, psi_resolution)
+        self._allocated["psi_texture"] = psi_resolution * psi_resolution * 4
+        self._target = None
+        self._step1_targets: dict = {}
+        self._grad_tex = None
+        self._buffers: dict = {}
+
+        import moderngl
+
+        tw, th = self.tet_grid
+        tets = _padded(np.ascontiguousarray(volume.tets, dtype=np.int32), th, tw)
+        self._tets_tex = self.ctx.texture((tw, th), 4, data=tets.tobytes(), dtype="i4")
+        self._tets_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._allocated["tets_texture"] = tets.nbytes
+        vw, vh = self.vertex_grid
+        self._vert_tex = self.ctx.texture((vw, vh), 4, dtype="f4")
+        self._vert_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._allocated["vertices_texture"] = vw * vh * 16
+        stride = 16 * (self.n_vertices + self.n_slots)
+        for name in ("position", "segment"):
+            self._buffers[name] = self.ctx.buffer(reserve=stride, dynamic=True)
+            self._allocated[f"{name}_buffer"] = stride
+        self._index = self.ctx.buffer(reserve=self.n_tets * FAN_SLOTS * 4, dynamic=True)
+        self._allocated["index_buffer"] = self.n_tets * FAN_SLOTS * 4
+        self._extended = extended_cells(volume.tets, self.n_vertices)
+        self._gradients = None
+        self.set_scalars(volume.normalized_scalars)
+
+    # ------------------------------------------------------------------ data
+    def set_scalars(self, normalized_scalars: np.ndarray, gradients: np.ndarray | None = None):
+        """Replace the per-vertex normalised scalars (one frame of a time series); the gradients
+        are recomputed on the next IPTINT frame unless given (N, 3)."""
+        s = np.asarray(normalized_scalars, dtype=np.float32)
+        if s.shape != (self.n_vertices,):
+            raise PtintError(f"expected {self.n_vertices} scalars, got {s.shape}")
+        self._scalars = s
+        verts = np.empty((self.n_vertices, 4), dtype=np.float32)
+        verts[:, :3] = self.volume.positions
+        verts[:, 3] = s
+        vw, vh = self.vertex_grid
+        self._vert_tex.write(_padded(verts, vh, vw).tobytes())
+        # thin vertices: position, and (s, s, 0) as their segment
+        pos = verts.copy()
+        pos[:, 3] = 0.0
+        seg = np.zeros((self.n_vertices, 4), dtype=np.float32)
+        seg[:, 0] = seg[:, 1] = s
+        self._buffers["position"].write(pos.tobytes())
+        self._buffers["segment"].write(seg.tobytes())
+        ts = s[self.volume.tets]
+        self._smin, self._smax = ts.min(axis=1), ts.max(axis=1)
+        self._gradients = None if gradients is None else np.asarray(gradients, dtype=np.float32)
+        if self._grad_tex is not None:
+            self._upload_gradients()
+
+    def _upload_gradients(self):
+        import moderngl
+
+        g = self._gradients
+        if g is None:
+            if self.volume.gradients is not None and self._scalars is not None and np.array_equal(
+                    self._scalars, self.volume.normalized_scalars):
+                g = self.volume.gradients
+            else:
+                from ..volume.gradients import vertex_gradients
+
+                g = vertex_gradients(positions=self.volume.positions, tets=self.volume.tets,
+                                     scalars=self._scalars)
+        g = np.asarray(g, dtype=np.float32)
+        if g.shape != (self.n_vertices, 3):
+            raise PtintError(f"expected ({self.n_vertices}, 3) gradients, got {g.shape}")
+        self._gradients = g
+        g4 = np.zeros((self.n_vertices, 4), dtype=np.float32)
+        g4[:, :3] = g
+        vw, vh = self.vertex_grid
+        if self._grad_tex is None:
+            self._grad_tex = self.ctx.texture((vw, vh), 4, dtype="f4")
+            self._grad_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._allocated["gradients_texture"] = vw * vh * 16
+            stride = 16 * (self.n_vertices + self.n_slots)
+            for name in ("gradient_front", "gradient_back"):
+                self._buffers[name] = self.ctx.buffer(reserve=stride, dynamic=True)
+                self._allocated[f"{name}_buffer"] = stride
+        self._grad_tex.write(_padded(g4, vh, vw).tobytes())
+        self._buffers["gradient_front"].write(g4.tobytes())
+        self._buffers["gradient_back"].write(g4.tobytes())
+
+    # ------------------------------------------------------------------ GL objects
+    def _step1_program(self, gradients: bool, perspective: bool):
+        key = ("step1", gradients, perspective)
+        if key not in self._programs:
+            defines = {"TTT_TABLE": glsl_table()}
+            if gradients:
+                defines["GRADIENTS"] = 1
+            if perspective:
+                defines["PERSPECTIVE"] = 1
+            prog = load_program(self.ctx, vertex="ptint_step1.vert", fragment="ptint_step1.frag",
+                                defines=defines)
+            self._programs[key] = prog
+            self._vaos[key] = self.ctx.vertex_array(prog, [])
+        return self._programs[key], self._vaos[key]
+
+    def _step2_program(self, variant: str, perspective: bool, iso_only: bool, n_iso: int = 0):
+        key = ("step2", variant, perspective, iso_only, n_iso)
+        if key not in self._programs:
+            defines = {}
+            if variant == "pt":
+                defines["INTEGRATION_AVERAGE"] = 1
+            if variant == "iptint":
+                defines["GRADIENTS"] = 1
+                defines["N_ISO"] = int(n_iso)
+                if iso_only:
+                    defines["ISO_ONLY"] = 1
+            if perspective:
+                defines["PERSPECTIVE"] = 1
+            prog = load_program(self.ctx, vertex="ptint_step2.vert", fragment="ptint_step2.frag",
+                                defines=defines)
+            content = [(self._buffers["position"], "4f", "in_position"),
+                       (self._buffers["segment"], "4f", "in_segment")]
+            if variant == "iptint":
+                content += [(self._buffers["gradient_front"], "4f", "in_gradient_front"),
+                            (self._buffers["gradient_back"], "4f", "in_gradient_back")]
+            vao = self.ctx.vertex_array(prog, content, index_buffer=self._index, index_element_size=4)
+            self._programs[key] = prog
+            self._vaos[key] = vao
+        return self._programs[key], self._vaos[key]
+
+    def _step1_target(self, attachments: int) -> RenderTarget:
+        t = self._step1_targets.get(attachments)
+        if t is None:
+            w, h = self.tet_grid
+            t = self._step1_targets[attachments] = RenderTarget(w, h, attachments=attachments, ctx=self.ctx)
+            self._allocated[f"step1_targets_{attachments}"] = w * h * 16 * attachments
+        return t
+
+    def _target_for(self, camera) -> RenderTarget:
+        t = self._target
+        if t is None or (t.width, t.height) != (camera.width, camera.height):
+            if t is not None:
+                t.release()
+            t = self._target = RenderTarget(camera.width, camera.height, ctx=self.ctx)
+            self._allocated["render_target"] = camera.width * camera.height * 16
+        return t
+
+    @property
+    def gpu_bytes(self) -> int:
+        """Bytes of GPU memory this renderer allocated (textures, targets, buffers)."""
+        return int(sum(self._allocated.values()))
+
+    def bytes_per_tet(self, include_image: bool = False) -> float:
+        """GPU bytes held per tetrahedron (mesh-dependent parts only unless ``include_image``:
+        the TF/psi tables and the output image are left out)."""
+        skip = {"psi_texture", "tf_texture"} | (set() if include_image else {"render_target"})
+        return sum(v for k, v in self._allocated.items() if k not in skip) / self.n_tets
+
+    # ------------------------------------------------------------------ step 1
+    def step1(self, camera, *, gradients: bool = False) -> dict:
+        """Run step 1 for ``camera`` and read its targets back: a dict of (M, 4) float32 arrays
+        ``thick`` (front point xyz, packed TTT code), ``segment`` (scalar_front, scalar_back,
+        thickness, centroid depth) and, with ``gradients``, ``gradient_front`` and
+        ``gradient_back`` (xyz, 0). They are also copied into the step-2 vertex buffers (after
+        the mesh's N thin vertices)."""
+        self._draw_step1(camera, gradients)
+        return self._read_step1(gradients)
+
+    def _draw_step1(self, camera, gradients: bool) -> None:
+        import moderngl
+
+        if gradients and self._grad_tex is None:
+            self._upload_gradients()
+        prog, vao = self._step1_program(gradients, bool(camera.is_perspective))
+        target = self._step1_target(4 if gradients else 2)
+        prog["view"].write(camera.gl_matrix(camera.view))
+        prog["proj"].write(camera.gl_matrix(camera.projection))
+        prog["n_tets"].value = self.n_tets
+        prog["tets_width"].value = self.tet_grid[0]
+        prog["vertices_width"].value = self.vertex_grid[0]
+        self._tets_tex.use(0)
+        prog["tets_texture"].value = 0
+        self._vert_tex.use(1)
+        prog["vertices_texture"].value = 1
+        if gradients:
+            self._grad_tex.use(2)
+            prog["gradients_texture"].value = 2
+        self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        target.use()
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        self.ctx.finish()
+
+    def _read_step1(self, gradients: bool) -> dict:
+        target = self._step1_target(4 if gradients else 2)
+        names = ["thick", "segment"] + (["gradient_front", "gradient_back"] if gradients else [])
+        buffers = ["position", "segment", "gradient_front", "gradient_back"]
+        out = {}
+        offset = 16 * self.n_vertices
+        for i, (name, buf) in enumerate(zip(names, buffers)):
+            data = target.fbo.read(components=4, attachment=i, dtype="f4")
+            self._buffers[buf].write(data, offset=offset)
+            out[name] = np.frombuffer(data, dtype=np.float32).reshape(-1, 4)[:self.n_tets]
+        return out
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "normalized",
+               iso_only: bool = False, sort="centroid", slices: int = DEFAULT_SLICES, light=None,
+               background=None, discard: bool = True):
+        """Render one frame.
+
+        ``variant``: 'pt' (PT averaging, "Basic"), 'ptint' (partial pre-integration, "+INT") or
+        'iptint' (+ per-fragment Phong-lit iso-surfaces, "+ISO"). ``iso``: up to 4
+        ``(value, (r, g, b[, a]))`` or bare values (opaque white), values normalised to [0, 1]
+        (``iso_units='normalized'``) or in data units (``'data'``, as HAPT); colour alpha < 1
+        gives translucent surfaces. ``iso_only``: no DVR, surfaces alone. ``sort``: 'centroid'
+        (full sort of the step-1 centroid depths), 'slices' (bucket sort into ``slices``
+        intervals), 'exact' (MPVONC, :func:`core.volume.visibility.mpvonc_order`) or a precomputed
+        back-to-front order. ``light``: :class:`Light` or HAPT's
+        (ambient, diffuse, specular, shininess). Returns ``(image, timings)``: float32
+        (H, W, 4) premultiplied RGBA, row 0 bottom; timings in ms (step1_ms, readback_ms,
+        sort_ms, arrays_ms, draw_ms, image_readback_ms, frame_ms) plus cells_drawn, gpu_bytes.
+        """
+        import moderngl
+
+        if variant not in VARIANTS:
+            raise PtintError(f"variant must be one of {VARIANTS}, got {variant!r}")
+        if iso_units not in ("normalized", "data"):
+            raise PtintError(f"iso_units must be 'normalized' or 'data', got {iso_units!r}")
+        rng = self.volume.scalar_range if iso_units == "data" else (0.0, 1.0)
+        try:
+            iso_values, iso_colours = parse_iso(iso, rng)
+        except PtintError:
+            raise
+        except HaptError as exc:
+            raise PtintError(str(exc)) from None
+        if variant == "iptint" and len(iso_values) == 0:
+            raise PtintError("variant 'iptint' needs at least one iso-value")
+        if variant != "iptint" and len(iso_values):
+            raise PtintError(f"iso-values need variant 'iptint', not {variant!r}")
+        if iso_only and variant != "iptint":
+            raise PtintError("iso_only needs variant 'iptint'")
+        if isinstance(sort, str) and sort not in SORTS:
+            raise PtintError(f"sort must be one of {SORTS} or an order array, got {sort!r}")
+        lt = Light.coerce(light)
+        gradients = variant == "iptint"
+        ctx = self.ctx
+        persp = bool(camera.is_perspective)
+
+        t0 = time.perf_counter()
+        self._draw_step1(camera, gradients)
+        t1 = time.perf_counter()
+        data = self._read_step1(gradients)
+        t2 = time.perf_counter()
+        codes = data["thick"][:, 3]
+        depth = data["segment"][:, 3]
+        if isinstance(sort, str):
+            if sort == "centroid":
+                order = np.argsort(-depth, kind="stable")
+            elif sort == "slices":
+                order = slices_order(depth, slices)
+            else:  # MPVONC (Williams 1992), the exact order, for comparisons
+                from ..volume.visibility import mpvonc_order
+
+                order = mpvonc_order(self.volume, camera)
+                order = np.asarray(order[0] if isinstance(order, tuple) else order, dtype=np.int64)
+        else:
+            order = np.asarray(sort, dtype=np.int64)
+            if order.ndim != 1 or (len(order) and (order.min() < 0 or order.max() >= self.n_tets)):
+                raise PtintError(f"sort order must be tetrahedron indices in 0..{self.n_tets - 1}")
+        t3 = time.perf_counter()
+        code_sorted = codes[order].astype(np.int64)
+        keep = (code_sorted & 15) > 0
+        if discard:
+            table = transfer_table(tf)
+            smin, smax = self._smin[order], self._smax[order]
+            if iso_only:
+                cross = np.zeros(len(order), dtype=bool)
+                for v in iso_values:
+                    cross |= (smin <= v) & (v <= smax)
+                keep &= cross
+            else:
+                keep &= ~transparent_tets(smin, smax, table, iso_values)
+        cells = order[keep]
+        indices = fan_indices(code_sorted[keep], cells, self.volume.tets, self.n_vertices,
+                              self._extended)
+        if len(indices):
+            self._index.write(indices.tobytes())
+        t4 = time.perf_counter()
+
+        prog, vao = self._step2_program(variant, persp, iso_only, len(iso_values))
+        table = transfer_table(tf)
+        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
+        self._allocated["tf_texture"] = table.nbytes
+        prog["view"].write(camera.gl_matrix(camera.view))
+        prog["proj"].write(camera.gl_matrix(camera.projection))
+        if "tf_texture" in prog:
+            self._tf_tex.use(0)
+            prog["tf_texture"].value = 0
+            prog["tf_size"].value = float(len(table))
+        if "psi_texture" in prog:
+            self._psi_tex.use(1)
+            prog["psi_texture"].value = 1
+            prog["psi_size"].value = float(self.psi_resolution)
+        if gradients:
+            rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
+            normal_matrix = np.linalg.inv(rot).T
+            prog["normal_matrix"].write(np.ascontiguousarray(normal_matrix.T, dtype=np.float32).tobytes())
+            prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
+            prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
+            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
+            if lt.direction is None:
+                prog["head_light"].value = 1
+                prog["light_direction"].value = (0.0, 0.0, 1.0)
+            else:
+                d = rot @ np.asarray(lt.direction, dtype=np.float64)
+                d /= np.linalg.norm(d)
+                prog["head_light"].value = 0
+                prog["light_direction"].value = tuple(float(x) for x in d)
+        target = self._target_for(camera)
+        target.use()
+        target.clear()
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.blend_equation = moderngl.FUNC_ADD
+        if len(indices):
+            vao.render(moderngl.TRIANGLE_FAN, vertices=len(indices))
+        ctx.finish()
+        t5 = time.perf_counter()
+        image = target.read()
+        ctx.disable(moderngl.BLEND)
+        t6 = time.perf_counter()
+        image = composite_background(image, background)
+        timings = {
+            "step1_ms": (t1 - t0) * 1e3,
+            "readback_ms": (t2 - t1) * 1e3,
+            "sort_ms": (t3 - t2) * 1e3,
+            "arrays_ms": (t4 - t3) * 1e3,
+            "draw_ms": (t5 - t4) * 1e3,
+            "image_readback_ms": (t6 - t5) * 1e3,
+            "frame_ms": (t6 - t0) * 1e3,
+            "cells_drawn": int(len(cells)),
+            "gpu_bytes": self.gpu_bytes,
+        }
+        return image, timings
+
+    def release(self):
+        for vao in self._vaos.values():
+            vao.release()
+        for prog in self._programs.values():
+            prog.release()
+        self._vaos.clear()
+        self._programs.clear()
+        for obj in [self._tf_tex, self._psi_tex, self._tets_tex, self._vert_tex, self._grad_tex,
+                    self._index, *self._buffers.values()]:
+            if obj is not None:
+                obj.release()
+        for t in [self._target, *self._step1_targets.values()]:
+            if t is not None:
+                t.release()
+        self._buffers.clear()
+        self._step1_targets.clear()
+        self._tf_tex = self._psi_tex = self._tets_tex = self._vert_tex = self._grad_tex = None
+        self._index = self._target = None
+
+
+def render_ptint(volume, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "normalized",
+                 iso_only: bool = False, sort="centroid", slices: int = DEFAULT_SLICES, light=None,
+                 background=None, discard: bool = True):
+    """Render a TetVolume with PT ('pt'), PTINT ('ptint') or IPTINT ('iptint'); see
+    :meth:`PtintRenderer.render`. Returns ``(image, timings)``: float32 (H, W, 4) premultiplied
+    RGBA, row 0 bottom. A :class:`~core.volume.model.TimeSeries` gives lists, frame by frame (one
+    renderer for a series on one mesh: only the scalars and gradients are re-uploaded)."""
+    from ..volume.model import TimeSeries
+
+    kw = dict(variant=variant, iso=iso, iso_units=iso_units, iso_only=iso_only, sort=sort,
+              slices=slices, light=light, background=background, discard=discard)
+    if isinstance(volume, TimeSeries):
+        images, timings = [], []
+        if volume.mesh is not None:
+            first = volume.frame(0)
+            r = PtintRenderer(first)
+            try:
+                for i in range(len(volume)):
+                    if i:
+                        r.set_scalars(volume.frame(i).normalized_scalars)
+                    img, t = r.render(camera, tf, **kw)
+                    images.append(img)
+                    timings.append(t)
+            finally:
+                r.release()
+        else:
+            for i in range(len(volume)):
+                img, t = render_ptint(volume.frame(i), camera, tf, **kw)
+                images.append(img)
+                timings.append(t)
+        return images, timings
+    r = PtintRenderer(volume)
+    try:
+        return r.render(camera, tf, **kw)
+    finally:
+        r.release()
+
+
+def renderer_info() -> dict:
+    return {"gl_renderer": gl_info().get("gl_renderer", "")}
+
+
+# ---------------------------------------------------------------------------- command line
+def _csv_floats(n, what):
+    def parse(text):
+        import argparse
+
+        try:
+            vals = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            vals = ()
+        if len(vals) != n:
+            raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, got {text!r}")
+        return vals
+
+    return parse
+
+
+def add_arguments(parser) -> None:
+    """PTINT/IPTINT flags of ``render``. Flags HAPT already defines (``--iso`` V:R,G,B,A in data
+    units, ``--mode``, ``--sort``, ``--frames``, ``--rotate``) are shared, not redefined. With
+    ``--algorithm iptint``: ``--mode iso`` = iso-surfaces alone, otherwise DVR + ISO; ``--sort``
+    centroid (default) or exact (MPVONC); ``--slices N`` = the bucket sort."""
+    import argparse
+
+    g = parser.add_argument_group("pt / ptint / iptint options")
+
+    def add(*names, **kw):
+        try:
+            g.add_argument(*names, **kw)
+        except argparse.ArgumentError:  # already defined by another renderer (HAPT): shared
+            pass
+
+    add("--iso", action="append", default=[], metavar="V:R,G,B,A",
+        help="iso-value (data units) and colour; up to 4")
+    add("--mode", choices=("dvr", "iso", "dvr+iso"), default="dvr")
+    add("--sort", choices=("centroid", "exact"), default="centroid")
+    add("--frames", type=int, default=1)
+    add("--rotate", type=float, default=0.0, help="azimuth step per frame (degrees)")
+    add("--slices", type=int, default=0, metavar="N",
+        help="pt/ptint/iptint: bucket sort into N depth slices instead of --sort (thesis 3.3)")
+    add("--lighting", type=_csv_floats(4, "--lighting"), default=None, metavar="KA,KD,KS,SHININESS",
+        help="iptint: Phong coefficients (default 0.25,0.75,0.3,32)")
+    add("--light-dir", type=_csv_floats(3, "--light-dir"), default=None, metavar="X,Y,Z",
+        help="iptint: world direction towards a directional light (default: head light)")
+
+
+def _cli_runner(variant):
+    def run(volume, camera, tf, args):
+        """``render --algorithm pt|ptint|iptint``: returns ``(first image, extra JSON fields)``."""
+        from ..volume.camera import Camera
+        from ..volume.model import VolumeError
+        from .cli import parse_iso_arg
+
+        iso = [parse_iso_arg(s) for s in getattr(args, "iso", None) or []]
+        mode = getattr(args, "mode", "dvr")
+        if variant == "iptint" and not iso:
+            raise VolumeError("--algorithm iptint needs at least one --iso V:R,G,B,A")
+        if variant != "iptint" and iso:
+            raise VolumeError(f"--iso needs --algorithm iptint, not {variant}")
+        if variant != "iptint" and mode != "dvr":
+            raise VolumeError(f"--mode {mode} needs --algorithm iptint, not {variant}")
+        slices = int(getattr(args, "slices", 0) or 0)
+        sort = "slices" if slices > 0 else getattr(args, "sort", "centroid")
+        light = Light.coerce(getattr(args, "lighting", None) or Light())
+        if getattr(args, "light_dir", None) is not None:
+            light = dataclasses.replace(light, direction=tuple(args.light_dir))
+        kw = dict(variant=variant, iso=iso, iso_units="data", iso_only=(mode == "iso"), sort=sort,
+                  slices=slices or DEFAULT_SLICES, light=light)
+        frames = max(1, int(getattr(args, "frames", 1) or 1))
+        where = volume.source or volume.name
+        try:
+            r = PtintRenderer(volume)
+        except HaptError as exc:
+            raise VolumeError(f"{where}: {exc}") from exc
+        try:
+            if frames > 1:
+                r.render(camera, tf, **kw)  # warm-up: shader compilation
+            first, timings = None, []
+            for k in range(frames):
+                cam = camera if k == 0 else Camera.orbit(
+                    args.azimuth + k * args.rotate, args.elevation, fov=args.perspective, size=args.size)
+                img, t = r.render(cam, tf, **kw)
+                first = img if k == 0 else first
+                timings.append(t)
+            per_tet = r.bytes_per_tet()
+        except HaptError as exc:
+            raise VolumeError(f"{where}: {exc}") from exc
+        finally:
+            r.release()
+        keys = ("step1_ms", "readback_ms", "sort_ms", "arrays_ms", "draw_ms", "frame_ms")
+        med = {k: round(float(np.median([t[k] for t in timings])), 2) for k in keys}
+        extra = {"frames": frames, "sort": sort, **med,
+                 "mtets_per_s": round(volume.n_tets / med["frame_ms"] / 1e3, 3),
+                 "cells_drawn": timings[0]["cells_drawn"], "gpu_bytes": timings[0]["gpu_bytes"],
+                 "gpu_bytes_per_tet": round(per_tet, 1), "gl_renderer": gl_info()["gl_renderer"]}
+        return first, extra
+
+    return run
+
+
+def register_cli(register_renderer) -> None:
+    """Hook called by ``core.volume.cli_render``: ``render --algorithm pt|ptint|iptint``."""
+    for i, variant in enumerate(VARIANTS):
+        register_renderer(variant, _cli_runner(variant), add_arguments if i == 0 else None)

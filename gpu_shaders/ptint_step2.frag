@@ -1,0 +1,131 @@
+#version 430
+// PTINT / IPTINT step 2, fragment stage (thesis 3.3 "Rendering Iso-surfaces"; appendix D):
+// the colour of the ray segment (scalar_front, scalar_back, thickness) interpolated by the
+// rasteriser over the tetrahedron's triangle fan.
+// INTEGRATION_AVERAGE ("Basic", the PT of thesis eqs 2.2-2.3): alpha = 1 - exp(-(tau_f + tau_b)
+// l / 2), colour = the mean of the two TF colours times alpha. Otherwise ("+INT") partial
+// pre-integration (Moreland & Angel; thesis 2.1.1): zeta = exp(-(tau_f + tau_b) l / 2),
+// alpha = 1 - zeta, C = Cb (psi - zeta) + Cf (1 - psi).
+// GRADIENTS (IPTINT, "+ISO"): every iso-value between scalar_front and scalar_back is a crossing
+// of the iso-surface at u = (iso - sf) / (sb - sf) along the segment; it is Phong-shaded with the
+// normal mix(gradient_front, gradient_back, u) (the weight is where the surface lies between
+// the ray's entry and exit, thesis 3.3), two-sided. The segment integral is split at the
+// crossings and the premultiplied surface colours composited between the pieces, back to front
+// (DVR + ISO). ISO_ONLY: the pieces are left out (strictly indirect rendering).
+// Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
+in vec3 f_segment;
+#ifdef PERSPECTIVE
+in vec3 f_front;
+noperspective in vec2 f_back;
+#endif
+uniform sampler2D tf_texture;
+uniform sampler2D psi_texture;
+uniform float tf_size;
+uniform float psi_size;
+#ifdef GRADIENTS
+in vec3 f_gradient_front;
+#ifdef PERSPECTIVE
+noperspective in vec3 f_gradient_back;
+#else
+in vec3 f_gradient_back;
+#endif
+uniform float iso_value[N_ISO];     // normalised, ascending (N_ISO: compile-time count)
+uniform vec4 iso_rgba[N_ISO];       // straight RGB, alpha = surface opacity
+uniform vec4 lighting;          // ambient, diffuse, specular, shininess
+uniform vec3 light_direction;   // view space, unit, towards the light
+uniform int head_light;         // 1: the light sits at the eye (light_direction ignored)
+#endif
+out vec4 frag_colour;
+
+vec4 transfer(float s) {
+    return texture(tf_texture, vec2(clamp(s, 0.0, 1.0) * (tf_size - 1.0) / tf_size + 0.5 / tf_size, 0.5));
+}
+
+vec4 segment(float sf, float sb, float l) {
+#ifdef ISO_ONLY
+    return vec4(0.0);
+#else
+    vec4 F = transfer(sf);
+    vec4 B = transfer(sb);
+    float tf = F.a * l;
+    float tb = B.a * l;
+#ifdef INTEGRATION_AVERAGE
+    float alpha = 1.0 - exp(-0.5 * (tf + tb));
+    return vec4(0.5 * (F.rgb + B.rgb) * alpha, alpha);
+#else
+    float zeta = exp(-0.5 * (tf + tb));
+    vec2 gamma = vec2(tf / (1.0 + tf), tb / (1.0 + tb));
+    float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
+    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
+#endif
+#endif
+}
+
+#ifdef GRADIENTS
+// Phong (thesis 3.3: "the Phong illumination model [60] using the interpolated gradient as the
+// surface normal"), two-sided, directional light; premultiplied result.
+vec4 phong(vec3 gradient, vec3 to_eye, vec4 rgba) {
+    float gl = length(gradient);
+    vec3 n = gl > 0.0 ? gradient / gl : to_eye;
+    if (dot(n, to_eye) < 0.0) n = -n;
+    vec3 L = head_light != 0 ? to_eye : light_direction;
+    float diffuse = max(dot(n, L), 0.0);
+    float specular = diffuse > 0.0 ? pow(max(dot(reflect(-L, n), to_eye), 0.0), lighting.w) : 0.0;
+    vec3 colour = rgba.rgb * (lighting.x + lighting.y * diffuse) + vec3(lighting.z * specular);
+    return vec4(min(colour, vec3(1.0)) * rgba.a, rgba.a);
+}
+#endif
+
+void main() {
+    float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
+#ifdef PERSPECTIVE
+    float w_back = 1.0 / f_back.y;
+    sb = f_back.x * w_back;
+    l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
+    vec3 to_eye = normalize(-f_front);
+#else
+    vec3 to_eye = vec3(0.0, 0.0, 1.0);
+#endif
+#ifdef GRADIENTS
+    vec3 gf = f_gradient_front;
+#ifdef PERSPECTIVE
+    vec3 gb = f_gradient_back * w_back;
+#else
+    vec3 gb = f_gradient_back;
+#endif
+    // Crossings near to far without arrays or sorting (cheap on a CPU rasteriser): the scalar
+    // is monotonic along the segment and the iso-values are sorted ascending, so they are met
+    // in ascending order when sb > sf and in descending order otherwise. Composited front to
+    // back inside the fragment: pieces of the segment and surfaces alternately.
+    float lo = min(sf, sb), hi = max(sf, sb);
+    bool crossed = false;
+    for (int k = 0; k < N_ISO; ++k) crossed = crossed || (iso_value[k] > lo && iso_value[k] < hi);
+    if (!crossed) {
+#ifdef ISO_ONLY
+        discard;
+#else
+        frag_colour = segment(sf, sb, l);
+        return;
+#endif
+    }
+    bool rising = sb > sf;
+    float ds = sb - sf;
+    vec4 acc = vec4(0.0);
+    float prev = 0.0;
+    for (int kk = 0; kk < N_ISO; ++kk) {
+        float value = rising ? iso_value[kk] : iso_value[N_ISO - 1 - kk];
+        float t = (value - sf) / ds;
+        if (t > 0.0 && t < 1.0) {
+            vec4 piece = segment(mix(sf, sb, prev), value, (t - prev) * l);
+            acc += (1.0 - acc.a) * piece;
+            vec4 surface = phong(mix(gf, gb, t), to_eye, rising ? iso_rgba[kk] : iso_rgba[N_ISO - 1 - kk]);
+            acc += (1.0 - acc.a) * surface;
+            prev = t;
+        }
+    }
+    vec4 last = segment(mix(sf, sb, prev), sb, (1.0 - prev) * l);
+    frag_colour = acc + (1.0 - acc.a) * last;
+#else
+    frag_colour = segment(sf, sb, l);
+#endif
+}
