@@ -24,95 +24,27 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 from core.volume.camera import Camera  # noqa: E402
 from core.volume.io import load_tet_volume  # noqa: E402
 from core.volume.reference import render_reference  # noqa: E402
 from core.volume.transfer_function import TransferFunction  # noqa: E402
+from vtk_scene import VtkScene, pixel_corner_camera  # noqa: E402
 
 
 def vtk_render(vol, tf: TransferFunction, size: int, azimuth=30.0, elevation=20.0, repeats=3, raw_alpha=False):
-    import vtk
-    from vtk.util import numpy_support as ns
-
-    pts = vtk.vtkPoints()
-    pts.SetData(ns.numpy_to_vtk(vol.positions.astype(np.float64), deep=True))
-    ug = vtk.vtkUnstructuredGrid()
-    ug.SetPoints(pts)
-    m = vol.n_tets
-    cells = vtk.vtkCellArray()
-    offsets = ns.numpy_to_vtkIdTypeArray(np.arange(0, 4 * m + 1, 4, dtype=np.int64), deep=True)
-    cells.SetData(offsets, ns.numpy_to_vtkIdTypeArray(vol.tets.astype(np.int64).ravel(), deep=True))
-    ug.SetCells(vtk.VTK_TETRA, cells)
-    sc = ns.numpy_to_vtk(vol.normalized_scalars.astype(np.float64), deep=True)
-    sc.SetName("s")
-    ug.GetPointData().SetScalars(sc)
-
-    ctf = vtk.vtkColorTransferFunction()
-    ctf.SetColorSpaceToRGB()
-    otf = vtk.vtkPiecewiseFunction()
-    col = tf.colour()
-    # vtkUnstructuredGridPartialPreIntegration reads the opacity function as attenuation times
-    # unit distance (tau = value / unit_distance, see its GetTransferFunction), whereas our (and
-    # VTK's sampling mappers') convention is tau = -ln(1 - a) / unit_distance: hand VTK the
-    # values -ln(1 - a), so both integrate the same tau. (With the raw alphas VTK renders a
-    # different, more transparent volume: PSNR 29 dB on SPX.)
-    vtk_opacity = tf.attenuation().astype(np.float64) * (tf.unit_distance / tf.opacity_scale) if raw_alpha is False \
-        else np.minimum(tf.rgba[:, 3], 0.9999).astype(np.float64)
-    for i in range(256):
-        x = i / 255.0
-        ctf.AddRGBPoint(x, *map(float, col[i]))
-        otf.AddPoint(x, float(vtk_opacity[i]))
-    prop = vtk.vtkVolumeProperty()
-    prop.SetColor(ctf)
-    prop.SetScalarOpacity(otf)
-    prop.SetScalarOpacityUnitDistance(tf.unit_distance / tf.opacity_scale)
-    prop.SetInterpolationTypeToLinear()
-    prop.ShadeOff()
-
-    mapper = vtk.vtkUnstructuredGridVolumeRayCastMapper()
-    mapper.SetInputData(ug)
-    mapper.SetRayIntegrator(vtk.vtkUnstructuredGridPartialPreIntegration())
-    mapper.AutoAdjustSampleDistancesOff()
-    mapper.SetImageSampleDistance(1.0)
-    volume = vtk.vtkVolume()
-    volume.SetMapper(mapper)
-    volume.SetProperty(prop)
-
-    ren = vtk.vtkRenderer()
-    ren.SetBackground(0, 0, 0)
-    ren.AddVolume(volume)
-    win = vtk.vtkRenderWindow()
-    win.SetOffScreenRendering(1)
-    win.SetSize(size, size)
-    win.AddRenderer(ren)
-    cam = ren.GetActiveCamera()
-    d = 3.0 * np.sqrt(3.0)
-    cam.ParallelProjectionOn()
-    cam.SetFocalPoint(0, 0, 0)
-    cam.SetPosition(0, 0, d)
-    cam.SetViewUp(0, 1, 0)
-    cam.Azimuth(azimuth)
-    cam.Elevation(elevation)
-    cam.OrthogonalizeViewUp()
-    cam.SetParallelScale(np.sqrt(3.0))
-    cam.SetClippingRange(d - 1.01 * np.sqrt(3.0), d + 1.01 * np.sqrt(3.0))
-
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        win.Render()
-        times.append(time.perf_counter() - t0)
-    w2i = vtk.vtkWindowToImageFilter()
-    w2i.SetInput(win)
-    w2i.SetInputBufferTypeToRGB()
-    w2i.ReadFrontBufferOff()
-    w2i.Update()
-    img = w2i.GetOutput()
-    wx, wy, _ = img.GetDimensions()
-    arr = ns.vtk_to_numpy(img.GetPointData().GetScalars()).reshape(wy, wx, -1)  # row 0 bottom
-    return arr[..., :3].astype(np.float64) / 255.0, float(np.median(times)), vtk.vtkVersion.GetVTKVersion()
+    """VTK's ray caster + partial pre-integration (``bench/vtk_scene.py``, mapper 'ppi': the
+    opacity function is read as attenuation x unit distance, so it is handed tau x unit
+    distance, i.e. the values -ln(1 - a); ``raw_alpha`` hands it the alphas instead) on our
+    orbit camera. Returns (RGB image, median seconds of ``repeats`` renders, VTK version)."""
+    scene = VtkScene(vol, tf, "ppi", (size, size), raw_alpha=raw_alpha)
+    scene.set_camera(Camera.orbit(azimuth, elevation, size=size))
+    times = [scene.render() for _ in range(repeats)]
+    img = scene.read()
+    scene.close()
+    return img, float(np.median(times)), VtkScene.version()
 
 
 def stats(ours_rgb, vtk_rgb):
@@ -156,10 +88,7 @@ def main():
              "reference_s": round(t_ours, 3), "vtk_ppi_s": round(t_vtk, 3), "pixel_centres": stats(ours_rgb, theirs)}
         # VTK's unstructured ray caster casts its rays through pixel *corners* (x = col, not
         # col + .5): the same camera shifted by half a pixel in x and y reproduces its sampling.
-        shift = np.eye(4)
-        shift[0, 3] = 1.0 / cam.width
-        shift[1, 3] = 1.0 / cam.height
-        cam_c = Camera(cam.view, shift @ cam.projection, cam.width, cam.height)
+        cam_c = pixel_corner_camera(cam)
         ours_c = np.clip(render_reference(vol, cam_c, tf)[..., :3].astype(np.float64), 0, 1)
         d["vtk_pixel_corners"] = stats(ours_c, theirs)
         # VTK fed the raw alphas (its integrator then uses tau = a / unit_distance)

@@ -78,6 +78,8 @@ void main() {
     }
     vec4 first = segment(sf, mix(sf, sb, prev), prev * l);
     frag_colour = first + (1.0 - first.a) * acc;
+#elif defined(FRAGMENT_FLOOR)
+    frag_colour = vec4(0.001 * f_segment, 0.001);  // bench probe: raster + blend, no shading
 #else
     frag_colour = segment(sf, sb, l);
 #endif

@@ -13,7 +13,6 @@ layout(triangle_strip, max_vertices = 8) out;
 uniform mat4 proj;
 
 in Tet {
-    vec4 clip[4];
     vec4 view_s[4];
 } tet[];
 
@@ -57,11 +56,15 @@ void main() {
     float s[4];
     vec2 p[4];
     for (int i = 0; i < 4; ++i) {
-        c[i] = tet[0].clip[i];
-        if (c[i].w <= 0.0) return;  // behind the eye: not drawn
         v[i] = tet[0].view_s[i].xyz;
         s[i] = tet[0].view_s[i].w;
+        c[i] = proj * vec4(v[i], 1.0);
+#ifdef PERSPECTIVE
+        if (c[i].w <= 0.0) return;  // behind the eye: not drawn
         p[i] = c[i].xy / c[i].w;
+#else
+        p[i] = c[i].xy;  // orthographic: w = 1
+#endif
     }
     float c1 = cross2(p[1] - p[0], p[2] - p[0]);
     float c2 = cross2(p[1] - p[0], p[3] - p[0]);
@@ -79,8 +82,13 @@ void main() {
     vec3 pa = vec3(0.0), pb = vec3(0.0);
     float sa = 0.0, sb = 0.0, wa = 0.0, wb = 0.0;
     for (int i = 0; i < 4; ++i) {
+#ifdef PERSPECTIVE
         float a = max(lam[i], 0.0) / c[i].w;
         float b = max(-lam[i], 0.0) / c[i].w;
+#else
+        float a = max(lam[i], 0.0);
+        float b = max(-lam[i], 0.0);
+#endif
         pa += a * v[i]; sa += a * s[i]; wa += a;
         pb += b * v[i]; sb += b * s[i]; wb += b;
     }

@@ -4,8 +4,8 @@
 // thin-vertex attributes (s, s, 0), so the fragment stage runs on every covered pixel.
 layout(points) in;
 layout(triangle_strip, max_vertices = 6) out;
+uniform mat4 proj;
 in Tet {
-    vec4 clip[4];
     vec4 view_s[4];
 } tet[];
 out vec3 f_segment;
@@ -17,11 +17,12 @@ const int STRIP[6] = int[6](0, 1, 2, 3, 0, 1);
 void main() {
     for (int k = 0; k < 6; ++k) {
         int i = STRIP[k];
-        gl_Position = tet[0].clip[i];
+        vec4 clip = proj * vec4(tet[0].view_s[i].xyz, 1.0);
+        gl_Position = clip;
         f_segment = vec3(tet[0].view_s[i].w, tet[0].view_s[i].w, 0.0);
 #ifdef PERSPECTIVE
         f_front = tet[0].view_s[i].xyz;
-        f_back = vec2(tet[0].view_s[i].w / tet[0].clip[i].w, 1.0 / tet[0].clip[i].w);
+        f_back = vec2(tet[0].view_s[i].w / clip.w, 1.0 / clip.w);
 #endif
         EmitVertex();
     }

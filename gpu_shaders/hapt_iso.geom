@@ -5,7 +5,10 @@
 // The iso-values of one cell are emitted far-to-near (the scalar is monotonic along the view
 // ray inside a cell), so back-to-front blending stays ordered inside the cell too.
 layout(points) in;
-layout(triangle_strip, max_vertices = 16) out;
+#ifndef ISO_MAX_VERTICES
+#define ISO_MAX_VERTICES 16
+#endif
+layout(triangle_strip, max_vertices = ISO_MAX_VERTICES) out;  // 4 per iso-value (set per program)
 
 uniform mat4 proj;
 uniform int n_iso;
@@ -14,7 +17,6 @@ uniform vec4 iso_rgba[4];
 uniform vec4 lighting;  // ambient, diffuse, specular, shininess
 
 in Tet {
-    vec4 clip[4];
     vec4 view_s[4];
 } tet[];
 
@@ -34,8 +36,8 @@ void put_edge(int i, int j, float value) {
 
 void main() {
     for (int i = 0; i < 4; ++i) {
-        if (tet[0].clip[i].w <= 0.0) return;
         v[i] = tet[0].view_s[i].xyz;
+        if ((proj * vec4(v[i], 1.0)).w <= 0.0) return;  // behind the eye: not drawn
         s[i] = tet[0].view_s[i].w;
     }
     vec4 colours[4];

@@ -3,8 +3,8 @@
 // reads the cell and emits nothing.
 layout(points) in;
 layout(triangle_strip, max_vertices = 8) out;
+uniform mat4 proj;
 in Tet {
-    vec4 clip[4];
     vec4 view_s[4];
 } tet[];
 out vec3 f_segment;
@@ -13,8 +13,9 @@ out vec3 f_front;
 noperspective out vec2 f_back;
 #endif
 void main() {
-    if (tet[0].clip[0].w < -1e30) {  // never true: keeps the inputs live
-        gl_Position = tet[0].clip[0] + tet[0].clip[1] + tet[0].clip[2] + tet[0].clip[3];
+    vec4 c = proj * (tet[0].view_s[0] + tet[0].view_s[1] + tet[0].view_s[2] + tet[0].view_s[3]);
+    if (c.w < -1e30) {  // never true: keeps the inputs live
+        gl_Position = c;
         f_segment = vec3(tet[0].view_s[0].w);
 #ifdef PERSPECTIVE
         f_front = vec3(0.0);

@@ -15,17 +15,28 @@ and composite the cell's shaded iso colour between the pieces, which orders DVR 
 exactly inside the cell; the iso-surface's coverage is that of the crossing segments).
 
 Data paths for the four vertices (``fetch``): ``'attributes'`` (four vec4 attributes per point,
-64 bytes per cell streamed per frame) or ``'ssbo'`` (the vertices resident in a storage buffer,
-a per-cell ivec4 of indices streamed, 16 bytes per cell; the GL 4.3 analogue of buffer
-textures). Both stream through ONE fixed-size buffer (orphaned and refilled per chunk) so the
-GPU holds at most ``budget_bytes`` in all (stream buffer, resident vertices for 'ssbo', psi and
-TF textures, the render target reserved for ``max_image_pixels``) whatever the mesh size. On
-llvmpipe the two fetch paths measure the same (docs/benchmarks.md, "HAPT"); 'attributes' is the
-default (nothing resident), 'ssbo' streams 4x fewer bytes.
+64 bytes per cell) or ``'ssbo'`` (the vertices resident in a storage buffer, a per-cell ivec4 of
+indices, 16 bytes per cell; the GL 4.3 analogue of buffer textures). When the mesh fits the
+GPU buffer budget (``budget_bytes``, default 256 MB, covering everything allocated here: cell
+records, resident vertices for 'ssbo', psi and TF textures, the render target reserved for
+``max_image_pixels``) the per-cell records are **resident** (uploaded once, again only when the
+scalars change) and a frame uploads only the visibility order as a 4-byte index buffer drawn
+with ``glDrawElements(GL_POINTS)``. Otherwise the sorted records **stream** through ONE
+fixed-size buffer (orphaned and refilled per chunk), so GPU memory does not grow with the mesh.
+On llvmpipe the two fetch paths measure the same (docs/benchmarks.md, "HAPT"); 'attributes' is
+the default.
+
+Sorting (thesis Fig. 3.13, decoupled): centroid depths in float32 ordered by a two-pass 16-bit
+radix sort (:func:`depth_order`), or MPVONC (``sort='exact'``); the order is reused while the
+view does not change (``timings['sort_cached']``).
 
 Early discard is a CPU pre-filter per transfer function (numpy over the cells' scalar intervals,
 skipped when the TF has no zero-attenuation entry): a discarded cell costs neither upload nor a
 shader invocation, which a vertex-stage test could not avoid.
+
+The vertex stage hands the geometry stage view-space vertices only (16 floats per cell; the
+geometry stage projects them). Orthographic programs skip every per-vertex and per-fragment
+perspective term (``PERSPECTIVE`` undefined).
 
 Orthographic and perspective: classification after the perspective divide; the thick vertex's
 front/back points are found on the eye ray (perspective-correct weights) and, in perspective,
@@ -96,6 +107,38 @@ def _sort(volume: TetVolume, camera, sort: str) -> np.ndarray:
     return np.asarray(order, dtype=np.int64)
 
 
+def depth_order(key: np.ndarray) -> np.ndarray:
+    """Indices sorting the float32 ``key`` ascending, stable: an LSD radix sort on the key's
+    bits (the IEEE trick: flip the sign bit of non-negative values, all bits of negative ones,
+    and the uint32 patterns order like the floats), two stable 16-bit passes, each a numpy
+    radix sort. Same result as ``np.argsort(key, kind='stable')`` (keys must not be NaN),
+    2-4x faster on 187K keys."""
+    key = np.ascontiguousarray(key, dtype=np.float32) + np.float32(0.0)  # -0.0 -> +0.0
+    if len(key) == 0:
+        return np.zeros(0, dtype=np.int32)
+    raw = key.view(np.uint32)
+    bits = np.where(raw >> 31 != 0, ~raw, raw | np.uint32(0x80000000))
+    lo = (bits & 0xFFFF).astype(np.uint16)
+    hi = (bits >> 16).astype(np.uint16)
+    first = np.argsort(lo, kind="stable")
+    second = np.argsort(hi[first], kind="stable")
+    return first[second].astype(np.int32)
+
+
+def centroid_order_fast(centroids: np.ndarray, camera) -> np.ndarray:
+    """Back-to-front centroid order (thesis 3.4, Fig. 3.13: the decoupled sort): the depth of
+    ``visibility.centroid_order`` (``Camera.depth``: along the view direction, or the eye
+    distance in perspective), computed in float32 from the float32 centroids and sorted by
+    :func:`depth_order` (farthest first, ties in index order)."""
+    c = np.asarray(centroids, dtype=np.float32)
+    if camera.is_perspective:
+        d = c - camera.eye.astype(np.float32)
+        key = -np.einsum("ij,ij->i", d, d)  # - squared eye distance
+    else:
+        key = c @ (-camera.view_direction).astype(np.float32)  # - depth, up to a constant
+    return depth_order(key)
+
+
 class HaptRenderer:
     """GPU resources of HAPT for one volume: programs, the streaming buffer, TF/psi textures.
 
@@ -106,7 +149,7 @@ class HaptRenderer:
 
     def __init__(self, volume: TetVolume, *, fetch: str = "attributes", budget_bytes: int = 256 << 20,
                  psi_resolution: int = 512, chunk_cells: int | None = None,
-                 max_image_pixels: int = 1024 * 1024, ctx=None):
+                 max_image_pixels: int = 1024 * 1024, resident: bool | None = None, ctx=None):
         if fetch not in FETCHES:
             raise HaptError(f"fetch must be one of {FETCHES}, got {fetch!r}")
         if volume.n_tets == 0:
@@ -116,6 +159,8 @@ class HaptRenderer:
         self.fetch = fetch
         self.budget_bytes = int(budget_bytes)
         self._programs: dict = {}
+        #: extra GLSL defines for every program (bench probes), set before the first render
+        self.extra_defines: dict = {}
         self._vaos: dict = {}
         self._tf_tex = None
         self._psi_tex = psi_texture(self.ctx, psi_resolution)
@@ -123,25 +168,48 @@ class HaptRenderer:
         self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
         self._target = None
         self._vertex_ssbo = None
+        self._cells_buffer = None
+        self._index = None
+        self._order_key = None
+        self._order = None
         self.set_scalars(volume.normalized_scalars)
         per_cell = 64 if fetch == "attributes" else 16
-        resident = self._allocated.get("vertex_ssbo", 0)
+        resident_vertices = self._allocated.get("vertex_ssbo", 0)
         # the budget covers everything allocated here: resident vertices, psi and TF textures,
         # the RGBA32F target (reserved for up to max_image_pixels) and the streaming buffer
         self._target_reserve = int(max_image_pixels) * 16
-        room = (self.budget_bytes - resident - self._allocated["psi_texture"] - 256 * 16
+        room = (self.budget_bytes - resident_vertices - self._allocated["psi_texture"] - 256 * 16
                 - self._target_reserve)
         if room < per_cell * 1024:
             raise HaptError(
                 f"budget of {self.budget_bytes} bytes leaves no room to stream cells "
-                f"({resident} bytes of resident vertices)"
+                f"({resident_vertices} bytes of resident vertices)"
             )
-        self.chunk_cells = int(min(volume.n_tets, room // per_cell))
-        if chunk_cells is not None:  # a smaller fixed chunk (tests of the streaming path)
-            self.chunk_cells = max(1, min(self.chunk_cells, int(chunk_cells)))
+        m = volume.n_tets
+        # Resident: the per-cell records stay on the GPU (uploaded once, again only when the
+        # scalars change) and a frame uploads just the visibility order as a 4-byte index
+        # buffer. Otherwise (mesh over the budget, or a fixed chunk asked for) the sorted
+        # records stream through one orphaned buffer of chunk_cells records.
+        fits = m * (per_cell + 4) <= room
+        if resident is None:
+            resident = fits and chunk_cells is None
+        elif resident and not fits:
+            raise HaptError(f"a resident mesh needs {m * (per_cell + 4)} bytes, the budget leaves {room}")
+        self.resident = bool(resident)
         self.per_cell_bytes = per_cell
-        self._stream = self.ctx.buffer(reserve=self.chunk_cells * per_cell, dynamic=True)
-        self._allocated["stream_buffer"] = self.chunk_cells * per_cell
+        if self.resident:
+            self.chunk_cells = m
+            self._cells_buffer = self.ctx.buffer(self._cells.tobytes())
+            self._index = self.ctx.buffer(reserve=m * 4, dynamic=True)
+            self._allocated["cell_buffer"] = m * per_cell
+            self._allocated["index_buffer"] = m * 4
+            self._stream = self._cells_buffer
+        else:
+            self.chunk_cells = int(min(m, room // per_cell))
+            if chunk_cells is not None:  # a smaller fixed chunk (tests of the streaming path)
+                self.chunk_cells = max(1, min(self.chunk_cells, int(chunk_cells)))
+            self._stream = self.ctx.buffer(reserve=self.chunk_cells * per_cell, dynamic=True)
+            self._allocated["stream_buffer"] = self.chunk_cells * per_cell
 
     # ------------------------------------------------------------------ data
     def set_scalars(self, normalized_scalars: np.ndarray):
@@ -154,7 +222,9 @@ class HaptRenderer:
         verts[:, 3] = s
         self._scalars = s
         if self.fetch == "attributes":
-            self._cells = verts[self.volume.tets]  # (M, 4, 4): the streamed per-cell records
+            self._cells = verts[self.volume.tets]  # (M, 4, 4): the per-cell records
+            if self._cells_buffer is not None:
+                self._cells_buffer.write(self._cells.tobytes())
         else:
             self._cells = np.ascontiguousarray(self.volume.tets, dtype=np.int32)
             if self._vertex_ssbo is None:
@@ -166,11 +236,14 @@ class HaptRenderer:
         self._smax = self._scalars[self.volume.tets].max(axis=1)
 
     # ------------------------------------------------------------------ GL objects
-    def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False):
-        key = (mode, integration, null, perspective)
+    def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
+                 n_iso: int = MAX_ISO):
+        key = (mode, integration, null, perspective) + ((n_iso,) if mode == "iso" else ())
         if key in self._programs:
-            return self._programs[key]
-        defines = {"TTT_TABLE": glsl_table()}
+            return self._programs[key], key
+        defines = {"TTT_TABLE": glsl_table(), **self.extra_defines}
+        if mode == "iso":  # the smallest max_vertices for this many iso-values (it costs speed)
+            defines["ISO_MAX_VERTICES"] = 4 * max(1, int(n_iso))
         if self.fetch == "ssbo":
             defines["FETCH_SSBO"] = 1
         if integration == "average":
@@ -188,13 +261,15 @@ class HaptRenderer:
         else:
             geom, frag = "hapt_dvr.geom", "hapt.frag"
         prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines)
+        idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
         if self.fetch == "attributes":
-            vao = self.ctx.vertex_array(prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")])
+            vao = self.ctx.vertex_array(
+                prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")], **idx)
         else:
-            vao = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")])
+            vao = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")], **idx)
         self._programs[key] = prog
         self._vaos[key] = vao
-        return prog
+        return prog, key
 
     def _target_for(self, camera) -> RenderTarget:
         t = self._target
@@ -239,7 +314,7 @@ class HaptRenderer:
         ``sort``: 'centroid', 'exact' (MPVONC) or a precomputed order (back to front).
         ``iso``: up to 4 ``(value_in_data_units, rgba)``. Returns ``(image, timings)``; timings
         in ms: sort_ms, filter_ms, draw_ms (upload + GPU, finished), readback_ms, frame_ms, plus
-        cells_drawn, chunks, gpu_bytes."""
+        cells_drawn, chunks, gpu_bytes, sort_cached (the view's order was reused)."""
         if mode not in MODES:
             raise HaptError(f"mode must be one of {MODES}, got {mode!r}")
         if integration not in INTEGRATIONS:
@@ -250,10 +325,22 @@ class HaptRenderer:
         if mode == "dvr":
             iso_values, iso_colours = iso_values[:0], iso_colours[:0]
         t0 = time.perf_counter()
+        sort_cached = False
         if isinstance(sort, str):
-            order = _sort(self.volume, camera, sort)
+            # the order depends on the mesh and the view only: reuse it while the view is unchanged
+            key = (sort, camera.view.tobytes(), bool(camera.is_perspective))
+            if key == self._order_key:
+                order, sort_cached = self._order, True
+            else:
+                if sort == "centroid":
+                    order = centroid_order_fast(self.volume.centroids, camera)
+                else:
+                    order = _sort(self.volume, camera, sort)
+                self._order_key, self._order = key, order
         else:
-            order = np.asarray(sort, dtype=np.int64)
+            order = np.asarray(sort, dtype=np.int64).ravel()
+            if order.size and (order.min() < 0 or order.max() >= self.volume.n_tets):
+                raise HaptError(f"sort order has cell indices outside [0, {self.volume.n_tets})")
         t1 = time.perf_counter()
         table = transfer_table(tf)
         if discard and not null and not (mode != "iso" and np.all(table[:, 3] > 0)):
@@ -262,8 +349,8 @@ class HaptRenderer:
 
         ctx = self.ctx
         persp = bool(camera.is_perspective)
-        prog = self._program(mode, integration, null, persp)
-        vao = self._vaos[(mode, integration, null, persp)]
+        prog, key = self._program(mode, integration, null, persp, len(iso_values))
+        vao = self._vaos[key]
         self._tf_tex = tf_texture(ctx, table, self._tf_tex)
         self._allocated["tf_texture"] = table.nbytes
         prog["view"].write(camera.gl_matrix(camera.view))
@@ -299,12 +386,19 @@ class HaptRenderer:
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         ctx.blend_equation = moderngl.FUNC_ADD
         chunks = 0
-        for a in range(0, len(order), self.chunk_cells):
-            part = order[a:a + self.chunk_cells]
-            self._stream.orphan()
-            self._stream.write(np.ascontiguousarray(self._cells[part]).tobytes())
-            vao.render(moderngl.POINTS, vertices=len(part))
-            chunks += 1
+        if self.resident:
+            if len(order):
+                self._index.orphan()
+                self._index.write(np.ascontiguousarray(order, dtype=np.int32))
+                vao.render(moderngl.POINTS, vertices=len(order))
+            chunks = 1
+        else:
+            for a in range(0, len(order), self.chunk_cells):
+                part = order[a:a + self.chunk_cells]
+                self._stream.orphan()
+                self._stream.write(np.ascontiguousarray(self._cells[part]))
+                vao.render(moderngl.POINTS, vertices=len(part))
+                chunks += 1
         ctx.finish()
         t3 = time.perf_counter()
         image = target.read()
@@ -318,6 +412,7 @@ class HaptRenderer:
             "readback_ms": (t4 - t3) * 1e3,
             "frame_ms": (t4 - t0) * 1e3,
             "cells_drawn": int(len(order)),
+            "sort_cached": sort_cached,
             "chunks": chunks,
             "gpu_bytes": self.gpu_bytes,
         }
@@ -330,12 +425,13 @@ class HaptRenderer:
             prog.release()
         self._vaos.clear()
         self._programs.clear()
-        for obj in (self._stream, self._vertex_ssbo, self._tf_tex, self._psi_tex):
+        for obj in (self._stream, self._index, self._vertex_ssbo, self._tf_tex, self._psi_tex):
             if obj is not None:
                 obj.release()
         if self._target is not None:
             self._target.release()
         self._stream = self._vertex_ssbo = self._tf_tex = self._psi_tex = self._target = None
+        self._index = self._cells_buffer = None
 
 
 def render_hapt(volume, camera, tf, *, mode: str = "dvr", iso=(), integration: str = "psi",

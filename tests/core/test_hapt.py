@@ -387,3 +387,56 @@ def test_cli_render_hapt(tmp_path):
     assert img.shape == (48, 48, 4) and img[..., 3].max() > 0
     bad = subprocess.run(cmd[:-4] + ["--iso", "oops"], cwd=root, capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "--iso" in bad.stderr
+
+
+def test_radix_depth_order_equals_stable_argsort():
+    from core.render.hapt import depth_order
+
+    rng = np.random.default_rng(7)
+    keys = [rng.standard_normal(5000).astype(np.float32),
+            np.round(rng.standard_normal(5000) * 3).astype(np.float32),  # many ties, -0.0 and +0.0
+            np.array([3.0, -1.0, 0.0, -0.0, 2.5, -7.0, 1e-40, -1e-40, np.inf, -np.inf], np.float32),
+            np.zeros(0, np.float32)]
+    for k in keys:
+        assert np.array_equal(depth_order(k), np.argsort(k, kind="stable"))
+
+
+@pytest.mark.parametrize("fov", [None, 40.0])
+def test_fast_centroid_order_is_back_to_front_by_camera_depth(fov):
+    from core.render.hapt import centroid_order_fast
+    from core.volume.visibility import centroid_order
+
+    vol = _x_field_grid(4)
+    cam = Camera.orbit(37, 23, fov=fov, size=32)
+    order = centroid_order_fast(vol.centroids, cam)
+    depth = cam.depth(vol.centroids.astype(np.float64))  # Camera.depth: larger is farther
+    assert sorted(order.tolist()) == list(range(vol.n_tets))
+    assert np.all(np.diff(depth[order]) <= 1e-5)  # farthest first (float32 keys)
+    ref = centroid_order(vol, cam)
+    assert np.allclose(depth[order], depth[ref], atol=1e-5)
+
+
+def test_resident_cells_match_streamed_and_view_order_is_reused():
+    vol = _x_field_grid(4)
+    tf = TransferFunction.preset("hapt")
+    cam = Camera.orbit(30, 20, size=48)
+    res = HaptRenderer(vol)
+    streamed = HaptRenderer(vol, resident=False)
+    assert res.resident and not streamed.resident
+    assert res.gpu_bytes < res.budget_bytes
+    a, ta = res.render(cam, tf)
+    b, tb = streamed.render(cam, tf)
+    assert np.array_equal(a, b) and ta["chunks"] == tb["chunks"] == 1
+    again, t2 = res.render(cam, tf)  # same view: the visibility order is reused
+    assert not ta["sort_cached"] and t2["sort_cached"] and np.array_equal(a, again)
+    other, t3 = res.render(Camera.orbit(75, 10, size=48), tf)
+    assert not t3["sort_cached"] and not np.array_equal(other, a)
+    # a time step changes the scalars of the resident records too
+    s = vol.normalized_scalars[::-1].copy()
+    res.set_scalars(s)
+    streamed.set_scalars(s)
+    assert np.array_equal(res.render(cam, tf)[0], streamed.render(cam, tf)[0])
+    with pytest.raises(HaptError, match="outside"):  # a bad order would read past the records
+        res.render(cam, tf, sort=np.array([0, vol.n_tets]))
+    res.release()
+    streamed.release()
