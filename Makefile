@@ -11,7 +11,7 @@ SANDBOX    := HOME=$(SCRATCH)/home XDG_CACHE_HOME=$(SCRATCH)/cache \
 EXT_ZIP    := build/ext/volsample-$(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml).zip
 SOURCES    := $(shell git ls-files '*.py' '*.toml' 'gpu_shaders/*' 2>/dev/null)
 
-.PHONY: demo test test-core test-blender package bench sysdeps venv ext clean
+.PHONY: demo test test-core test-blender test-lts package bench sysdeps venv ext clean
 
 demo: sysdeps venv ext
 	@mkdir -p out $(SCRATCH)/home $(SCRATCH)/cache $(SCRATCH)/config $(SCRATCH)/blender-user
@@ -26,6 +26,19 @@ test-core: sysdeps venv
 
 test-blender: sysdeps venv
 	$(SANDBOX) $(PY) -m pytest tests/blender -q -p no:cacheprovider
+
+# The Blender tests on the 4.2 LTS bpy module as well (a second venv, same pins otherwise).
+VENV_LTS := .venv-lts
+BPY_LTS  := 4.2.23
+test-lts: sysdeps $(VENV_LTS)/.stamp
+	$(SANDBOX) VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests-lts $(VENV_LTS)/bin/python -m pytest tests/blender -q -p no:cacheprovider
+
+$(VENV_LTS)/.stamp: requirements.txt
+	test -x $(VENV_LTS)/bin/python || $(PYTHON_SYS) -m venv $(VENV_LTS)
+	$(VENV_LTS)/bin/python -m pip install -q --upgrade pip
+	grep -v '^bpy==' requirements.txt > build/requirements-lts.txt
+	$(VENV_LTS)/bin/python -m pip install -q -r build/requirements-lts.txt bpy==$(BPY_LTS)
+	@touch $@
 
 package: sysdeps venv
 	$(PY) tools/package.py --out dist

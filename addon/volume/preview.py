@@ -274,7 +274,15 @@ def save_preview(img, path: str, file_format: str) -> None:
     """Write the preview image to ``path`` (PNG 8-bit RGBA, or float OpenEXR)."""
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     img.file_format = file_format
-    img.save(filepath=path, save_copy=True)
+    if bpy.app.version >= (4, 3, 0):
+        img.save(filepath=path, save_copy=True)
+    else:  # Blender 4.2 has no save_copy: save under the path, then restore the image's own
+        old = img.filepath_raw
+        try:
+            img.filepath_raw = path
+            img.save()
+        finally:
+            img.filepath_raw = old
     if not os.path.exists(path):
         raise OSError(f"{path}: the image could not be written")
 

@@ -29,8 +29,12 @@ def _data(name: str) -> Path:
 
 
 def _core():
+    """The installed extension's core, with the submodules the tests use imported."""
     import importlib
 
+    for sub in ("volume.io", "volume.model", "volume.camera", "volume.transfer_function",
+                "volume.reference", "render.hapt", "render.ptint"):
+        importlib.import_module(f"{PKG}.core.{sub}")
     return importlib.import_module(f"{PKG}.core")
 
 
