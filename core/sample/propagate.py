@@ -190,7 +190,9 @@ def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None)
         vs = np.sort(_connected_part(adjacency, ball, centre))
     faces = _faces_inside(F, vs, n)
     if faces.shape[0] == 0:
-        raise PropagationError(f"exemplar region around vertex {centre} (radius {radius:g}) has no triangle")
+        raise PropagationError(
+            f"exemplar region around vertex {centre} (radius {radius:g}) has no whole triangle: the "
+            "mesh's edges there are longer than the region; use a larger region radius")
     return ExemplarRegion(centre=centre, radius=radius, vertices=vs, faces=faces)
 
 
