@@ -213,7 +213,7 @@ def _bump_tips(mesh) -> np.ndarray:
 
 
 def run(out_dir: Path, ext_module: str = f"bl_ext.user_default.{EXT_ID}", *,
-        docs_images: Path | None = ROOT / "docs" / "images") -> dict:
+        docs_images: Path | None = None) -> dict:
     """The whole workflow; returns what was written, the counts and the timings (seconds).
     The pictures are copied into ``docs_images`` (None: not copied, as in the tests)."""
     import bpy
