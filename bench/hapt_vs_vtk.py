@@ -41,7 +41,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-DATA = Path("/work/shared/data/volumes")
+DATA = (Path(__file__).resolve().parents[1].parent / "shared" / "data") / "volumes"
 
 
 def psnr(img_rgb, ref_rgb, mask=None):

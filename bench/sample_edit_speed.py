@@ -1,7 +1,7 @@
 """SAMPLE query and propagation speed (thesis 5.2: one query 0.02 s on 108K vertices; one scale
 parameterised in 0.01 s, propagated to 57 scales in 0.26 s; detail transfer 0.29 s).
 
-Mesh: /work/shared/data/meshes/bumpy-cube.obj subdivided once (about 80K vertices) so the
+Mesh: ../shared/data/meshes/bumpy-cube.obj subdivided once (about 80K vertices) so the
 query runs at the thesis's size.  Prints one JSON line with medians (seconds).
 """
 import json

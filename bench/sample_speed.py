@@ -1,6 +1,6 @@
 """SAMPLE dual-space build speed (thesis 4.1 / 5.2 timings): one JSON line.
 
-Builds the dual space of the Armadillo (43K vertices, /work/shared/data/meshes) and of a 100K-vertex
+Builds the dual space of the Armadillo (43K vertices, ../shared/data/meshes) and of a 100K-vertex
 mesh made from it (midpoint subdivision, then pymeshlab quadric decimation to 200K faces; the
 making is not timed), each in its own process so peak memory is per mesh.  Per stage: wall-clock
 seconds and process CPU seconds (all threads): on a shared machine the CPU seconds are the
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import platform
 import resource
 import subprocess
@@ -21,7 +22,7 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-MESHES = os.environ.get("VOLSAMPLE_MESHES", "/work/shared/data/meshes")
+MESHES = os.environ.get("VOLSAMPLE_MESHES", str((Path(__file__).resolve().parents[1].parent / "shared" / "data") / "meshes"))
 
 
 def make_100k(path):

@@ -39,7 +39,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 MESH_NAME = "bumpy-cube.obj"
-MESH_CANDIDATES = (ROOT / "sample_data" / MESH_NAME, Path("/work/shared/data/meshes") / MESH_NAME)
+MESH_CANDIDATES = (ROOT / "sample_data" / MESH_NAME, (Path(__file__).resolve().parents[1].parent / "shared" / "data") / "meshes" / MESH_NAME)
 EXT_ID = "volsample"
 UV_MAP = "Bumps"
 IMAGE_NAME = "VolSample Grid"

@@ -21,7 +21,7 @@ MODULE = "bl_ext.user_default.volsample"
 
 pytestmark = pytest.mark.skipif(
     not (ROOT / "sample_data" / "bumpy-cube.obj").is_file()
-    and not os.path.isfile("/work/shared/data/meshes/bumpy-cube.obj"), reason="bumpy-cube.obj missing")
+    and not os.path.isfile(str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")), reason="bumpy-cube.obj missing")
 
 
 def _demo():

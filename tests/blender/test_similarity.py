@@ -6,6 +6,7 @@ the bump tips are the strict local maxima of the distance from the centre along 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
-MESH = "/work/shared/data/meshes/bumpy-cube.obj"
+MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
 EXPECTED_BUMPS = 6
 PKG = "bl_ext.user_default.volsample.addon.similarity"
 

@@ -14,6 +14,7 @@ Expectations are states captured before each operator (exact equality), not snap
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 
-MESH = "/work/shared/data/meshes/bumpy-cube.obj"
+MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
 UI = ("EXEC_DEFAULT", True)  # execution context, undo: what a button or hotkey does
 
 pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="shared mesh data not present")

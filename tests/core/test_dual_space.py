@@ -1,6 +1,7 @@
 """SAMPLE dual space (thesis 4.1): planted copies, real meshes, messy input, storage, CLI."""
 import json
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -15,7 +16,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from sample_synthetic import planted_surface  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-MESHES = "/work/shared/data/meshes"
+MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes")
 
 
 @pytest.fixture(scope="module")

@@ -368,7 +368,7 @@ def test_cli_render_hapt(tmp_path):
     import sys
     from pathlib import Path
 
-    src = Path("/work/shared/data/volumes/tetraMesh.vtk")
+    src = (Path(__file__).resolve().parents[2].parent / "shared" / "data") / "volumes" / "tetraMesh.vtk"
     if not src.is_file():
         pytest.skip("tetraMesh.vtk not available")
     root = Path(__file__).resolve().parents[2]
