@@ -29,3 +29,23 @@ except ImportError:  # core tests still run without Blender
 
 SHARED_DATA = ROOT.parent / "shared" / "data"
 SAMPLE_DATA = ROOT / "sample_data"
+
+
+# bpy 4.2 LTS (the `make test-lts` run) crashes with SIGSEGV in its own interpreter teardown once an
+# extension that registers PropertyGroups on Object has been enabled (even after it is disabled
+# again); bpy 4.3+ does not, and a minimal extension does not. The tests have finished and reported
+# by then, so on those versions the session ends with pytest's own exit status via os._exit.
+_EXIT_STATUS = None
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _EXIT_STATUS
+    _EXIT_STATUS = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    bpy_module = sys.modules.get("bpy")
+    if bpy_module is not None and tuple(bpy_module.app.version) < (4, 3, 0) and _EXIT_STATUS is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS)

@@ -108,8 +108,10 @@ def sample_uv(out: Path) -> dict:
     m = trimesh.load(mesh, force="mesh", process=False)
     # Exemplar: the vertex farthest out along +z (a bump's tip on the +z face).
     tip = int(np.argmax(m.vertices[:, 2]))
+    # Region of 10% of the diagonal: the whole bump around the tip (eps, the descriptor's disc,
+    # is 2.5%).
     rc = sample_main(["propagate", str(mesh), str(space), "--vertex", str(tip), "--apply", "uv",
-                      "--out", str(out / "sample_bumpy_uv.obj")])
+                      "--region-radius", "0.1", "--out", str(out / "sample_bumpy_uv.obj")])
     if rc:
         raise SystemExit(f"core.sample propagate failed ({rc})")
     return {"sample_bumpy_uv": str(out / "sample_bumpy_uv.obj")}

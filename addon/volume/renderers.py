@@ -1,7 +1,7 @@
 """The preview algorithms that exist in ``core`` (one dispatch point for the add-on).
 
-"Panels show only features that exist": :data:`ALGORITHMS` lists only renderers whose core module
-imports, probed once when the add-on loads. Each entry renders a normalised
+:data:`ALGORITHMS` lists the renderers of ``core`` with the modes each can show, so the panel
+offers only what an algorithm renders. Each entry renders a normalised
 :class:`core.volume.model.TetVolume` with a :class:`core.volume.camera.Camera` and a
 :class:`core.volume.transfer_function.TransferFunction` and returns ``(image, timings)``: float32
 (H, W, 4) premultiplied RGBA, row 0 bottom (the house image convention).
@@ -86,45 +86,31 @@ def _reference_adapter(render_reference):
     return render
 
 
-def _probe() -> list[Algorithm]:
-    found: list[Algorithm] = []
-    try:
-        hapt = _core("render.hapt")
-        if not (callable(hapt.render_hapt) and callable(hapt.HaptRenderer)):
-            raise AttributeError("render_hapt")
-        found.append(Algorithm("HAPT", "HAPT", "Hardware-Assisted Projected Tetrahedra (thesis 3.4): "
-                               "volume, iso-surfaces or both", _hapt_adapter(hapt),
-                               ("dvr", "iso", "dvr+iso"), ("psi", "average")))
-    except (ImportError, AttributeError):
-        pass
-    try:
-        fn = _core("render.ptint").render_ptint
-    except (ImportError, AttributeError):
-        fn = None
-    if fn is not None:
-        found += [
-            Algorithm("PTINT", "PTINT", "Projected Tetrahedra with partial pre-integration in two "
-                      "fragment steps (thesis 3.3, appendix D)", _ptint_adapter(fn, "ptint"), ("dvr",), ()),
-            Algorithm("IPTINT", "IPTINT", "PTINT with per-fragment lit iso-surfaces (thesis 3.3): "
-                      "iso-surfaces, alone or in the volume", _ptint_adapter(fn, "iptint"),
-                      ("iso", "dvr+iso"), ()),
-            Algorithm("PT", "PT", "Projected Tetrahedra with averaged colours (appendix C, the "
-                      "thesis's Basic)", _ptint_adapter(fn, "pt"), ("dvr",), ()),
-        ]
-    try:
-        fn = _core("volume.reference").render_reference
-        found.append(Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix "
-                               "B); slow, volume only", _reference_adapter(fn), ("dvr",), ()))
-    except (ImportError, AttributeError):
-        pass
-    return found
+def _algorithms() -> list[Algorithm]:
+    hapt = _core("render.hapt")
+    render_ptint = _core("render.ptint").render_ptint
+    render_reference = _core("volume.reference").render_reference
+    return [
+        Algorithm("HAPT", "HAPT", "Hardware-Assisted Projected Tetrahedra (thesis 3.4): "
+                  "volume, iso-surfaces or both", _hapt_adapter(hapt),
+                  ("dvr", "iso", "dvr+iso"), ("psi", "average")),
+        Algorithm("PTINT", "PTINT", "Projected Tetrahedra with partial pre-integration in two "
+                  "fragment steps (thesis 3.3, appendix D)", _ptint_adapter(render_ptint, "ptint"),
+                  ("dvr",), ()),
+        Algorithm("IPTINT", "IPTINT", "PTINT with per-fragment lit iso-surfaces (thesis 3.3): "
+                  "iso-surfaces, alone or in the volume", _ptint_adapter(render_ptint, "iptint"),
+                  ("iso", "dvr+iso"), ()),
+        Algorithm("PT", "PT", "Projected Tetrahedra with averaged colours (appendix C, the "
+                  "thesis's Basic)", _ptint_adapter(render_ptint, "pt"), ("dvr",), ()),
+        Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
+                  "volume only", _reference_adapter(render_reference), ("dvr",), ()),
+    ]
 
 
-ALGORITHMS: list[Algorithm] = _probe()
+ALGORITHMS: list[Algorithm] = _algorithms()
 BY_ID = {a.id: a for a in ALGORITHMS}
 #: EnumProperty items (kept alive here: Blender needs the strings to outlive the callback).
-ENUM_ITEMS = [(a.id, a.label, a.description) for a in ALGORITHMS] or [
-    ("NONE", "None", "No volume renderer could be imported from core")]
+ENUM_ITEMS = [(a.id, a.label, a.description) for a in ALGORITHMS]
 
 _MODE_NAMES = {"dvr": "Volume", "iso": "Iso-Surfaces", "dvr+iso": "Volume + Iso"}
 
