@@ -6,7 +6,13 @@
 //   zeta = exp(-(tau_f + tau_b) l / 2), alpha = 1 - zeta, C = Cb (psi - zeta) + Cf (1 - psi).
 // ISO_IN_DVR: the integral is split at each iso-value crossed by the segment (the scalar is
 // linear along the ray inside a cell) and the cell's shaded iso-surface colours are composited
-// between the pieces, back to front, so DVR and iso-surfaces are ordered exactly inside the cell.
+// between the pieces, so DVR and iso-surfaces are ordered exactly inside the cell. No local
+// arrays, no sorting: the scalar is monotonic along the segment and the N_ISO iso-values
+// (a compile-time count) are sorted ascending, so the ray meets them in ascending order when
+// sb > sf and in descending order otherwise; one unrolled loop visits them front to back
+// (constant indices only) and composites pieces and surfaces front to back inside the fragment.
+// The pieces' inner ends lie on iso-values, whose TF samples are uniforms (iso_transfer): the
+// whole split costs the two TF lookups of a plain segment plus one psi lookup per piece.
 // Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
 in vec3 f_segment;
 #ifdef PERSPECTIVE
@@ -14,9 +20,9 @@ in vec3 f_front;
 noperspective in vec2 f_back;
 #endif
 #ifdef ISO_IN_DVR
-flat in vec4 f_iso_colour[4];
-uniform int n_iso;
-uniform float iso_value[4];
+flat in vec4 f_iso_colour[N_ISO];  // premultiplied, shaded (hapt_dvr.geom)
+uniform float iso_value[N_ISO];     // normalised, ascending
+uniform vec4 iso_transfer[N_ISO];   // the transfer function at each iso-value (CPU, exact)
 #endif
 uniform sampler2D tf_texture;
 uniform sampler2D psi_texture;
@@ -28,9 +34,8 @@ vec4 transfer(float s) {
     return texture(tf_texture, vec2(clamp(s, 0.0, 1.0) * (tf_size - 1.0) / tf_size + 0.5 / tf_size, 0.5));
 }
 
-vec4 segment(float sf, float sb, float l) {
-    vec4 F = transfer(sf);
-    vec4 B = transfer(sb);
+// the segment integral from the TF samples F, B at its front and back
+vec4 integrate(vec4 F, vec4 B, float l) {
     float tf = F.a * l;
     float tb = B.a * l;
 #ifdef INTEGRATION_AVERAGE
@@ -44,6 +49,8 @@ vec4 segment(float sf, float sb, float l) {
 #endif
 }
 
+vec4 segment(float sf, float sb, float l) { return integrate(transfer(sf), transfer(sb), l); }
+
 void main() {
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
 #ifdef PERSPECTIVE
@@ -54,30 +61,33 @@ void main() {
     l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
 #endif
 #ifdef ISO_IN_DVR
-    // crossings u in (0, 1) from the front, sorted far to near
-    float u[4];
-    vec4 col[4];
-    int n = 0;
-    float ds = sb - sf;
-    for (int k = 0; k < n_iso; ++k) {
-        float t = ds != 0.0 ? (iso_value[k] - sf) / ds : -1.0;
-        if (t > 0.0 && t < 1.0) { u[n] = t; col[n] = f_iso_colour[k]; ++n; }
+    float lo = min(sf, sb), hi = max(sf, sb);
+    bool crossed = false;
+    for (int k = 0; k < N_ISO; ++k) crossed = crossed || (iso_value[k] > lo && iso_value[k] < hi);
+    vec4 F = transfer(sf), B = transfer(sb);
+    if (!crossed) {  // most fragments: one plain segment
+        frag_colour = integrate(F, B, l);
+        return;
     }
-    for (int i = 1; i < n; ++i) {  // insertion sort, descending u
-        float key = u[i]; vec4 kc = col[i]; int j = i - 1;
-        while (j >= 0 && u[j] < key) { u[j + 1] = u[j]; col[j + 1] = col[j]; --j; }
-        u[j + 1] = key; col[j + 1] = kc;
-    }
+    bool rising = sb > sf;
+    float ds = sb - sf;  // != 0: some iso-value lies strictly between sf and sb
     vec4 acc = vec4(0.0);
-    float prev = 1.0;
-    for (int i = 0; i < n; ++i) {
-        vec4 piece = segment(mix(sf, sb, u[i]), mix(sf, sb, prev), (prev - u[i]) * l);
-        acc = piece + (1.0 - piece.a) * acc;
-        acc = col[i] + (1.0 - col[i].a) * acc;
-        prev = u[i];
+    float prev = 0.0;    // front end of the next piece, as a fraction of the segment
+    vec4 front = F;      // the TF there: only the segment's two ends need texture lookups
+    for (int kk = 0; kk < N_ISO; ++kk) {
+        float value = rising ? iso_value[kk] : iso_value[N_ISO - 1 - kk];
+        float t = (value - sf) / ds;
+        if (t > 0.0 && t < 1.0) {
+            vec4 at_iso = rising ? iso_transfer[kk] : iso_transfer[N_ISO - 1 - kk];
+            vec4 piece = integrate(front, at_iso, (t - prev) * l);
+            front = at_iso;
+            acc += (1.0 - acc.a) * piece;
+            acc += (1.0 - acc.a) * (rising ? f_iso_colour[kk] : f_iso_colour[N_ISO - 1 - kk]);
+            prev = t;
+        }
     }
-    vec4 first = segment(sf, mix(sf, sb, prev), prev * l);
-    frag_colour = first + (1.0 - first.a) * acc;
+    vec4 last = integrate(front, B, (1.0 - prev) * l);
+    frag_colour = acc + (1.0 - acc.a) * last;
 #elif defined(FRAGMENT_FLOOR)
     frag_colour = vec4(0.001 * f_segment, 0.001);  // bench probe: raster + blend, no shading
 #else

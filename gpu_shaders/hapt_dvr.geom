@@ -25,11 +25,11 @@ out vec3 f_front;                  // view-space front point
 noperspective out vec2 f_back;     // scalar_back / w_back, 1 / w_back
 #endif
 #ifdef ISO_IN_DVR
-uniform int n_iso;
-uniform float iso_value[4];
+uniform float iso_value[N_ISO];  // normalised, ascending
 uniform vec4 iso_rgba[4];
 uniform vec4 lighting;  // ambient, diffuse, specular, shininess
-flat out vec4 f_iso_colour[4];  // premultiplied, shaded
+flat out vec4 f_iso_colour[N_ISO];  // premultiplied, shaded; N_ISO: compile-time count
+vec4 cell_iso[N_ISO];  // this cell's, written with every vertex (outputs are undefined after EmitVertex)
 #endif
 
 const int TTT[81] = TTT_TABLE;
@@ -39,6 +39,9 @@ float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
 void put(vec4 pos, vec3 seg, vec3 front, float w_back) {
     gl_Position = pos;
     f_segment = seg;
+#ifdef ISO_IN_DVR
+    for (int k = 0; k < N_ISO; ++k) f_iso_colour[k] = cell_iso[k];
+#endif
 #ifdef PERSPECTIVE
     f_front = front;
     f_back = vec2(seg.y / w_back, 1.0 / w_back);
@@ -101,9 +104,13 @@ void main() {
     float Xwb = (proj * vec4(back, 1.0)).w;
 
 #ifdef ISO_IN_DVR
-    vec4 colours[4];
-    iso_colours(v, s, colours);
-    for (int k = 0; k < 4; ++k) f_iso_colour[k] = colours[k];
+    // shade only cells that some iso-value crosses (the others' fragments never read them)
+    float smin = min(min(s[0], s[1]), min(s[2], s[3])), smax = max(max(s[0], s[1]), max(s[2], s[3]));
+    bool crossed = false;
+    for (int k = 0; k < N_ISO; ++k) crossed = crossed || (iso_value[k] > smin && iso_value[k] < smax);
+    vec4 colours[4] = vec4[4](vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
+    if (crossed) iso_colours(v, s, colours);
+    for (int k = 0; k < N_ISO; ++k) cell_iso[k] = colours[k];
 #endif
 
 #define PUT(q) put(c[q], vec3(s[q], s[q], 0.0), v[q], c[q].w)

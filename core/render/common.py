@@ -6,12 +6,19 @@
   Angel 2004; thesis 2.1.1) as an R x R R32F texture, linear filtering, clamped. Row ``jb``,
   column ``if``; sample at ``(gamma_f + .5/R, gamma_b + .5/R)``.
 * :func:`composite_background` -- premultiplied image over an opaque or premultiplied background.
+* :func:`bind_tables` -- the TF and psi textures on units 0 and 1 of a program that samples them.
+* :func:`draw_back_to_front` -- one blended pass (ONE, ONE_MINUS_SRC_ALPHA) into a render target:
+  clear, draw, finish, read back, background; with the time stamps the renderers' timings use.
+* :func:`stage_timings` -- ``{stage_ms: ...}`` and ``frame_ms`` from consecutive time stamps.
 * :func:`transfer_table` -- the (256, 4) float32 table from a TransferFunction (or an array).
 * :func:`transparent_tets` -- the CPU early-discard test of HAPT (thesis 3.4, "Time-Varying
   Rendering"): cells whose whole scalar interval maps to zero attenuation and crosses no
   iso-value.
 """
 from __future__ import annotations
+
+import time
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -90,6 +97,68 @@ def composite_background(image: np.ndarray, background=None) -> np.ndarray:
     elif bg.shape != img.shape:
         raise ValueError(f"background image shape {bg.shape} does not match {img.shape}")
     return (img + (1.0 - img[..., 3:4]) * bg).astype(np.float32)
+
+
+def bind_tables(prog, tf_tex, tf_size: int, psi_tex, psi_resolution: int) -> None:
+    """Bind the transfer function (unit 0, ``tf_texture`` / ``tf_size``) and the psi table
+    (unit 1, ``psi_texture`` / ``psi_size``) for the fragment stages' ray integration
+    (thesis 2.1.1), each only where ``prog`` samples it."""
+    if "tf_texture" in prog:
+        tf_tex.use(0)
+        prog["tf_texture"].value = 0
+        prog["tf_size"].value = float(tf_size)
+    if "psi_texture" in prog:
+        psi_tex.use(1)
+        prog["psi_texture"].value = 1
+        prog["psi_size"].value = float(psi_resolution)
+
+
+class BlendedPass(NamedTuple):
+    """What :func:`draw_back_to_front` returns: the (H, W, 4) premultiplied image (over the
+    background when one was asked), what ``draw()`` returned, and ``time.perf_counter()`` once
+    the GL work had finished (``drawn``) and once the image was read back (``read``)."""
+
+    image: np.ndarray
+    value: Any
+    drawn: float
+    read: float
+
+
+def draw_back_to_front(ctx, target, draw: Callable[[], Any], background=None) -> BlendedPass:
+    """One back-to-front compositing pass of the cell-projection renderers (thesis 2.1, 3.3,
+    3.4): ``target`` (a RenderTarget) is bound and cleared to transparent black, depth test and
+    culling are off, blending is (ONE, ONE_MINUS_SRC_ALPHA) with FUNC_ADD -- premultiplied
+    fragments drawn back to front -- then ``draw()`` issues the draw calls, the context is
+    finished (so ``drawn`` covers the GL work), the image is read back, blending is disabled
+    again (also when ``draw`` raises) and the image is composited over ``background``
+    (:func:`composite_background`)."""
+    import moderngl
+
+    target.use()
+    target.clear()
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    ctx.enable(moderngl.BLEND)
+    try:
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.blend_equation = moderngl.FUNC_ADD
+        value = draw()
+        ctx.finish()
+        drawn = time.perf_counter()
+        image = target.read()
+    finally:
+        ctx.disable(moderngl.BLEND)
+    read = time.perf_counter()
+    return BlendedPass(composite_background(image, background), value, drawn, read)
+
+
+def stage_timings(names, stamps) -> dict:
+    """Milliseconds between consecutive ``time.perf_counter()`` stamps, ``names[i]`` for
+    ``stamps[i + 1] - stamps[i]``, plus ``frame_ms`` from the first stamp to the last."""
+    if len(stamps) != len(names) + 1:
+        raise ValueError(f"{len(names)} stage names need {len(names) + 1} time stamps, got {len(stamps)}")
+    out = {name: (b - a) * 1e3 for name, a, b in zip(names, stamps[:-1], stamps[1:])}
+    out["frame_ms"] = (stamps[-1] - stamps[0]) * 1e3
+    return out
 
 
 def opaque_tau_flags(table: np.ndarray) -> np.ndarray:

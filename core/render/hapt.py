@@ -10,9 +10,11 @@ by partial pre-integration or PT averaging (``hapt.frag``), blended back to fron
 (ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target.
 
 Modes: ``'dvr'``, ``'iso'`` (marching tetrahedra, flat normals, head light) and ``'dvr+iso'``
-(one program: the DVR fragments split the ray integral at every iso-value the segment crosses
-and composite the cell's shaded iso colour between the pieces, which orders DVR and surface
-exactly inside the cell; the iso-surface's coverage is that of the crossing segments).
+(one program per iso count: the DVR fragments split the ray integral at every iso-value the
+segment crosses and composite the cell's shaded iso colour between the pieces, which orders DVR
+and surface exactly inside the cell; the crossings are visited front to back from the sign of
+sb - sf in an unrolled loop, without local arrays or sorting; the iso-surface's coverage is that
+of the crossing segments).
 
 Data paths for the four vertices (``fetch``): ``'attributes'`` (four vec4 attributes per point,
 64 bytes per cell) or ``'ssbo'`` (the vertices resident in a storage buffer, a per-cell ivec4 of
@@ -52,7 +54,8 @@ import numpy as np
 from ..gpu import RenderTarget, get_context, gl_info, load_program
 from ..volume.model import TetVolume
 from .classification import glsl_table
-from .common import composite_background, psi_texture, tf_texture, transfer_table
+from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
+                     transfer_table)
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
@@ -238,7 +241,7 @@ class HaptRenderer:
     # ------------------------------------------------------------------ GL objects
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
                  n_iso: int = MAX_ISO):
-        key = (mode, integration, null, perspective) + ((n_iso,) if mode == "iso" else ())
+        key = (mode, integration, null, perspective) + ((n_iso,) if mode != "dvr" and not null else ())
         if key in self._programs:
             return self._programs[key], key
         defines = {"TTT_TABLE": glsl_table(), **self.extra_defines}
@@ -248,8 +251,10 @@ class HaptRenderer:
             defines["FETCH_SSBO"] = 1
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
-        if mode == "dvr+iso":
+        if mode == "dvr+iso" and not null:
+            # the fragment stage visits the iso-values in an unrolled loop of N_ISO steps
             defines["ISO_IN_DVR"] = 1
+            defines["N_ISO"] = max(1, int(n_iso))
         if perspective:
             defines["PERSPECTIVE"] = 1
         if null == "emit":
@@ -356,66 +361,55 @@ class HaptRenderer:
         prog["view"].write(camera.gl_matrix(camera.view))
         if "proj" in prog:
             prog["proj"].write(camera.gl_matrix(camera.projection))
-        if "tf_texture" in prog:
-            self._tf_tex.use(0)
-            prog["tf_texture"].value = 0
-            prog["tf_size"].value = float(len(table))
-        if "psi_texture" in prog:
-            self._psi_tex.use(1)
-            prog["psi_texture"].value = 1
-            prog["psi_size"].value = float(self.psi_resolution)
+        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
         if mode != "dvr" and not null:
             n = len(iso_values)
             vals = np.zeros(MAX_ISO, dtype=np.float32)
             cols = np.zeros((MAX_ISO, 4), dtype=np.float32)
             vals[:n], cols[:n] = iso_values, iso_colours
-            prog["n_iso"].value = n
-            prog["iso_value"].write(vals.tobytes())
-            prog["iso_rgba"].write(cols.tobytes())
+            if "n_iso" in prog:
+                prog["n_iso"].value = n
+            # the TF at each iso-value ('dvr+iso': the split pieces' inner ends), as the texture's
+            # linear filter gives it at s (N - 1) between entries
+            grid = np.arange(len(table), dtype=np.float64) / (len(table) - 1)
+            at_iso = np.stack([np.interp(np.clip(vals, 0.0, 1.0), grid, table[:, c]) for c in range(4)],
+                              axis=1).astype(np.float32)
+            # the active length of the arrays: 4 ('iso'), N_ISO ('dvr+iso', unused slots optimised out)
+            for name, data in (("iso_value", vals), ("iso_rgba", cols), ("iso_transfer", at_iso)):
+                if name in prog:
+                    prog[name].write(data[:prog[name].array_length].tobytes())
             prog["lighting"].value = tuple(float(x) for x in lighting)
         if self.fetch == "ssbo":
             self._vertex_ssbo.bind_to_storage_buffer(0)
 
-        target = self._target_for(camera)
-        target.use()
-        target.clear()
         import moderngl
 
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        ctx.enable(moderngl.BLEND)
-        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        ctx.blend_equation = moderngl.FUNC_ADD
-        chunks = 0
-        if self.resident:
-            if len(order):
-                self._index.orphan()
-                self._index.write(np.ascontiguousarray(order, dtype=np.int32))
-                vao.render(moderngl.POINTS, vertices=len(order))
-            chunks = 1
-        else:
+        def draw():  # -> number of draw calls (chunks)
+            if self.resident:
+                if len(order):
+                    self._index.orphan()
+                    self._index.write(np.ascontiguousarray(order, dtype=np.int32))
+                    vao.render(moderngl.POINTS, vertices=len(order))
+                return 1
+            chunks = 0
             for a in range(0, len(order), self.chunk_cells):
                 part = order[a:a + self.chunk_cells]
                 self._stream.orphan()
                 self._stream.write(np.ascontiguousarray(self._cells[part]))
                 vao.render(moderngl.POINTS, vertices=len(part))
                 chunks += 1
-        ctx.finish()
-        t3 = time.perf_counter()
-        image = target.read()
-        ctx.disable(moderngl.BLEND)
-        t4 = time.perf_counter()
-        image = composite_background(image, background)
-        timings = {
-            "sort_ms": (t1 - t0) * 1e3,
-            "filter_ms": (t2 - t1) * 1e3,
-            "draw_ms": (t3 - t2) * 1e3,
-            "readback_ms": (t4 - t3) * 1e3,
-            "frame_ms": (t4 - t0) * 1e3,
+            return chunks
+
+        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
+        timings = stage_timings(("sort_ms", "filter_ms", "draw_ms", "readback_ms"),
+                                (t0, t1, t2, frame.drawn, frame.read))
+        timings.update({
             "cells_drawn": int(len(order)),
             "sort_cached": sort_cached,
-            "chunks": chunks,
+            "chunks": frame.value,
             "gpu_bytes": self.gpu_bytes,
-        }
+        })
+        image = frame.image
         return image, timings
 
     def release(self):

@@ -48,7 +48,8 @@ import numpy as np
 from ..gpu import RenderTarget, get_context, gl_info, load_program
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
-from .common import composite_background, psi_texture, tf_texture, transfer_table, transparent_tets
+from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
+                     transfer_table, transparent_tets)
 from .hapt import HaptError, parse_iso
 
 VARIANTS = ("pt", "ptint", "iptint")
@@ -502,14 +503,7 @@ class PtintRenderer:
         self._allocated["tf_texture"] = table.nbytes
         prog["view"].write(camera.gl_matrix(camera.view))
         prog["proj"].write(camera.gl_matrix(camera.projection))
-        if "tf_texture" in prog:
-            self._tf_tex.use(0)
-            prog["tf_texture"].value = 0
-            prog["tf_size"].value = float(len(table))
-        if "psi_texture" in prog:
-            self._psi_tex.use(1)
-            prog["psi_texture"].value = 1
-            prog["psi_size"].value = float(self.psi_resolution)
+        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
         if gradients:
             rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
             normal_matrix = np.linalg.inv(rot).T
@@ -525,32 +519,16 @@ class PtintRenderer:
                 d /= np.linalg.norm(d)
                 prog["head_light"].value = 0
                 prog["light_direction"].value = tuple(float(x) for x in d)
-        target = self._target_for(camera)
-        target.use()
-        target.clear()
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        ctx.enable(moderngl.BLEND)
-        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        ctx.blend_equation = moderngl.FUNC_ADD
-        if len(indices):
-            vao.render(moderngl.TRIANGLE_FAN, vertices=len(indices))
-        ctx.finish()
-        t5 = time.perf_counter()
-        image = target.read()
-        ctx.disable(moderngl.BLEND)
-        t6 = time.perf_counter()
-        image = composite_background(image, background)
-        timings = {
-            "step1_ms": (t1 - t0) * 1e3,
-            "readback_ms": (t2 - t1) * 1e3,
-            "sort_ms": (t3 - t2) * 1e3,
-            "arrays_ms": (t4 - t3) * 1e3,
-            "draw_ms": (t5 - t4) * 1e3,
-            "image_readback_ms": (t6 - t5) * 1e3,
-            "frame_ms": (t6 - t0) * 1e3,
-            "cells_drawn": int(len(cells)),
-            "gpu_bytes": self.gpu_bytes,
-        }
+        def draw():
+            if len(indices):
+                vao.render(moderngl.TRIANGLE_FAN, vertices=len(indices))
+
+        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
+        timings = stage_timings(
+            ("step1_ms", "readback_ms", "sort_ms", "arrays_ms", "draw_ms", "image_readback_ms"),
+            (t0, t1, t2, t3, t4, frame.drawn, frame.read))
+        timings.update({"cells_drawn": int(len(cells)), "gpu_bytes": self.gpu_bytes})
+        image = frame.image
         return image, timings
 
     def release(self):

@@ -249,6 +249,53 @@ def test_dvr_plus_iso_splits_the_ray_integral_at_the_surface():
     assert np.abs(both - expect)[inner].max() < 2e-3
 
 
+@pytest.mark.parametrize("azimuth", [60.0, 240.0])
+def test_dvr_plus_iso_orders_several_crossings_in_one_cell(azimuth):
+    # three translucent planes x = x_k of a linear field, two of them inside the same cell
+    # (cells span [-0.8, 0] and [0, 0.8] in x), seen with x rising and falling
+    # along the rays (azimuths 180 degrees apart): front-to-back compositing of DVR pieces and
+    # surfaces, analytic.
+    vol = _x_field_grid()
+    tau, dvr_rgb = 0.9, np.array([0.2, 0.9, 0.4])
+    iso = [(0.45, (0.1, 0.2, 1.0, 0.5)), (-0.3, (1.0, 0.0, 0.5, 0.6)), (0.1, (1.0, 1.0, 0.0, 0.4))]
+    cam = Camera.orbit(azimuth, 15, size=96)
+    r = HaptRenderer(vol)
+    img, _ = r.render(cam, constant_tf(colour=tuple(dvr_rgb), tau=tau), mode="dvr+iso", iso=iso,
+                      lighting=(1.0, 0, 0, 1))  # ambient only: surface colour = rgb
+    r.release()
+    o, d = cam.pixel_rays()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (-0.8 - o) / d, (0.8 - o) / d
+        t_in = np.minimum(ta, tb).max(-1)
+        t_out = np.maximum(ta, tb).min(-1)
+        hits = [((x - o[..., 0]) / d[..., 0], np.array(c)) for x, c in iso]
+    inside = t_out > t_in
+    events = sorted(hits, key=lambda h: float(np.nanmedian(h[0][inside])))  # same order in every pixel
+    rgb, alpha = np.zeros(inside.shape + (3,)), np.zeros(inside.shape)
+    prev = t_in.copy()
+    stable = inside.copy()
+
+    def over(c, a):  # composite a premultiplied (c, a) behind the accumulated colour
+        rgb[...] += (1 - alpha)[..., None] * c
+        alpha[...] += (1 - alpha) * a
+
+    for tp, col in events:
+        crossed = inside & (tp > t_in) & (tp < t_out)
+        stable &= interior(crossed, 3) | interior(~crossed, 3)
+        length = np.where(crossed, tp - prev, 0.0)
+        a = 1 - np.exp(-tau * length)
+        over(dvr_rgb * a[..., None], a)
+        over(np.where(crossed[..., None], col[:3] * col[3], 0.0), np.where(crossed, col[3], 0.0))
+        prev = np.where(crossed, tp, prev)
+    a = 1 - np.exp(-tau * np.clip(t_out - prev, 0, None))
+    over(dvr_rgb * a[..., None], np.where(inside, a, 0.0))
+    expect = np.concatenate([rgb, alpha[..., None]], axis=-1)
+    check = interior(inside, 3) & stable
+    n_cross = sum(inside & (tp > t_in) & (tp < t_out) for tp, _ in hits)
+    assert (check & (n_cross == 3)).sum() > 200
+    assert np.abs(img - expect)[check].max() < 2e-3
+
+
 def test_chunked_streaming_equals_one_draw():
     vol = _x_field_grid(4)
     tf = TransferFunction.preset("hapt")
