@@ -54,8 +54,12 @@ def register(subparsers) -> None:
             p.set_defaults(func=_query)
 
 
-def _fail(msg) -> int:
-    print(f"error: {msg}", file=sys.stderr)
+def _fail(msg, path=None) -> int:
+    """One line on stderr, naming the file when the message does not already."""
+    text = str(msg)
+    if path is not None and str(path) not in text:
+        text = f"{path}: {text}"
+    print(f"error: {text}", file=sys.stderr)
     return 2
 
 
@@ -101,7 +105,7 @@ def _query(args) -> int:
         res = _regions(space, cleaned, radius, args)
         t2 = time.perf_counter()
     except (MeshError, ValueError, FileNotFoundError) as exc:
-        return _fail(exc)
+        return _fail(exc, args.mesh)
     print(json.dumps({"vertex": args.vertex, "region_radius": radius, "regions": _region_json(space, res),
                       "load_s": round(t1 - t0, 4), "query_s": round(t2 - t1, 4)}))
     return 0
@@ -168,7 +172,7 @@ def _propagate(args) -> int:
         t2 = time.perf_counter()
         write_obj(args.out, new_vertices, faces, uv)
     except (MeshError, ValueError, FileNotFoundError, PropagationError, ParameterizationError) as exc:
-        return _fail(exc)
+        return _fail(exc, args.mesh)
     except OSError as exc:
         return _fail(f"{args.out}: cannot write ({exc.strerror or exc})")
     print(json.dumps({"vertex": args.vertex, "apply": args.apply, "region_radius": radius,
