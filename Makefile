@@ -11,7 +11,7 @@ SANDBOX    := HOME=$(SCRATCH)/home XDG_CACHE_HOME=$(SCRATCH)/cache \
 EXT_ZIP    := build/ext/volsample-$(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml).zip
 SOURCES    := $(shell git ls-files '*.py' '*.toml' 'gpu_shaders/*' 2>/dev/null)
 
-.PHONY: demo test test-core test-blender test-lts package bench sysdeps venv ext clean
+.PHONY: demo test test-core test-blender test-lts package package-check bench sysdeps venv ext clean
 
 demo: sysdeps venv ext
 	@mkdir -p out $(SCRATCH)/home $(SCRATCH)/cache $(SCRATCH)/config $(SCRATCH)/blender-user
@@ -42,6 +42,16 @@ $(VENV_LTS)/.stamp: requirements.txt
 
 package: sysdeps venv
 	$(PY) tools/package.py --out dist
+
+# The linux-x64 release zip installed in a bpy that has nothing but numpy: its wheels must serve.
+VENV_BARE := .venv-bare
+package-check: package
+	test -x $(VENV_BARE)/bin/python || $(PYTHON_SYS) -m venv $(VENV_BARE)
+	$(VENV_BARE)/bin/python -m pip install -q $$(grep -E '^(bpy|numpy)==' requirements.txt)
+	rm -rf $(SCRATCH)/bare && mkdir -p $(SCRATCH)/bare
+	HOME=$(SCRATCH)/bare XDG_CACHE_HOME=$(SCRATCH)/bare/cache XDG_CONFIG_HOME=$(SCRATCH)/bare/config \
+	  BLENDER_USER_RESOURCES=$(SCRATCH)/bare/blender-user \
+	  $(VENV_BARE)/bin/python tools/check_release_zip.py dist/$(notdir $(basename $(EXT_ZIP)))-linux_x64.zip
 
 bench: sysdeps venv $(VENV)/.bench-stamp
 	@mkdir -p out/bench
