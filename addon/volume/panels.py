@@ -14,7 +14,7 @@ import os
 import bpy
 
 from ..utils import register_classes, unregister_classes
-from . import renderers
+from . import renderers, tf_ramp
 
 
 def _volume_object(context):
@@ -63,6 +63,11 @@ def draw_volume_panel(layout, context):
     row.label(text="Transfer Function", icon="COLOR")
     row.operator_menu_enum("volsample.tf_preset", "preset", text="Preset")
     if s.tf_texture is not None and s.tf_texture.use_color_ramp:
+        shared = tf_ramp.objects_sharing(obj)
+        if shared:
+            row = box.row()
+            row.label(text=f"Shared with {len(shared)} other object(s)", icon="LINKED")
+            row.operator("volsample.tf_single_user", text="Make Single User")
         box.template_color_ramp(s.tf_texture, "color_ramp", expand=True)
     else:
         box.label(text="No colour ramp: choose a preset", icon="ERROR")

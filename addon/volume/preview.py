@@ -264,6 +264,29 @@ class VOLSAMPLE_OT_tf_preset(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class VOLSAMPLE_OT_tf_single_user(bpy.types.Operator):
+    """Give the active volume its own copy of a transfer function it shares with other objects"""
+
+    bl_idname = "volsample.tf_single_user"
+    bl_label = "Make Transfer Function Single User"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _is_volume(context.object):
+            cls.poll_message_set("The active object is not a VolSample volume")
+            return False
+        if not tf_ramp.objects_sharing(context.object):
+            cls.poll_message_set("The transfer function is not shared with another object")
+            return False
+        return True
+
+    def execute(self, context):
+        tf_ramp.make_single_user(context.object)
+        request_live_render(context.object)
+        return {"FINISHED"}
+
+
 # ---------------------------------------------------------------------- animation
 def frame_path(base: str, frame: int, file_format: str) -> str:
     ext = ".exr" if file_format == "OPEN_EXR" else ".png"
@@ -513,7 +536,8 @@ def _on_load_post(*_args):
 _HANDLERS = (("depsgraph_update_post", _on_depsgraph_update), ("frame_change_post", _on_frame_change),
              ("load_post", _on_load_post))
 
-CLASSES = (VOLSAMPLE_OT_preview_render, VOLSAMPLE_OT_tf_preset, VOLSAMPLE_OT_preview_render_animation)
+CLASSES = (VOLSAMPLE_OT_preview_render, VOLSAMPLE_OT_tf_preset, VOLSAMPLE_OT_tf_single_user,
+           VOLSAMPLE_OT_preview_render_animation)
 
 
 def register():

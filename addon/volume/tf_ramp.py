@@ -39,6 +39,26 @@ def ensure_texture(obj, preset: str | None = "hapt") -> bpy.types.Texture:
     return tex
 
 
+def objects_sharing(obj) -> list:
+    """Other volume objects whose transfer function is the same texture as ``obj``'s (a duplicated
+    object shares it, as duplicates share materials)."""
+    tex = obj.volsample_volume.tf_texture
+    if tex is None:
+        return []
+    return [o for o in bpy.data.objects
+            if o is not obj and getattr(o, "volsample_volume", None) is not None
+            and o.volsample_volume.tf_texture == tex]
+
+
+def make_single_user(obj) -> bpy.types.Texture:
+    """Give ``obj`` its own copy of a shared transfer-function texture (named after it)."""
+    tex = obj.volsample_volume.tf_texture
+    copy = tex.copy()
+    copy.name = texture_name(obj)
+    obj.volsample_volume.tf_texture = copy
+    return copy
+
+
 def ramp_table(ramp: bpy.types.ColorRamp) -> np.ndarray:
     """(256, 4) float32: the ramp evaluated at ``i / 255`` (clipped to [0, 1])."""
     table = np.array([ramp.evaluate(i / (TF_SIZE - 1)) for i in range(TF_SIZE)], dtype=np.float64)

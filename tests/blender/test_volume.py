@@ -627,3 +627,25 @@ def test_demo_writes_blend_and_previews(scene, tmp_path):
     b = bpy.data.images.load(written[1], check_existing=False)
     pa, pb = (np.array(i.pixels[:]).reshape(SIZE, SIZE, 4) for i in (a, b))
     assert pa[..., 3].max() > 0.3 and np.abs(pa - pb).max() > 0.05  # the iso-surface shows
+
+
+def test_duplicate_shares_transfer_function_until_made_single_user(spx, scene):
+    """A duplicated volume object shares the transfer-function texture (as duplicates share
+    materials); Make Single User gives it its own copy, after which editing one ramp leaves the
+    other object's image as the core renders it with the original transfer function."""
+    from bl_ext.user_default.volsample.addon.volume import tf_ramp
+
+    dup = spx.copy()
+    scene.collection.objects.link(dup)
+    assert tf_ramp.objects_sharing(dup) == [spx]
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        assert bpy.ops.volsample.tf_single_user.poll()
+    with bpy.context.temp_override(object=dup, active_object=dup):
+        assert bpy.ops.volsample.tf_single_user() == {"FINISHED"}
+        assert not bpy.ops.volsample.tf_single_user.poll()
+    assert dup.volsample_volume.tf_texture != spx.volsample_volume.tf_texture
+    assert tf_ramp.objects_sharing(spx) == [] and tf_ramp.objects_sharing(dup) == []
+    ramp = dup.volsample_volume.tf_texture.color_ramp
+    for e in ramp.elements:
+        e.color = (0.0, 1.0, 0.0, 0.9)
+    np.testing.assert_allclose(_render(spx), _expected_image(spx), rtol=0, atol=1e-6)
