@@ -218,3 +218,22 @@ def finite_or_masked(path, scalars: np.ndarray, mask_nonfinite: bool) -> np.ndar
     s = s.copy()
     s[~fin] = s[fin].min()
     return s
+
+
+def grid_scalars(path, dims, point_arrays, cell_arrays, field, mask_nonfinite: bool):
+    """The grid's point scalars from the chosen field: point data as is, cell data averaged to the
+    points (with a warning); non-finite values rejected or masked. Returns (scalars, field name)."""
+    import warnings
+
+    nx, ny, nz = dims
+    npts = nx * ny * nz
+    ncells = max(nx - 1, 1) * max(ny - 1, 1) * max(nz - 1, 1)
+    kind, fname, vals = choose_field(path, point_arrays, cell_arrays, field)
+    if kind == "point":
+        scalars, fname = to_scalar(path, fname, vals, npts)
+    else:
+        s, fname = to_scalar(path, fname, vals, ncells)
+        warnings.warn(f"{path}: {fname!r} is cell data; averaged to the grid points", stacklevel=3)
+        scalars = grid_cell_to_point(dims, s)
+        fname = f"{fname} (cell data)"
+    return finite_or_masked(path, scalars, mask_nonfinite), fname

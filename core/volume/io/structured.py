@@ -10,16 +10,12 @@ then ``POINT_DATA``/``CELL_DATA`` sections with ``SCALARS`` (+ ``LOOKUP_TABLE``)
 """
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..model import CurvilinearVolume, RegularVolume, VolumeError
-from ._common import (
-    ByteCursor, choose_field, fail, finite_or_masked, grid_cell_to_point, read_bytes, read_head,
-    spatial_dims, to_scalar,
-)
+from ._common import ByteCursor, fail, grid_scalars, read_bytes, read_head, spatial_dims
 
 #: Legacy VTK type names -> numpy dtypes (binary data is big-endian).
 VTK_TYPES = {
@@ -234,15 +230,7 @@ def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, na
     for k, v in cell_arrays:
         if len(v) != ncells:
             raise fail(path, f"CELL_DATA array {k!r} has {len(v)} values, the grid has {ncells} cells")
-    kind_, fname, vals = choose_field(path, point_arrays, cell_arrays, field)
-    if kind_ == "point":
-        scalars, fname = to_scalar(path, fname, vals, npts)
-    else:
-        s, fname = to_scalar(path, fname, vals, ncells)
-        warnings.warn(f"{path}: {fname!r} is cell data; averaged to the grid points", stacklevel=2)
-        scalars = grid_cell_to_point(dims, s)
-        fname = f"{fname} (cell data)"
-    scalars = finite_or_masked(path, scalars, mask_nonfinite)
+    scalars, fname = grid_scalars(path, dims, point_arrays, cell_arrays, field, mask_nonfinite)
     nm = name or path.stem
 
     if kind == "STRUCTURED_POINTS":

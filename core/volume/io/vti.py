@@ -16,7 +16,6 @@ import binascii
 import lzma
 import math
 import re
-import warnings
 import xml.etree.ElementTree as ET
 import zlib
 from pathlib import Path
@@ -24,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import CurvilinearVolume, RegularVolume
-from ._common import choose_field, fail, finite_or_masked, grid_cell_to_point, read_bytes, to_scalar
+from ._common import fail, grid_scalars, read_bytes
 
 XML_TYPES = {
     "Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4", "UInt32": "u4",
@@ -328,15 +327,7 @@ def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name:
         active = pd_el.get("Scalars") if pd_el is not None else None
         if active and active in point_full:
             field = active
-    kind_, fname, vals = choose_field(path, pa, ca, field)
-    if kind_ == "point":
-        scalars, fname = to_scalar(path, fname, vals, npts)
-    else:
-        s, fname = to_scalar(path, fname, vals, ncells)
-        warnings.warn(f"{path}: {fname!r} is cell data; averaged to the grid points", stacklevel=2)
-        scalars = grid_cell_to_point(dims, s)
-        fname = f"{fname} (cell data)"
-    scalars = finite_or_masked(path, scalars, mask_nonfinite)
+    scalars, fname = grid_scalars(path, dims, pa, ca, field, mask_nonfinite)
     nm = name or path.stem
 
     if kind == "ImageData":
