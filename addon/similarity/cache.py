@@ -21,7 +21,6 @@ from __future__ import annotations
 import os
 from collections import OrderedDict
 
-import numpy as np
 
 import bpy
 from bpy.app.handlers import persistent

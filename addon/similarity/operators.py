@@ -698,7 +698,6 @@ class VOLSAMPLE_OT_propagate_attribute(TargetOptions, bpy.types.Operator):
                 raise OperatorError("Choose a colour attribute or vertex group")
             g = Gathered(context, active, work)
             found, plan = self.plan(g)
-            n_clean = len(g.space.vertices)
             src = g.space.source_vertex
             region = np.unique(np.concatenate([plan.exemplar.vertices, plan.vertices]))
             if kind == "COLOR":

@@ -13,7 +13,6 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
-from mathutils import Vector  # noqa: E402
 
 MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
 EXPECTED_BUMPS = 6

@@ -4,8 +4,7 @@ import types
 import numpy as np
 import pytest
 
-from core.sample.query import (QueryError, distance_colours, dual_distances,
-                               non_overlapping_centres, similar_regions)
+from core.sample.query import QueryError, distance_colours, dual_distances, similar_regions
 
 
 def fake_space(n=3000, k=25, seed=0):

@@ -277,7 +277,7 @@ def _legacy_structured(path, kind, dims, values, binary=False, points=None, orig
     tail = f"POINT_DATA {values.size}\nFIELD extra 1\nfoo 2 {values.size} float\n"
     extra = np.zeros(2 * values.size)
     tail_b = tail.encode() + ((extra.astype(">f4").tobytes() + b"\n") if binary else (" ".join("0" for _ in extra) + "\n").encode())
-    sc = f"SCALARS density short 1\nLOOKUP_TABLE default\n".encode()
+    sc = "SCALARS density short 1\nLOOKUP_TABLE default\n".encode()
     sc += (values.astype(">i2").tobytes() + b"\n") if binary else (" ".join(map(str, values.tolist())) + "\n").encode()
     path.write_bytes(head.encode() + body + tail_b + sc)
 
