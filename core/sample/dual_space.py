@@ -5,10 +5,10 @@ Gaussian-weighted average of the Zernike magnitudes of its heightmap); similar v
 nearest neighbours under the Euclidean metric, s(v_i, v_j) = d(z_sigma_i, z_sigma_j) (4.5).
 
 Pipeline of ``DualSpace.build``: clean the mesh (``mesh.clean_mesh``), local frames
-(``frames.vertex_frames``), heightmaps (``heightmap.heightmaps``, disc radius
-eps = radius * bounding-box diagonal; then the sign of u fixed by the heightmap,
-``orient_frames``), Zernike magnitudes of heights / eps (``zernike.magnitudes``), region
-average with sigma = eps / 2 (``region.region_descriptors``).
+(``frames.vertex_frames``, angle-weighted normals by default), heightmaps
+(``heightmap.heightmaps``, disc radius eps = radius * bounding-box diagonal; then the sign of u
+fixed by the heightmap, ``orient_frames``), Zernike magnitudes of heights / eps
+(``zernike.magnitudes``), region average with sigma = eps / 2 (``region.region_descriptors``).
 
 The fraction 0.2 was chosen on the planted synthetic surface (tests/core/sample_synthetic.py,
 seeds 1 and 2, every copy centre queried): precision and recall 1.0 at 0.2; at 0.15 recall
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .frames import vertex_frames
+from .frames import NORMAL_WEIGHTINGS, vertex_frames
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh
 from .region import region_descriptors
@@ -119,13 +119,16 @@ class DualSpace:
     # ------------------------------------------------------------------ build
     @classmethod
     def build(cls, vertices, faces, radius: float = DEFAULT_RADIUS, grid: int = DEFAULT_GRID,
-              order: int = DEFAULT_ORDER, progress=None, threads: int = 2, name: str = "mesh"):
+              order: int = DEFAULT_ORDER, progress=None, threads: int = 2, name: str = "mesh",
+              normal_weighting: str = "angle"):
         """Compute the dual space of a caller mesh.
 
         ``progress(fraction, stage_name)``: called between and during stages; returning False
         cancels the build with ``BuildCancelled``.  ``timings``: heightmap_s, zernike_s,
         region_s, total_s (plus clean_s, frames_s) wall-clock seconds, and the same keys with
-        ``_cpu_s`` for the process CPU time (all threads) of each stage.
+        ``_cpu_s`` for the process CPU time (all threads) of each stage.  ``normal_weighting``:
+        the vertex normals of the frames, "angle" (default) or "area" (``frames.vertex_normals``;
+        recorded in ``report``).
         """
         if not 0 < float(radius) < 1:
             raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
@@ -133,6 +136,9 @@ class DualSpace:
         if int(grid) < 2 or int(order) < 0:
             raise ValueError(f"{name}: need grid >= 2 and order >= 0, got {grid}, {order}")
         grid, order = int(grid), int(order)
+        if normal_weighting not in NORMAL_WEIGHTINGS:
+            raise ValueError(f"{name}: unknown normal_weighting {normal_weighting!r} "
+                             f"(use one of {', '.join(NORMAL_WEIGHTINGS)})")
 
         def report(fraction, stage):
             if progress is not None and progress(float(fraction), stage) is False:
@@ -149,7 +155,8 @@ class DualSpace:
         mesh = clean_mesh(vertices, faces, name=name)
         mark()
         report(0.02, "frames")
-        normals, tu, tv, used = vertex_frames(mesh.vertices, mesh.faces)
+        normals, tu, tv, used = vertex_frames(mesh.vertices, mesh.faces,
+                                              normal_weighting=normal_weighting)
         mark()
         diag = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
         eps = float(radius) * diag
@@ -173,6 +180,7 @@ class DualSpace:
         mark()
         report(1.0, "done")
         info = dict(mesh.report)
+        info["normal_weighting"] = normal_weighting
         info["curvature_frames"] = int(np.count_nonzero(used))
         info["fallback_frames"] = int(len(used) - np.count_nonzero(used))
         disc = np.isfinite(hm).sum(axis=(1, 2))

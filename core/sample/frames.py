@@ -5,8 +5,9 @@ principal curvature directions.  The thesis notes that these directions are not 
 not matter for the descriptor (Zernike magnitudes are rotation invariant) but gives the
 propagation a starting alignment (thesis 4.1, "Propagating Mesh Processing").
 
-* normal ``w``: area-weighted average of the incident face normals (fallback where they cancel:
-  the normal of the largest incident face);
+* normal ``w``: angle-weighted average of the incident unit face normals (Thurmer & Wuthrich;
+  area-weighted as an option; fallback where they cancel: the normal of the largest incident
+  face);
 * ``tangent_u``: a principal direction, projected onto the tangent plane: by default from
   pymeshlab's quadric fitting, optionally the maximal-curvature direction of a least-squares shape
   operator over each one ring (``method="shape_operator"``); where it is undefined
@@ -19,22 +20,51 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["vertex_normals", "principal_directions", "shape_operator_directions", "vertex_frames",
-           "fallback_tangent"]
+__all__ = ["NORMAL_WEIGHTINGS", "vertex_normals", "principal_directions",
+           "shape_operator_directions", "vertex_frames", "fallback_tangent"]
 
 
-def vertex_normals(vertices, faces) -> np.ndarray:
-    """Area-weighted vertex normals, unit length, (N, 3) float64."""
+NORMAL_WEIGHTINGS = ("angle", "area")
+
+
+def vertex_normals(vertices, faces, weighting: str = "angle") -> np.ndarray:
+    """Vertex normals, unit length, (N, 3) float64 (the heightmap's w axis, thesis 4.1, Fig. 4.2).
+
+    ``weighting="angle"`` (default): each incident face contributes its unit normal times its
+    corner angle at the vertex (Thurmer & Wuthrich 1998), independent of how the surface around
+    the vertex is split into triangles; ``"area"``: the face normal times the face area (long,
+    thin CAD triangles then pull the normal towards themselves: on the cycloidal gear's rims
+    12-37 degrees between otherwise identical vertices, tests/core/test_real_meshes.py).
+    Degenerate faces contribute nothing.
+    """
+    if weighting not in NORMAL_WEIGHTINGS:
+        raise ValueError(f"vertex_normals: unknown weighting {weighting!r} "
+                         f"(use one of {', '.join(NORMAL_WEIGHTINGS)})")
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
     normals = np.zeros_like(v)
-    for c in range(3):
-        normals[:, c] = sum(np.bincount(f[:, k], weights=fn[:, c], minlength=len(v))
-                            for k in range(3))
+    if weighting == "area":
+        for c in range(3):
+            normals[:, c] = sum(np.bincount(f[:, k], weights=fn[:, c], minlength=len(v))
+                                for k in range(3))
+    else:
+        face_len = np.linalg.norm(fn, axis=1)
+        unit = np.zeros_like(fn)
+        nz = face_len > 0
+        unit[nz] = fn[nz] / face_len[nz, None]
+        for k in range(3):
+            a = v[f[:, (k + 1) % 3]] - v[f[:, k]]
+            b = v[f[:, (k + 2) % 3]] - v[f[:, k]]
+            # corner angle at corner k: atan2(|a x b|, a . b) (stable for small and large angles)
+            angle = np.arctan2(face_len, np.einsum("ij,ij->i", a, b))
+            for c in range(3):
+                normals[:, c] += np.bincount(f[:, k], weights=unit[:, c] * angle,
+                                             minlength=len(v))
     length = np.linalg.norm(normals, axis=1)
     face_len = np.linalg.norm(fn, axis=1)
-    bad = length <= 1e-9 * face_len.max(initial=0.0)
+    # cancelled: relative to the largest face (area) / to a full turn of corner angles (angle)
+    bad = length <= 1e-9 * (face_len.max(initial=0.0) if weighting == "area" else 1.0)
     if np.any(bad):
         # normals cancelled (inconsistent orientation, non-manifold fins): largest incident face
         best = np.full(len(v), -1.0)
@@ -165,7 +195,8 @@ def shape_operator_directions(vertices, faces, normals, smoothing: int = 1):
     return out
 
 
-def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "pymeshlab"):
+def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "pymeshlab",
+                  normal_weighting: str = "angle"):
     """Local frames: (normals, tangent_u, tangent_v, curvature_used), each (N, 3) / (N,) bool.
 
     ``method``: "pymeshlab" (default, ``principal_directions``: pymeshlab's quadric fitting) or
@@ -175,10 +206,12 @@ def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "p
     there.  The descriptor does not depend on the choice (Zernike magnitudes); the default stays
     pymeshlab's because the propagation tests were tuned with it.
 
+    ``normal_weighting``: "angle" (default) or "area", see ``vertex_normals``.
+
     ``curvature_used[i]`` is False where the fallback tangent was taken (principal direction
     missing, non-finite, or its tangential part shorter than ``min_projection``).
     """
-    normals = vertex_normals(vertices, faces)
+    normals = vertex_normals(vertices, faces, weighting=normal_weighting)
     if method == "shape_operator":
         d1 = shape_operator_directions(vertices, faces, normals)
     elif method == "pymeshlab":

@@ -3,9 +3,12 @@ Mesh Processing"; 4.2).
 
 For the exemplar region and every target region the local frame (u, v, w) of its centre vertex (the
 frame that aligned the heightmap descriptor: tangent_u, tangent_v, normal of the dual space) gives
-each region vertex local coordinates.  Because the descriptor is rotation invariant the target
-frame is rotated in its tangent plane by the angle alpha that best aligns the target's heightmap
-with the exemplar's, found by brute force (the thesis rejects Revaud's Zernike phase estimate):
+each region vertex local coordinates.  By default (``frame="region"``) that frame is first turned
+by the minimal rotation that takes its normal onto the region's mean normal (the region's vector
+area, ``region_normals``; ``transport_frames`` keeps the tangent spin); ``frame="vertex"`` keeps
+the centre vertex's own frame.  Because the descriptor is rotation invariant the target frame is
+rotated in its tangent plane by the angle alpha that best aligns the target's heights with the
+exemplar's, found by brute force (the thesis rejects Revaud's Zernike phase estimate):
 
 1. coarse: the exemplar's stored heightmap is resampled (bilinear) at the target's cell centres
    rotated by every alpha in [0, 360) at ``coarse_step`` degrees; the mean squared difference over
@@ -14,13 +17,36 @@ with the exemplar's, found by brute force (the thesis rejects Revaud's Zernike p
    vertex on a slope), and the ``candidates`` lowest local minima are kept;
 2. fine: from those minima and from ``uniform_starts`` evenly spread angles (the 16 x 16 heightmaps
    of centre vertices that sit at slightly different places of the feature can put the true angle
-   outside the best coarse basins), the exemplar region's own height field w(u, v) (interpolated on
-   the exemplar triangles, rasterised once) is compared with the target region vertices' heights:
-   a scan of +-3 coarse steps, then a damped Gauss-Newton fit of a rigid motion (alpha, t_u, t_v)
-   of the target's tangent coordinates, vectorised over targets x starts x points (64 points per
+   outside the best coarse basins), the exemplar's height field w(u, v) (interpolated on the
+   exemplar triangles, rasterised once over a ball ``align_margin`` = 75% wider than the region,
+   so that target points moved by the translation still have exemplar surface under them instead
+   of dropping out of the mean; the propagated values are still read from the region only) is
+   compared with the target region vertices' heights: a scan of +-3 coarse steps, then a damped
+   Gauss-Newton fit of a rigid motion (alpha, t_u, t_v) of the target's tangent coordinates plus
+   a height offset (``height_model="offset"``: eliminated in closed form, the centre vertices sit
+   at different heights of the feature), vectorised over targets x starts x points (64 points per
    target); the best start of each target is then polished on up to ``max_points`` vertices.  The
-   translation absorbs the offset between a target's centre vertex and the point that really
-   corresponds to the exemplar centre (re-triangulated copies); for exact copies it is ~0.
+   translation (at most max(0.5, align_margin) times the region radius) absorbs the offset between
+   a target's centre vertex and the point that really corresponds to the exemplar centre
+   (re-triangulated copies); for exact copies it is ~0.  ``height_model="plane"`` instead removes
+   each side's own least-squares plane before comparing (the choice for vertex frames).
+
+Why region frames and the offset model (measured on the planted re-triangulated copies of
+tests/core/test_propagate.py, ``sample_synthetic.planted_surface(copies=4, distractors=2)``, every
+copy mapped, median error of the mapped points in eps): the query's centre vertices sit on the
+steep flank of the bump-beside-dimple feature, their one-ring normals are 14-41 degrees off the
+base plane and differ by up to 27 degrees between copies, so orthogonal projections of the copies
+differ by a foreshortening no rigid motion of the plane absorbs; removing each side's plane then
+removes the feature's dominant odd (linear) part, leaves a shape close to symmetric under a half
+turn, and a fit about 160-180 degrees off can score lower than the true one.  The search is not
+at fault (refined from 36 starts, the global minimum of the cost is the wrong one), nor is the
+180-degree frame orientation of ``dual_space.orient_frames`` (the same result without it).
+Which copy fails depends on the normals: with the one-ring (vertex) frames and plane model the
+test's seeds 7 and 8 give a largest error of 1.09 eps with angle-weighted normals (0.175 with
+area-weighted ones); over seeds 0-19 (60 copies) 4 (angle) and 6 (area) copies are above
+0.2 eps.  Region frames + offset model + 0.75 margin: largest error 0.086 eps, none above 0.2,
+median 0.026, with either normal weighting (region frames with the plane model: 2-4 failures;
+the offset model with vertex frames: 34, the frame tilt then is not compensated at all).
 
 Convention: the target's height field satisfies f_t(u, v) ~ f_e(R(alpha) (u, v) + t), so a target
 vertex with target-frame coordinates (u, v, w) corresponds to the exemplar point R(alpha) (u, v) + t.
@@ -48,7 +74,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 __all__ = ["PropagationError", "ExemplarRegion", "PatchLocator", "PropagationPlan",
-           "exemplar_region", "local_frame", "local_coordinates", "vertex_adjacency",
+           "exemplar_region", "local_frame", "local_coordinates", "vertex_vector_areas",
+           "transport_frames", "region_normals", "vertex_adjacency",
            "rotated_heightmaps", "coarse_rotation", "falloff_weight", "plan_propagation",
            "propagate_attribute"]
 
@@ -209,6 +236,54 @@ def local_frame(space, centre):
 def local_coordinates(points, origin, axes) -> np.ndarray:
     """(u, v, w) of points in a frame: orthogonal projection on the tangent axes and the normal."""
     return (np.asarray(points, dtype=np.float64) - origin) @ np.asarray(axes).T
+
+
+def vertex_vector_areas(vertices, faces) -> np.ndarray:
+    """(N, 3): one third of the vector area (area times unit normal) of every incident face.
+
+    Summed over a region's vertices this is (up to the border faces) the region's vector area,
+    the integral of the surface normal over the region, which depends on the region's border
+    curve and not on how its inside is triangulated (Stokes)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    third = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]) / 6.0
+    out = np.zeros_like(v)
+    for c in range(3):
+        out[:, c] = sum(np.bincount(f[:, k], weights=third[:, c], minlength=len(v)) for k in range(3))
+    return out
+
+
+def transport_frames(axes, normals) -> np.ndarray:
+    """Rotate frames (T, 3, 3) (rows u, v, w) by the minimal rotation taking w onto ``normals``
+    (T, 3) (unit).  A spin of the frame about w by beta stays a spin about the new normal by beta
+    (Q S_w(beta) Q^T = S_n(beta)), so planted tangent spins are kept exactly.  Frames whose new
+    normal is missing or not within 90 degrees of w are returned unchanged."""
+    axes = np.asarray(axes, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    w = axes[:, 2]
+    c = np.einsum("ij,ij->i", w, n)
+    ok = np.all(np.isfinite(n), axis=1) & (c > 0.0)
+    k = np.cross(w, n)  # rotation axis times sin
+    cz = np.where(ok, c, 1.0)
+    kz = np.where(ok[:, None], k, 0.0)
+    # Rodrigues with R x = c x + k x x + k (k . x) / (1 + c)
+    out = (cz[:, None, None] * axes + np.cross(kz[:, None, :], axes)
+           + kz[:, None, :] * (np.einsum("tj,tij->ti", kz, axes) / (1.0 + cz)[:, None])[:, :, None])
+    out[:, 2] = np.where(ok[:, None], n, w)
+    # re-orthonormalise (u, v) against rounding: v = w x u
+    u = out[:, 0] - np.einsum("ij,ij->i", out[:, 0], out[:, 2])[:, None] * out[:, 2]
+    out[:, 0] = u / np.linalg.norm(u, axis=1, keepdims=True)
+    out[:, 1] = np.cross(out[:, 2], out[:, 0])
+    return out
+
+
+def region_normals(vector_areas, vertices, owner, n_regions) -> np.ndarray:
+    """Unit mean normal of each region (sum of its vertices' vector areas), NaN where it vanishes."""
+    s = np.stack([np.bincount(owner, weights=vector_areas[vertices, c], minlength=n_regions)
+                  for c in range(3)], axis=1)
+    length = np.linalg.norm(s, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(length > 0, s / length, np.nan)
 
 
 def falloff_weight(distance, radius, blend_band=0.2) -> np.ndarray:
@@ -378,8 +453,9 @@ class _HeightRaster:
     """The exemplar's height w over its (u, v) plane, rasterised on a (R, R) grid for fast
     bilinear lookups in the fine rotation search (heights interpolated on the exemplar triangles)."""
 
-    def __init__(self, locator, heights, radius, resolution=96):
+    def __init__(self, locator, heights, radius, resolution=96, limit=None):
         self.radius = radius
+        self.limit = 0.5 * radius if limit is None else limit  # largest translation accepted
         self.res = resolution
         c = (np.arange(resolution) + 0.5) / resolution * 2 - 1
         uu, vv = np.meshgrid(c * radius, c * radius)
@@ -417,6 +493,12 @@ class _HeightRaster:
         gy = (bottom - top) * s
         bad = ~inside
         return np.where(bad, np.nan, val), np.where(bad, np.nan, gx), np.where(bad, np.nan, gy)
+
+
+def _plane_fit(u, v, w):
+    """Least-squares plane w ~ a + b u + c v of points (1-D arrays): (a, b, c)."""
+    A = np.stack([np.ones_like(u), u, v], axis=1)
+    return np.linalg.lstsq(A, w, rcond=None)[0]
 
 
 def _plane_residual(u, v, w, valid):
@@ -457,7 +539,7 @@ def _map_points(u, v, alpha, tx, ty):
     return ca * u - sa * v + tx, sa * u + ca * v + ty
 
 
-def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step):
+def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False):
     """Brute-force rotation only, around centre_angles (vectorised over targets x angles x points)."""
     T = pts.shape[0]
     offsets = np.arange(-half_width, half_width + 0.5 * step, step)
@@ -466,6 +548,8 @@ def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step)
     diff = raster.sample(qu, qv) - heights[:, None, :]
     ok = np.isfinite(diff) & valid[:, None, :]
     cnt = ok.sum(axis=2)
+    if offset:  # the best height offset between the two, in closed form (its mean)
+        diff = diff - (np.where(ok, diff, 0.0).sum(axis=2) / np.maximum(cnt, 1))[:, :, None]
     cost = np.where(cnt > 0, np.where(ok, diff * diff, 0.0).sum(axis=2) / np.maximum(cnt, 1), np.inf)
     best = np.argmin(cost, axis=1)
     found = np.isfinite(cost[np.arange(T), best])
@@ -485,7 +569,8 @@ def _coarse_candidates(cost, angles, m):
     return angles[order]
 
 
-def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3, start_translation=None):
+def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3, start_translation=None,
+                  offset=False):
     """Gauss-Newton (Levenberg damped) on (alpha, t_u, t_v) per target, all targets at once:
     minimise sum over points of (w_e(R(alpha) p + t) - h_t(p))^2.  The translation absorbs the
     offset between the target centre vertex and the point that corresponds to the exemplar centre
@@ -502,6 +587,8 @@ def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e
         r = val - heights
         ok = np.isfinite(r) & valid
         cnt = ok.sum(axis=1)
+        if offset:  # height offset eliminated in closed form (variable projection)
+            r = r - (np.where(ok, r, 0.0).sum(axis=1) / np.maximum(cnt, 1))[:, None]
         cost = np.where(cnt > 0, np.where(ok, r * r, 0.0).sum(axis=1) / np.maximum(cnt, 1), np.inf)
         return cost, r, ok, gx, gy
 
@@ -511,6 +598,9 @@ def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e
         J = np.stack([gx * (-sa * u - ca * v) + gy * (ca * u - sa * v), gx, gy], axis=2)  # (T, P, 3)
         use = ok & np.all(np.isfinite(J), axis=2)
         Jz = np.where(use[:, :, None], J, 0.0)
+        if offset:  # the offset's column projected out: J minus its mean over the used points
+            mean_j = Jz.sum(axis=1) / np.maximum(use.sum(axis=1), 1)[:, None]
+            Jz = np.where(use[:, :, None], Jz - mean_j[:, None, :], 0.0)
         rz = np.where(use, r, 0.0)
         JJ = np.einsum("tpi,tpj->tij", Jz, Jz)
         Jr = np.einsum("tpi,tp->ti", Jz, rz)
@@ -521,7 +611,7 @@ def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e
         na, ntu, ntv = a + step[:, 0], tu + step[:, 1], tv + step[:, 2]
         # keep the translation inside half the region (a guard against run-away steps)
         shift = np.hypot(ntu, ntv)
-        too_far = shift > 0.5 * raster.radius
+        too_far = shift > raster.limit
         new_cost, nr, nok, ngx, ngy = cost_of(na, ntu, ntv)
         better = (new_cost <= cost) & ~too_far
         a = np.where(better, na, a)
@@ -566,12 +656,20 @@ class PropagationPlan:
 
 
 def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, max_points=256,
-                     refine=True, candidates=4, uniform_starts=8, adjacency=None) -> PropagationPlan:
+                     refine=True, candidates=4, uniform_starts=8, adjacency=None,
+                     frame="region", align_margin=0.75, height_model="offset") -> PropagationPlan:
     """Align every target region with the exemplar and locate its vertices on the exemplar patch.
 
     exemplar: an ExemplarRegion or a centre vertex id (radius eps); targets: centre vertex ids (for
     example ``similar_regions(...).centres``).  Target regions are the vertices within the exemplar
-    radius of the target centre, edge-connected to it inside that ball.
+    radius of the target centre, edge-connected to it inside that ball.  ``frame``: "region"
+    (default: each centre's frame transported onto its region's mean normal, module docstring) or
+    "vertex" (the centre vertex's own frame); ``align_margin``: how much wider than the exemplar
+    region the exemplar height field used by the fine alignment is (0: the region itself), also
+    the largest translation accepted (at least half the radius); ``height_model``: "offset"
+    (default, rigid motion plus a height offset) or "plane" (each side's least-squares plane
+    removed first).  ``frame="vertex", align_margin=0, height_model="plane"`` is the earlier
+    behaviour.
     """
     import time
 
@@ -584,8 +682,18 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     targets = np.asarray(targets, dtype=np.int64).ravel()
     if targets.shape[0] and (targets.min() < 0 or targets.max() >= n):
         raise PropagationError(f"target centre out of range (mesh has {n} vertices)")
+    if frame not in ("region", "vertex"):
+        raise PropagationError(f"unknown frame {frame!r} (use 'region' or 'vertex')")
+    if height_model not in ("offset", "plane"):
+        raise PropagationError(f"unknown height_model {height_model!r} (use 'offset' or 'plane')")
+    if not align_margin >= 0:
+        raise PropagationError(f"align_margin must be >= 0, got {align_margin!r}")
     R = exemplar.radius
     e_origin, e_axes = local_frame(space, exemplar.centre)
+    if frame == "region":
+        vector_areas = vertex_vector_areas(V, F)
+        e_axes = transport_frames(e_axes[None], region_normals(
+            vector_areas, exemplar.vertices, np.zeros(exemplar.vertices.shape[0], np.int64), 1))[0]
     e_uvw = local_coordinates(V[exemplar.vertices], e_origin, e_axes)
     local_id = -np.ones(n, dtype=np.int64)
     local_id[exemplar.vertices] = np.arange(exemplar.vertices.shape[0])
@@ -606,6 +714,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         parts = _region_parts(F, n, balls, targets)
     else:
         parts = [_connected_part(adjacency, b, c) for b, c in zip(balls, targets)]
+    whole = parts
     parts = [p[~in_exemplar[p]] for p in parts]
     counts = np.array([p.shape[0] for p in parts])
     verts = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
@@ -616,6 +725,10 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     axes = np.stack([np.asarray(space.tangent_u, dtype=np.float64)[targets],
                      np.asarray(space.tangent_v, dtype=np.float64)[targets],
                      np.asarray(space.normals, dtype=np.float64)[targets]], axis=1)  # (T, 3, 3)
+    if frame == "region":
+        sizes = np.array([p.shape[0] for p in whole])
+        axes = transport_frames(axes, region_normals(vector_areas, np.concatenate(whole),
+                                                     np.repeat(np.arange(T), sizes), T))
     uvw = np.einsum("mij,mj->mi", axes[owner], V[verts] - origins[owner])
     # rotation search: coarse on the stored heightmaps, fine on the region heights
     t1 = time.perf_counter()
@@ -634,29 +747,50 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         spread = np.deg2rad(np.arange(uniform_starts) * 360.0 / uniform_starts)
         starts = np.concatenate([starts, np.broadcast_to(spread, (T, uniform_starts))], axis=1)
     M = starts.shape[1]
-    e_valid = np.ones((1, e_uvw.shape[0]), dtype=bool)
-    e_heights = _plane_residual(e_uvw[None, :, 0], e_uvw[None, :, 1], e_uvw[None, :, 2], e_valid)[0]
-    raster = _HeightRaster(locator, e_heights, R)
+    # the exemplar's shape for the alignment: its heights (detrended by the region's plane for the
+    # "plane" model) over a ball (1 + align_margin) R wide, so that target points shifted by the
+    # translation still find exemplar surface under them (values are still read from the region)
+    plane = _plane_fit(e_uvw[:, 0], e_uvw[:, 1], e_uvw[:, 2])
+    if align_margin > 0:
+        wide = exemplar_region(space, exemplar.centre, radius=(1.0 + align_margin) * R,
+                               adjacency=adjacency)
+        w_uvw = local_coordinates(V[wide.vertices], e_origin, e_axes)
+        wide_id = -np.ones(n, dtype=np.int64)
+        wide_id[wide.vertices] = np.arange(wide.vertices.shape[0])
+        w_locator = PatchLocator(w_uvw[:, :2], wide_id[wide.faces])
+    else:
+        w_uvw, w_locator = e_uvw, locator
+    offset = height_model == "offset"
+    if offset:
+        w_heights = w_uvw[:, 2]
+    else:
+        w_heights = w_uvw[:, 2] - (plane[0] + plane[1] * w_uvw[:, 0] + plane[2] * w_uvw[:, 1])
+    raster = _HeightRaster(w_locator, w_heights, (1.0 + align_margin) * R,
+                           resolution=int(round(96 * (1.0 + align_margin))),
+                           limit=max(0.5, align_margin) * R)
     # stage 1: every target x every start at once (rows t * M + m) on a sparse point subsample
     few, fvalid = _target_samples(uvw, owner, T, min(64, max_points))
-    fheights = _plane_residual(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid)
+    fheights = (np.where(fvalid, few[:, :, 2], np.nan) if offset
+                else _plane_residual(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid))
     pts_m, valid_m, heights_m = (np.repeat(x, M, axis=0) for x in (few, fvalid, fheights))
     alphas, costs = _rotation_scan(raster, pts_m, heights_m, valid_m, starts.ravel(),
-                                   np.deg2rad(3 * coarse_step), np.deg2rad(coarse_step))
+                                   np.deg2rad(3 * coarse_step), np.deg2rad(coarse_step), offset=offset)
     translations = np.zeros((T * M, 2))
     if refine:
-        alphas, translations, costs = _rigid_refine(raster, pts_m, heights_m, valid_m, alphas, iterations=6)
+        alphas, translations, costs = _rigid_refine(raster, pts_m, heights_m, valid_m, alphas, iterations=6,
+                                                    offset=offset)
     pick = np.arange(T) * M + np.argmin(costs.reshape(T, M), axis=1)
     alphas, translations, costs = alphas[pick], translations[pick], costs[pick]
     # stage 2: polish the winner of each target on up to max_points vertices
     pts, pvalid = _target_samples(uvw, owner, T, max_points)
-    heights = _plane_residual(pts[:, :, 0], pts[:, :, 1], pts[:, :, 2], pvalid)
+    heights = (np.where(pvalid, pts[:, :, 2], np.nan) if offset
+               else _plane_residual(pts[:, :, 0], pts[:, :, 1], pts[:, :, 2], pvalid))
     if refine:
         alphas, translations, costs = _rigid_refine(raster, pts, heights, pvalid, alphas, iterations=8,
-                                                    start_translation=translations)
+                                                    start_translation=translations, offset=offset)
     else:
         alphas, costs = _rotation_scan(raster, pts, heights, pvalid, alphas, np.deg2rad(coarse_step),
-                                       np.deg2rad(0.05))
+                                       np.deg2rad(0.05), offset=offset)
     timings["rotation_s"] = time.perf_counter() - t1
     # map every target vertex into the exemplar plane and locate it on the exemplar triangles
     t2 = time.perf_counter()

@@ -34,23 +34,21 @@ tip regions of the same disc: 36 other lobes x 2 rim edges + the query lobe's ot
 region radius is also a quarter pitch so that neighbouring lobes' regions do not overlap;
 precision = share of the found centres on a crest of either disc, the two discs having the same
 lobe profile; lobe recall = share of the query disc's other 36 lobes with a found centre on their
-crest):
-* whole assembly: precision 10th percentile / median / mean 0.29 / 0.51 / 0.52, lobe recall
-  0.31 / 0.54 / 0.53.  Found centres: 53% on crests, 18% on the discs' rims off the crests, 6%
-  elsewhere on the discs, 24% on other parts (their convex right-angle CAD edges look like a lobe
-  tip at this scale).  Chance level: 3.5% of the vertices are on crests.
+crest), with the default angle-weighted vertex normals (core/sample/frames.py):
+* whole assembly: precision 10th percentile / median / mean 0.29 / 0.90 / 0.79, lobe recall
+  0.44 / 0.71 / 0.70 (chance level: 3.5% of the vertices are on crests).  The low tail are
+  queries whose found centres fall on the other parts (their convex right-angle CAD edges look
+  like a lobe tip at this scale).
 * the disc alone (the upper disc cut out of the assembly and built on its own, same absolute
-  eps): precision p10 / median 0.50 / 0.93, lobe recall 0.60 / 0.97, 85% of the queries with
-  recall >= 0.75 (the other disc: 0.36 / 0.86, 0.48 / 0.92, 84%).  The bad queries are tip
-  vertices whose area-weighted normal (core/sample/frames.py) the tessellation tilts: 12-37
-  degrees from the axis at equivalent rim-edge vertices (correlation of the tilt's deviation with
-  recall: -0.68).
+  eps): precision and lobe recall 1.0 for every query (10th percentile 1.0), on either disc.
+* with the area-weighted normals (``vertex_normals(..., weighting="area")``, the earlier default)
+  the long CAD triangles tilt the normal 12-37 degrees from the axis at equivalent rim-edge
+  vertices: assembly precision 0.29 / 0.51 / 0.52, recall 0.31 / 0.54 / 0.53; disc alone
+  precision p10 / median 0.50 / 0.93, recall 0.60 / 0.97, 85% of the queries with recall >= 0.75.
 * the default threshold (0.2 x the median dual distance) finds almost no regions here: tip-to-tip
   dual distances are 0.5-1.0 x the median, so the queries use k.
-The issue's 0.95 bars do not hold on this mesh; the bars below are set at what holds with margin,
-far above chance.  Measured and not used (core/sample/frames.py is not this file's): angle-weighted
-vertex normals instead of area-weighted ones give the assembly precision median 0.90 and recall
-median 0.71 at the same eps.
+The issue's 0.95 bars do not hold on the whole assembly; the bars below are set at what holds with
+margin, far above chance.
 """
 import contextlib
 import io
@@ -353,12 +351,14 @@ def test_cycloidal_lobes_find_each_other_in_the_assembly(gear, built):
     precision, recall = _lobe_queries(g, space)
     chance = np.mean(g.crest_lobe >= 0)
     assert chance < 0.05
-    # measured: precision p10 / median 0.29 / 0.51, recall 0.31 / 0.54 (module docstring)
-    assert np.median(precision) >= 0.4, np.percentile(precision, [10, 50, 90])
-    assert np.percentile(precision, 10) >= 0.15, np.percentile(precision, [10, 50, 90])
-    assert np.median(recall) >= 0.4, np.percentile(recall, [10, 50, 90])
-    assert np.percentile(recall, 10) >= 0.15, np.percentile(recall, [10, 50, 90])
-    assert np.mean(precision) > 8 * chance
+    # measured: precision p10 / median / mean 0.29 / 0.90 / 0.79, recall 0.44 / 0.71 / 0.70
+    # (module docstring)
+    assert np.median(precision) >= 0.8, np.percentile(precision, [10, 50, 90])
+    assert np.percentile(precision, 10) >= 0.2, np.percentile(precision, [10, 50, 90])
+    assert np.median(recall) >= 0.6, np.percentile(recall, [10, 50, 90])
+    assert np.percentile(recall, 10) >= 0.3, np.percentile(recall, [10, 50, 90])
+    assert np.mean(recall) >= 0.6, np.percentile(recall, [10, 50, 90])
+    assert np.mean(precision) > 15 * chance
 
 
 def test_cycloidal_lobes_find_each_other_on_the_disc_alone(gear, built):
@@ -388,8 +388,10 @@ def test_cycloidal_lobes_find_each_other_on_the_disc_alone(gear, built):
         precision.append(on_crest.mean())
         recall.append(len(set(g.crest_lobe[src[on_crest]].tolist()) - {lobe}) / (lobes - 1))
     precision, recall = np.array(precision), np.array(recall)
-    # measured: precision median 0.93, recall median 0.97, 85% of the queries with recall >= 0.75;
-    # the failures are tip vertices with tessellation-tilted normals (module docstring)
-    assert np.median(precision) >= 0.75, np.percentile(precision, [10, 50, 90])
-    assert np.median(recall) >= 0.8, np.percentile(recall, [10, 50, 90])
-    assert np.mean(recall >= 0.75) >= 0.6, np.percentile(recall, [10, 50, 90])
+    # measured: precision and recall 1.0 for every query (module docstring; with area-weighted
+    # normals the tessellation-tilted tip vertices failed: recall >= 0.75 for only 85%)
+    assert np.median(precision) >= 0.95, np.percentile(precision, [10, 50, 90])
+    assert np.percentile(precision, 10) >= 0.85, np.percentile(precision, [10, 50, 90])
+    assert np.median(recall) >= 0.95, np.percentile(recall, [10, 50, 90])
+    assert np.percentile(recall, 10) >= 0.85, np.percentile(recall, [10, 50, 90])
+    assert np.mean(recall >= 0.75) >= 0.95, np.percentile(recall, [10, 50, 90])
