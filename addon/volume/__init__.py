@@ -14,25 +14,19 @@ Modules, registered in this order (and unregistered in reverse):
 """
 from __future__ import annotations
 
-import importlib
+from ..utils import ModuleList
 
 MODULE_NAMES = ("properties", "data_cache", "import_op", "preview", "panels")
-
-
-def _modules():
-    return [importlib.import_module(f".{name}", __name__) for name in MODULE_NAMES]
-
+_MODULES = ModuleList(__name__, MODULE_NAMES)
 
 #: All classes of the sub-modules, in registration order (the add-on's registration checks walk
 #: each module's ``CLASSES``).
-CLASSES = tuple(cls for _mod in _modules() for cls in getattr(_mod, "CLASSES", ()))
+CLASSES = _MODULES.classes()
 
 
 def register():
-    for mod in _modules():
-        mod.register()
+    _MODULES.register()
 
 
 def unregister():
-    for mod in reversed(_modules()):
-        mod.unregister()
+    _MODULES.unregister()
