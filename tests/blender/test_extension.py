@@ -146,5 +146,8 @@ def test_gl_triangle_into_image(clean_scene):
 
 
 def test_gl_check_operator(extension):
+    from bl_ext.user_default.volsample.core.gpu import gl_info
+
     assert bpy.ops.volsample.gl_check() == {"FINISHED"}
-    assert "llvmpipe" in bpy.context.window_manager.volsample_gl_status or bpy.context.window_manager.volsample_gl_status
+    info = gl_info()
+    assert bpy.context.window_manager.volsample_gl_status == f"{info['gl_renderer']} | {info['gl_version']}"
