@@ -194,7 +194,8 @@ def _on_save_pre(*args):
         if obj.type == "MESH" and obj.volsample_similarity.mesh_hash:
             try:
                 write_sidecar(obj, path)
-            except OSError as exc:  # never block saving the user's file
+            except (OSError, ValueError) as exc:  # never block saving the user's file (nor the
+                # other objects' sidecars): a stale/corrupt old sidecar raises ValueError
                 print(f"VolSample: could not write the dual space of {obj.name!r}: {exc}")
 
 

@@ -27,6 +27,7 @@ import bmesh
 from .. import bridge
 from ..utils import register_classes, unregister_classes
 from . import cache
+from ...core.sample.dual_space import DEFAULT_THRESHOLD_FRACTION
 
 SIMILARITY_ATTRIBUTE = "VolSample Similarity"
 BEFORE_ATTRIBUTE = "volsample_before"
@@ -144,7 +145,8 @@ class TargetOptions:
                              ("K", "Nearest", "The k most similar regions")], default="THRESHOLD")
     threshold: bpy.props.FloatProperty(
         name="Threshold", description="Dual-distance threshold, as a fraction of the median dual "
-        "distance from the exemplar to every vertex", default=0.25, min=0.0, soft_max=1.0)
+        "distance from the exemplar to every vertex", default=DEFAULT_THRESHOLD_FRACTION, min=0.0,
+        soft_max=1.0)
     k: bpy.props.IntProperty(name="Count", description="Number of similar regions", default=5,
                              min=1, soft_max=100)
     region_scale: bpy.props.FloatProperty(
@@ -651,9 +653,14 @@ class VOLSAMPLE_OT_crater(TargetOptions, _PositionOutput, bpy.types.Operator):
 
 
 # ---------------------------------------------------------------------- colours / weights
+#: The strings of the last dynamic enum items: Blender needs them to outlive the callback.
+_ATTRIBUTE_ITEMS: list = []
+
+
 def _attribute_items(self, context):
     obj = context.active_object if context else None
-    items = []
+    items = _ATTRIBUTE_ITEMS
+    items.clear()
     if obj is not None and obj.type == "MESH":
         for attr in obj.data.color_attributes:
             items.append((f"COLOR:{attr.name}", attr.name, "Colour attribute", "COLOR", len(items)))

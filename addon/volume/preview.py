@@ -299,13 +299,15 @@ def save_preview(img, path: str, file_format: str) -> None:
     img.file_format = file_format
     if bpy.app.version >= (4, 3, 0):
         img.save(filepath=path, save_copy=True)
-    else:  # Blender 4.2 has no save_copy: save under the path, then restore the image's own
-        old = img.filepath_raw
+    else:  # Blender 4.2 has no save_copy: save a temporary copy (saving turns an image into a
+        # FILE image, which would make the next preview a new datablock)
+        tmp = img.copy()
         try:
-            img.filepath_raw = path
-            img.save()
+            tmp.filepath_raw = path
+            tmp.file_format = file_format
+            tmp.save()
         finally:
-            img.filepath_raw = old
+            bpy.data.images.remove(tmp)
     if not os.path.exists(path):
         raise OSError(f"{path}: the image could not be written")
 

@@ -44,12 +44,15 @@ def _hapt_adapter(hapt):
         # keep one HaptRenderer per loaded volume (programs, psi table, buffers): a time step of
         # a series on one mesh only replaces the scalars (thesis 3.4, time-varying rendering)
         r = session.get("hapt")
+        pixels = hapt.image_reserve(camera)
         if r is not None and (r.volume.positions is not volume.positions or r.volume.tets is not volume.tets
-                              or tuple(r.volume.scalar_range) != tuple(volume.scalar_range)):
+                              or tuple(r.volume.scalar_range) != tuple(volume.scalar_range)
+                              or session.get("hapt_pixels", 0) < pixels):
             release_session(session)
             r = None
         if r is None:
-            r = session["hapt"] = hapt.HaptRenderer(volume)
+            r = session["hapt"] = hapt.HaptRenderer(volume, max_image_pixels=pixels)
+            session["hapt_pixels"] = pixels
             session["hapt_scalars"] = volume.scalars
         elif session.get("hapt_scalars") is not volume.scalars:
             r.set_scalars(volume.normalized_scalars)
@@ -63,6 +66,7 @@ def release_session(session: dict) -> None:
     """Release the GPU resources kept in a session (see :func:`render`)."""
     r = session.pop("hapt", None)
     session.pop("hapt_scalars", None)
+    session.pop("hapt_pixels", None)
     if r is not None:
         r.release()
 

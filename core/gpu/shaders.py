@@ -30,7 +30,7 @@ def shader_source(name: str, defines: dict | None = None, directory: Path | None
         for number, line in enumerate(text.splitlines(), start=1):
             m = re.match(r'^\s*#include\s+"([^"]+)"\s*$', line)
             if m:
-                inc = SHADER_DIR / m.group(1)
+                inc = Path(directory or SHADER_DIR) / m.group(1)
                 if not inc.is_file():
                     raise ShaderError(f"{name}:{number}: included file not found: {inc}")
                 out += inc.read_text().splitlines() + [f"#line {number + 1}"]

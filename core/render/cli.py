@@ -44,12 +44,13 @@ def run(volume, camera, tf, args):
     """The registered renderer: returns ``(first image, extra JSON fields)``."""
     from ..gpu import gl_info
     from ..volume.camera import Camera
-    from .hapt import HaptError, HaptRenderer
+    from .hapt import HaptError, HaptRenderer, image_reserve
 
     iso = [parse_iso_arg(s) for s in getattr(args, "iso", [])]
     frames = max(1, int(getattr(args, "frames", 1)))
     try:
-        r = HaptRenderer(volume, fetch=args.fetch, budget_bytes=int(args.budget_mb * (1 << 20)))
+        r = HaptRenderer(volume, fetch=args.fetch, budget_bytes=int(args.budget_mb * (1 << 20)),
+                         max_image_pixels=image_reserve(camera))
     except HaptError as exc:
         raise VolumeError(f"{volume.source or volume.name}: {exc}") from exc
     kw = dict(mode=args.mode, iso=iso, integration=args.integration, sort=args.sort)

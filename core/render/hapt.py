@@ -153,6 +153,19 @@ class HaptRenderer:
     def __init__(self, volume: TetVolume, *, fetch: str = "attributes", budget_bytes: int = 256 << 20,
                  psi_resolution: int = 512, chunk_cells: int | None = None,
                  max_image_pixels: int = 1024 * 1024, resident: bool | None = None, ctx=None):
+        # GPU objects made before a failure (e.g. the budget check) are released, not leaked
+        self._vaos, self._programs = {}, {}
+        self._stream = self._index = self._vertex_ssbo = self._tf_tex = self._psi_tex = None
+        self._target = self._cells_buffer = None
+        try:
+            self._setup(volume, fetch, budget_bytes, psi_resolution, chunk_cells, max_image_pixels,
+                        resident, ctx)
+        except BaseException:
+            self.release()
+            raise
+
+    def _setup(self, volume, fetch, budget_bytes, psi_resolution, chunk_cells, max_image_pixels,
+               resident, ctx):
         if fetch not in FETCHES:
             raise HaptError(f"fetch must be one of {FETCHES}, got {fetch!r}")
         if volume.n_tets == 0:
@@ -428,6 +441,11 @@ class HaptRenderer:
         self._index = self._cells_buffer = None
 
 
+def image_reserve(camera) -> int:
+    """Pixels of render target to reserve in the budget for ``camera`` (at least 1024 x 1024)."""
+    return max(1 << 20, int(camera.width) * int(camera.height))
+
+
 def render_hapt(volume, camera, tf, *, mode: str = "dvr", iso=(), integration: str = "psi",
                 sort="centroid", background=None, budget_bytes: int = 256 << 20,
                 fetch: str = "attributes", discard: bool = True):
@@ -441,7 +459,8 @@ def render_hapt(volume, camera, tf, *, mode: str = "dvr", iso=(), integration: s
         return render_time_series(volume, camera, tf, mode=mode, iso=iso, integration=integration,
                                   sort=sort, background=background, budget_bytes=budget_bytes,
                                   fetch=fetch, discard=discard)
-    r = HaptRenderer(volume, fetch=fetch, budget_bytes=budget_bytes)
+    r = HaptRenderer(volume, fetch=fetch, budget_bytes=budget_bytes,
+                     max_image_pixels=image_reserve(camera))
     try:
         return r.render(camera, tf, mode=mode, iso=iso, integration=integration, sort=sort,
                         background=background, discard=discard)
@@ -459,7 +478,7 @@ def render_time_series(series, camera, tf, **kw):
     images, timings = [], []
     if series.mesh is not None:
         first = series.frame(0)
-        r = HaptRenderer(first, fetch=fetch, budget_bytes=budget)
+        r = HaptRenderer(first, fetch=fetch, budget_bytes=budget, max_image_pixels=image_reserve(camera))
         try:
             sort = kw.pop("sort", "centroid")
             order = _sort(first, camera, sort) if isinstance(sort, str) else np.asarray(sort)

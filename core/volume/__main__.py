@@ -80,10 +80,9 @@ def main(argv=None) -> int:
             # one line per warning on stderr (showwarning is restored when the context exits)
             warnings.showwarning = lambda m, c, f, l, file=None, line=None: print(f"warning: {m}", file=sys.stderr)
             return int(args.func(args) or 0)
-    except VolumeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
+    except (VolumeError, OSError, ValueError, RuntimeError) as exc:
+        # bad input, unreadable files, bad option values, no GL context (GLContextError),
+        # shader errors: one line, exit status 2
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -95,6 +95,8 @@ class Camera:
         (default: the [-1, 1] cube) and sets the distance (if not given) and clip planes.
         """
         w, h = (size, size) if np.isscalar(size) else size
+        if int(w) < 1 or int(h) < 1:
+            raise ValueError(f"image size must be positive, got {w}x{h}")
         az, el = np.radians(azimuth), np.radians(elevation)
         direction = np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
         if distance is None:

@@ -33,7 +33,7 @@ RENDERERS: dict[str, Callable] = {}
 #: name -> add_arguments(parser) adding that renderer's own flags to ``render``
 ARGUMENT_HOOKS: dict[str, Callable] = {}
 #: Modules (relative to ``core``) asked to register renderers through ``register_cli``.
-PLUGIN_MODULES = ("render.hapt", "render.ptint", "render.rptint", "render.vfray")
+PLUGIN_MODULES = ("render.hapt", "render.ptint")
 
 
 def register_renderer(name: str, fn: Callable, add_arguments: Callable | None = None) -> None:
@@ -55,10 +55,7 @@ register_renderer("reference", _reference)
 def _load_plugins() -> None:
     pkg = __package__.rsplit(".", 1)[0]  # "core" (or the add-on's prefix)
     for mod in PLUGIN_MODULES:
-        try:
-            m = importlib.import_module(f"{pkg}.{mod}")
-        except ImportError:
-            continue
+        m = importlib.import_module(f"{pkg}.{mod}")  # a broken renderer module is an error, not hidden
         hook = getattr(m, "register_cli", None)
         if callable(hook):
             hook(register_renderer)
