@@ -74,9 +74,24 @@ class MeshState:
 
 
 # ---------------------------------------------------------------------- lookup / store
+def space_key(digest: str, radius: float, grid: int, order: int) -> str:
+    """Cache key of a dual space: the mesh hash and the build settings (a rebuild of the same mesh
+    with another region size, grid or order is another space)."""
+    return f"{digest}-r{float(radius):.6g}-g{int(grid)}-o{int(order)}"
+
+
+def _key_of(space) -> str:
+    return space_key(space.mesh_hash, space.radius, space.grid, space.order)
+
+
+def _props_key(props, digest: str | None = None) -> str:
+    return space_key(digest or props.mesh_hash, props.radius, props.grid, props.order)
+
+
 def _remember(space) -> None:
-    _memory[space.mesh_hash] = space
-    _memory.move_to_end(space.mesh_hash)
+    key = _key_of(space)
+    _memory[key] = space
+    _memory.move_to_end(key)
     while len(_memory) > MEMORY_LIMIT:
         _memory.popitem(last=False)
 
@@ -88,13 +103,15 @@ def sidecar_path(obj) -> str:
 
 
 def lookup(obj, digest: str):
-    """The dual space built for the mesh with hash ``digest``: memory first, then the object's
-    sidecar (validated against the hash).  None if there is none for this geometry."""
-    space = _memory.get(digest)
-    if space is not None:
-        _memory.move_to_end(digest)
-        return space
+    """The dual space built for the mesh with hash ``digest`` with the object's recorded build
+    settings: memory first, then the object's sidecar (validated against the hash and the
+    settings).  None if there is none for this geometry."""
     props = obj.volsample_similarity
+    key = _props_key(props, digest)
+    space = _memory.get(key)
+    if space is not None:
+        _memory.move_to_end(key)
+        return space
     if props.mesh_hash != digest:
         return None
     path = sidecar_path(obj)
@@ -103,7 +120,7 @@ def lookup(obj, digest: str):
     from ...core.sample.dual_space import DualSpace
 
     space = DualSpace.load(path)
-    if space.mesh_hash != digest:
+    if _key_of(space) != key:
         return None
     _remember(space)
     return space
@@ -129,7 +146,7 @@ def forget(obj=None) -> None:
     if obj is None:
         _memory.clear()
     else:
-        _memory.pop(obj.volsample_similarity.mesh_hash, None)
+        _memory.pop(_props_key(obj.volsample_similarity), None)
 
 
 def status(obj) -> str:
@@ -160,7 +177,7 @@ def sidecar_folder(blend_path: str) -> str:
 def write_sidecar(obj, blend_path: str) -> str | None:
     """Write the object's in-memory space beside ``blend_path``; record its relative path."""
     props = obj.volsample_similarity
-    space = _memory.get(props.mesh_hash)
+    space = _memory.get(_props_key(props))
     if space is None:
         # not in memory: keep an existing sidecar if it is where the new .blend will look
         old = sidecar_path(obj)
@@ -176,7 +193,8 @@ def write_sidecar(obj, blend_path: str) -> str | None:
             return None
     folder = sidecar_folder(blend_path)
     os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, f"{bpy.path.clean_name(obj.name)}_{props.mesh_hash[:16]}.npz")
+    settings = f"r{float(props.radius):.6g}_g{int(props.grid)}_o{int(props.order)}"
+    path = os.path.join(folder, f"{bpy.path.clean_name(obj.name)}_{props.mesh_hash[:16]}_{settings}.npz")
     if not os.path.isfile(path):
         tmp = path + ".tmp"
         space.save(tmp)

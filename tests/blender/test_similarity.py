@@ -341,3 +341,35 @@ def test_cache_survives_save_and_reload(bumpy):
     assert bpy.ops.volsample.select_similar(match="THRESHOLD", select="CENTRES") == {"FINISHED"}
     assert len(_selected(obj)) == EXPECTED_BUMPS
     assert len(cache._memory) == 1  # loaded from the sidecar, not rebuilt
+
+
+def test_cache_keeps_spaces_of_different_settings_apart(extension, tmp_path):
+    """Two builds of one mesh with different region sizes are two spaces, in memory and in the
+    sidecar: the object gets back the one its recorded settings describe."""
+    from bl_ext.user_default.volsample.addon.similarity import cache
+    from bl_ext.user_default.volsample.core.sample.dual_space import DualSpace
+
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3)
+    obj = bpy.context.active_object
+    state = cache.MeshState(obj)
+    small = DualSpace.build(state.vertices, state.triangles, radius=0.05)
+    large = DualSpace.build(state.vertices, state.triangles, radius=0.1)
+    cache.store(obj, small)
+    cache.store(obj, large)
+    assert cache.lookup(obj, state.hash) is large
+    obj.volsample_similarity.radius = 0.05
+    assert cache.lookup(obj, state.hash) is small
+    blend = str(tmp_path / "two.blend")
+    obj.volsample_similarity.radius = 0.1
+    bpy.ops.wm.save_as_mainfile(filepath=blend)  # the save handler writes the recorded (large) space
+    path_large = cache.sidecar_path(obj)
+    obj.volsample_similarity.radius = 0.05
+    path_small = cache.write_sidecar(obj, blend)  # radius 0.05 recorded: the small one
+    assert os.path.isfile(path_large) and os.path.isfile(path_small) and path_small != path_large
+    cache.forget()
+    assert cache.lookup(obj, state.hash).radius == pytest.approx(0.05)
+    obj.volsample_similarity.radius = 0.1
+    assert cache.lookup(obj, state.hash) is None  # the recorded sidecar is the small space's
+    obj.volsample_similarity.sidecar = bpy.path.relpath(path_large)
+    assert cache.lookup(obj, state.hash).radius == pytest.approx(0.1)
+    bpy.data.objects.remove(obj)
