@@ -228,6 +228,13 @@ def test_vtu_write_roundtrip(tmp_path):
     save_volume(v, tmp_path / "s.npz")
     z = load_volume(tmp_path / "s.npz")
     assert np.array_equal(z.tets, v.tets) and z.scalar_range == v.scalar_range
+    # a VTU under another name is recognised by its content (or told by format=)
+    import shutil
+
+    shutil.copy(tmp_path / "s.vtu", tmp_path / "renamed")
+    shutil.copy(tmp_path / "s.vtu", tmp_path / "renamed.xml")
+    for other in (load_volume(tmp_path / "renamed"), load_volume(tmp_path / "renamed.xml", format="vtu")):
+        assert np.array_equal(other.tets, v.tets) and np.array_equal(other.scalars, v.scalars)
 
 
 def _legacy_ug(path, pts, cells, types, scalars=None):

@@ -102,11 +102,11 @@ def load_volume(path, **options):
             raise fail(path, f"legacy VTK dataset {kind} is not a volume (UNSTRUCTURED_GRID, STRUCTURED_POINTS, STRUCTURED_GRID or RECTILINEAR_GRID)")
         from .vtk import read_unstructured
 
-        return read_unstructured(path, field=field, mask_nonfinite=mask, name=name)
+        return read_unstructured(path, field=field, mask_nonfinite=mask, name=name, file_format="vtk")
     if fmt == "vtu":
         from .vtk import read_unstructured
 
-        return read_unstructured(path, field=field, mask_nonfinite=mask, name=name)
+        return read_unstructured(path, field=field, mask_nonfinite=mask, name=name, file_format="vtu")
     if fmt == "xml":
         from .vti import read_xml_structured
 

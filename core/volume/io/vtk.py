@@ -32,14 +32,14 @@ SKIPPED_TYPES = {
 }
 
 
-def _meshio_read(path: Path):
+def _meshio_read(path: Path, file_format: str | None = None):
     import meshio
 
     if not path.exists():
         raise fail(path, "no such file")
     if path.is_dir():
         raise fail(path, "is a directory, not a volume file")
-    fmt = "vtu" if path.suffix.lower() == ".vtu" else "vtk"
+    fmt = file_format or ("vtu" if path.suffix.lower() == ".vtu" else "vtk")
     logger = logging.getLogger("meshio")
     old_level = logger.level
     logger.setLevel(logging.ERROR)
@@ -71,7 +71,8 @@ def _is_cell_type(key) -> bool:
     return key in vtk_to_meshio_type or key in vtk_to_meshio_type.values()
 
 
-def read_unstructured(path, *, field=None, mask_nonfinite: bool = False, name: str | None = None) -> TetVolume:
+def read_unstructured(path, *, field=None, mask_nonfinite: bool = False, name: str | None = None,
+                      file_format: str | None = None) -> TetVolume:
     """Read a ``.vtk`` (UNSTRUCTURED_GRID) or ``.vtu`` file into a :class:`TetVolume`.
 
     ``field``: point (or cell) data array name, or an index into the point arrays followed by
@@ -79,7 +80,7 @@ def read_unstructured(path, *, field=None, mask_nonfinite: bool = False, name: s
     first point array, else the first cell array.
     """
     path = Path(path)
-    mesh = _meshio_read(path)
+    mesh = _meshio_read(path, file_format)
     points = np.asarray(mesh.points, dtype=np.float64)
     if points.ndim != 2 or points.shape[0] == 0:
         raise fail(path, "no points")
