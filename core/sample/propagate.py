@@ -126,8 +126,8 @@ def _region_parts(faces, n_vertices, balls, centres):
     """For each (ball, centre): the ball's vertices edge-connected to the centre inside the ball.
 
     Balls that do not share vertices (non-overlapping regions, the normal case) are handled with
-    one global labelling: faces whose three corners lie in the same ball give the edges, and one
-    connected-components call separates the parts.  Overlapping balls fall back to one call each.
+    one global labelling: mesh edges whose two ends lie in the same ball give the graph (as in
+    :func:`_connected_part`), and one connected-components call separates the parts.  Overlapping balls fall back to one call each.
     """
     F = np.asarray(faces, dtype=np.int64)
     sizes = np.array([len(b) for b in balls], dtype=np.int64)
@@ -139,11 +139,10 @@ def _region_parts(faces, n_vertices, balls, centres):
         return [_connected_part(adjacency, np.asarray(b, dtype=np.int64), c) for b, c in zip(balls, centres)]
     label = -np.ones(n_vertices, dtype=np.int64)
     label[flat] = np.repeat(np.arange(len(balls)), sizes)
-    L = label[F]
-    same = (L[:, 0] >= 0) & (L[:, 0] == L[:, 1]) & (L[:, 1] == L[:, 2])
-    inner = F[same]
-    a = np.concatenate([inner[:, 0], inner[:, 1], inner[:, 2]])
-    b = np.concatenate([inner[:, 1], inner[:, 2], inner[:, 0]])
+    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    inside = (label[a] >= 0) & (label[a] == label[b])  # mesh edges with both ends in one ball
+    a, b = a[inside], b[inside]
     graph = sp.csr_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(n_vertices, n_vertices))
     _, comp = connected_components(graph, directed=False)
     centres = np.asarray(centres, dtype=np.int64)

@@ -169,3 +169,17 @@ def test_region_parts_match_per_region_connectivity(scene):
         got = _region_parts(space.faces, space.n_vertices, balls, centres)
         for b, c, part in zip(balls, centres, got):
             assert np.array_equal(part, np.sort(_connected_part(adjacency, b, c)))
+
+
+def test_region_parts_follow_edges_not_whole_faces():
+    """A ball vertex joined to the centre only by an edge whose triangle leaves the ball belongs
+    to the region in both code paths (one global labelling, and per-region connectivity)."""
+    from core.sample.propagate import _connected_part, _region_parts, vertex_adjacency
+
+    # 0 centre; 1, 2 form a triangle with 0 inside the ball; 3 is in the ball, joined to 0 by the
+    # edge (0, 3) of triangle (0, 3, 4) whose corner 4 is outside the ball
+    faces = np.array([[0, 1, 2], [0, 3, 4]])
+    ball = np.array([0, 1, 2, 3])
+    adjacency = vertex_adjacency(faces, 5)
+    assert np.array_equal(np.sort(_connected_part(adjacency, ball, 0)), [0, 1, 2, 3])
+    assert np.array_equal(_region_parts(faces, 5, [ball], [0])[0], [0, 1, 2, 3])
