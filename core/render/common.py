@@ -20,6 +20,8 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, NamedTuple
 
+import functools
+
 import numpy as np
 
 TF_SIZE = 256
@@ -56,13 +58,14 @@ def tf_texture(ctx, tf, texture=None):
     return texture
 
 
+@functools.lru_cache(maxsize=4)
 def psi_values(resolution: int = 512) -> np.ndarray:
-    """The (R, R) float32 psi table of ``core.volume.psi_table`` (T[jb, if])."""
+    """The (R, R) float32 psi table of ``core.volume.psi_table`` (T[jb, if]), built once per
+    resolution (read-only: every renderer uploads the same table)."""
     from ..volume.psi_table import psi_table
 
     table = np.ascontiguousarray(np.asarray(psi_table(resolution), dtype=np.float32))
-    if table.shape != (resolution, resolution):
-        raise ValueError(f"psi table must be ({resolution}, {resolution}), got {table.shape}")
+    table.flags.writeable = False
     return table
 
 

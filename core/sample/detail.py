@@ -37,6 +37,8 @@ def crater_displacement(vertices, normals, centre_position, radius, depth, sigma
     if not np.isfinite(r) or r <= 0:
         raise PropagationError(f"crater radius must be positive, got {radius!r}")
     s = r / 3.0 if sigma is None else float(sigma)
+    if not np.isfinite(s) or s <= 0:
+        raise PropagationError(f"crater sigma must be positive, got {sigma!r}")
     d2 = np.einsum("ij,ij->i", V - centre_position, V - centre_position)
     floor = np.exp(-r * r / (2 * s * s))
     g = np.clip((np.exp(-d2 / (2 * s * s)) - floor) / (1.0 - floor), 0.0, None)

@@ -194,6 +194,8 @@ def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None)
             c = V[vs].mean(axis=0)
             centre = int(vs[np.argmin(np.linalg.norm(V[vs] - c, axis=1))])
         centre = int(centre)
+        if not 0 <= centre < n:
+            raise PropagationError(f"exemplar centre {centre} out of range (mesh has {n} vertices)")
         if radius is None:
             radius = float(np.max(np.linalg.norm(V[vs] - V[centre], axis=1)))
             radius = radius if radius > 0 else float(space.eps)

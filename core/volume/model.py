@@ -166,6 +166,9 @@ class TetVolume:
 
         if scalar_range is None:
             scalar_range = (float(s.min()), float(s.max()))
+        lo, hi = (float(x) for x in scalar_range)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise VolumeError(f"{where}scalar range must be finite with min <= max, got {scalar_range}")
         g = None
         if gradients is not None:
             g = np.asarray(gradients, dtype=np.float32)
