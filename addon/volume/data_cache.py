@@ -109,6 +109,18 @@ def load(files, options: dict) -> VolumeEntry:
     return VolumeEntry(files=files, options=dict(options), volumes=volumes, series=series)
 
 
+def discard(settings) -> None:
+    """Drop (and free) the cached data under the settings' current link, if no other volume
+    object uses that link."""
+    key = cache_key(settings.files(), settings.options_dict())
+    users = [o for o in bpy.data.objects if getattr(o, "volsample_volume", None) is not None
+             and o.volsample_volume.is_volume and o.volsample_volume != settings
+             and cache_key(o.volsample_volume.files(), o.volsample_volume.options_dict()) == key]
+    entry = None if users else _CACHE.pop(key, None)
+    if entry is not None:
+        entry.release()
+
+
 def put(settings, entry: VolumeEntry) -> None:
     key = cache_key(settings.files(), settings.options_dict())
     old = _CACHE.get(key)

@@ -94,6 +94,7 @@ def create_volume_object(context, entry, files, options, *, name=None, frame_sta
         s.is_volume = True
         s.filepath = files[0]
         s.sequence = json.dumps(list(files)) if len(files) > 1 else ""
+        data_cache.discard(s)  # the data under the old options (field), unless shared
         s.load_options = json.dumps(options, sort_keys=True)
         s.n_vertices, s.n_tets, s.n_frames = first.n_vertices, first.n_tets, entry.n_frames
         s.field_name = first.field_name or ""
@@ -279,6 +280,7 @@ class VOLSAMPLE_OT_volume_reload(bpy.types.Operator):
             obj.data = mesh_from_arrays(old.name, verts, tris)
             if old.users == 0:
                 bpy.data.meshes.remove(old)
+        data_cache.discard(s)  # the data under the old options (field), unless shared
         s.load_options = json.dumps(options, sort_keys=True)
         s.n_vertices, s.n_tets, s.n_frames = first.n_vertices, first.n_tets, entry.n_frames
         s.field_name = first.field_name or ""
