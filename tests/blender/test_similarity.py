@@ -349,8 +349,13 @@ def test_cache_keeps_spaces_of_different_settings_apart(extension, tmp_path):
     from bl_ext.user_default.volsample.addon.similarity import cache
     from bl_ext.user_default.volsample.core.sample.dual_space import DualSpace
 
-    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3)
-    obj = bpy.context.active_object
+    import trimesh
+
+    from bl_ext.user_default.volsample.addon import bridge
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    obj = bpy.data.objects.new("Icosphere", bridge.mesh_from_arrays("Icosphere", sphere.vertices, sphere.faces))
+    bpy.context.scene.collection.objects.link(obj)
     state = cache.MeshState(obj)
     small = DualSpace.build(state.vertices, state.triangles, radius=0.05)
     large = DualSpace.build(state.vertices, state.triangles, radius=0.1)
@@ -359,17 +364,21 @@ def test_cache_keeps_spaces_of_different_settings_apart(extension, tmp_path):
     assert cache.lookup(obj, state.hash) is large
     obj.volsample_similarity.radius = 0.05
     assert cache.lookup(obj, state.hash) is small
-    blend = str(tmp_path / "two.blend")
+    blend = str(tmp_path / "two.blend")  # sidecars go beside it (nothing is saved here)
     obj.volsample_similarity.radius = 0.1
-    bpy.ops.wm.save_as_mainfile(filepath=blend)  # the save handler writes the recorded (large) space
-    path_large = cache.sidecar_path(obj)
+    path_large = cache.write_sidecar(obj, blend)
     obj.volsample_similarity.radius = 0.05
-    path_small = cache.write_sidecar(obj, blend)  # radius 0.05 recorded: the small one
+    path_small = cache.write_sidecar(obj, blend)
     assert os.path.isfile(path_large) and os.path.isfile(path_small) and path_small != path_large
     cache.forget()
+    obj.volsample_similarity.sidecar = path_small
     assert cache.lookup(obj, state.hash).radius == pytest.approx(0.05)
     obj.volsample_similarity.radius = 0.1
     assert cache.lookup(obj, state.hash) is None  # the recorded sidecar is the small space's
-    obj.volsample_similarity.sidecar = bpy.path.relpath(path_large)
+    obj.volsample_similarity.sidecar = path_large
     assert cache.lookup(obj, state.hash).radius == pytest.approx(0.1)
+    cache.forget()
+    mesh = obj.data
+    del state
     bpy.data.objects.remove(obj)
+    bpy.data.meshes.remove(mesh)
