@@ -300,8 +300,12 @@ def save_preview(img, path: str, file_format: str) -> None:
     if bpy.app.version >= (4, 3, 0):
         img.save(filepath=path, save_copy=True)
     else:  # Blender 4.2 has no save_copy: save a temporary copy (saving turns an image into a
-        # FILE image, which would make the next preview a new datablock)
-        tmp = img.copy()
+        # FILE image, which would make the next preview a new datablock; Image.copy() of a
+        # generated image does not keep its pixels)
+        from ..bridge import array_from_image, image_from_array
+
+        tmp = image_from_array(".VolSample save " + img.name, array_from_image(img),
+                               colorspace=img.colorspace_settings.name, alpha_mode=img.alpha_mode)
         try:
             tmp.filepath_raw = path
             tmp.file_format = file_format
