@@ -123,14 +123,14 @@ def main(argv=None):
             "basic": lambda c: r.render(c, tf, variant="pt"),
             "int": lambda c: r.render(c, tf, variant="ptint"),
             "int_slices": lambda c: r.render(c, tf, variant="ptint", sort="slices"),
-            "iso": lambda c: r.render(c, tf, variant="iptint", iso=iso),
+            "iso": lambda c: r.render(c, tf, variant="iptint", iso_units="normalized", iso=iso),
             "hapt_average": lambda c: h.render(c, tf, integration="average"),
             "hapt_psi": lambda c: h.render(c, tf),
             "hapt_iso": lambda c: h.render(c, tf, mode="dvr+iso", iso=iso_data),
         }
         if args.picture_only:
             rows.append([h.render(cams[0], tf, mode="iso", iso=iso_data)[0],
-                         r.render(cams[0], tf, variant="iptint", iso=iso, iso_only=True)[0]])
+                         r.render(cams[0], tf, variant="iptint", iso_units="normalized", iso=iso, iso_only=True)[0]])
             r.release()
             h.release()
             continue
@@ -139,14 +139,14 @@ def main(argv=None):
         r2 = PtintRenderer(vol)  # a fresh one: PTINT's resources alone, then IPTINT's
         r2.render(cams[0], tf, variant="ptint")
         d["gpu_bytes_per_tet_ptint"] = round(r2.bytes_per_tet(), 1)
-        r2.render(cams[0], tf, variant="iptint", iso=iso)
+        r2.render(cams[0], tf, variant="iptint", iso_units="normalized", iso=iso)
         d["gpu_bytes_per_tet_iptint"] = round(r2.bytes_per_tet(), 1)
         r2.release()
         fixed = 4 * 512 * 512 + 256 * 16 + 16 * args.size * args.size  # psi, TF, output image
         d["gpu_bytes_per_tet_hapt"] = round((h.gpu_bytes - fixed) / vol.n_tets, 1)
         if args.picture:
             rows.append([h.render(cams[0], tf, mode="iso", iso=iso_data)[0],
-                         r.render(cams[0], tf, variant="iptint", iso=iso, iso_only=True)[0]])
+                         r.render(cams[0], tf, variant="iptint", iso_units="normalized", iso=iso, iso_only=True)[0]])
         r.release()
         h.release()
         for col in ("basic", "int", "int_slices", "iso", "hapt_average", "hapt_psi", "hapt_iso"):

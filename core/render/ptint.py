@@ -413,15 +413,16 @@ class PtintRenderer:
         return out
 
     # ------------------------------------------------------------------ rendering
-    def render(self, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "normalized",
+    def render(self, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "data",
                iso_only: bool = False, sort="centroid", slices: int = DEFAULT_SLICES, light=None,
                background=None, discard: bool = True):
         """Render one frame.
 
         ``variant``: 'pt' (PT averaging, "Basic"), 'ptint' (partial pre-integration, "+INT") or
         'iptint' (+ per-fragment Phong-lit iso-surfaces, "+ISO"). ``iso``: up to 4
-        ``(value, (r, g, b[, a]))`` or bare values (opaque white), values normalised to [0, 1]
-        (``iso_units='normalized'``) or in data units (``'data'``, as HAPT); colour alpha < 1
+        ``(value, (r, g, b[, a]))`` or bare values (opaque white), values in the data's units
+        (``iso_units='data'``, the default, as HAPT) or normalised to [0, 1]
+        (``'normalized'``); colour alpha < 1
         gives translucent surfaces. ``iso_only``: no DVR, surfaces alone. ``sort``: 'centroid'
         (full sort of the step-1 centroid depths), 'slices' (bucket sort into ``slices``
         intervals), 'exact' (MPVONC, :func:`core.volume.visibility.mpvonc_order`) or a precomputed
@@ -551,7 +552,7 @@ class PtintRenderer:
         self._index = self._target = None
 
 
-def render_ptint(volume, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "normalized",
+def render_ptint(volume, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "data",
                  iso_only: bool = False, sort="centroid", slices: int = DEFAULT_SLICES, light=None,
                  background=None, discard: bool = True):
     """Render a TetVolume with PT ('pt'), PTINT ('ptint') or IPTINT ('iptint'); see

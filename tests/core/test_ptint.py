@@ -186,7 +186,7 @@ def test_linear_tf_matches_reference_renderer(name, fov):
     assert err.max() < 2e-3, err.max()
     assert err.mean() < 2e-4
     # the same image with the iso machinery on and a fully transparent iso-surface
-    img2, _ = render_ptint(vol, cam, tf, variant="iptint", iso=[(0.5, (1, 0, 0, 0.0))], sort="exact")
+    img2, _ = render_ptint(vol, cam, tf, variant="iptint", iso_units="normalized", iso=[(0.5, (1, 0, 0, 0.0))], sort="exact")
     assert np.abs(img2 - img).max() < 1e-5
 
 
@@ -242,7 +242,7 @@ def test_iso_surface_of_linear_field_matches_analytic_phong(name, fov):
     L = np.broadcast_to(np.array(light.direction) / np.linalg.norm(light.direction), d.shape)
     n = np.broadcast_to(np.array([1.0, 0.0, 0.0]), d.shape)
     r = PtintRenderer(vol)
-    img, t = r.render(cam, clear_tf(), variant="iptint", iso=[(value01, tuple(rgb) + (1.0,))],
+    img, t = r.render(cam, clear_tf(), variant="iptint", iso_units="normalized", iso=[(value01, tuple(rgb) + (1.0,))],
                       iso_only=True, light=light)
     expect = phong_expected(n, L, -d, rgb, light)
     assert np.abs(img[..., :3] - expect)[inner].max() < 2e-3
@@ -257,7 +257,7 @@ def test_iso_surface_of_linear_field_matches_analytic_phong(name, fov):
 
     r.set_scalars(vol.normalized_scalars, gradients=G(vol.positions.astype(np.float64)))
     head = Light(ambient=0.2, diffuse=0.6, specular=0.5, shininess=10.0)  # head light: L = V
-    img2, _ = r.render(cam, clear_tf(), variant="iptint", iso=[(value01, tuple(rgb) + (0.6,))],
+    img2, _ = r.render(cam, clear_tf(), variant="iptint", iso_units="normalized", iso=[(value01, tuple(rgb) + (0.6,))],
                        iso_only=True, light=head)
     r.release()
     g = G(hit)
@@ -319,7 +319,7 @@ def test_gpu_bytes_and_background_and_errors():
     # per (padded) tetrahedron, 16 B texture + 32 B thin vertex per vertex
     M, N, S = vol.n_tets, vol.n_vertices, r.n_slots
     assert before * M == pytest.approx(16 * S + 32 * S + 32 * (N + S) + 4 * FAN_SLOTS * M + 16 * r.vertex_grid[0] * r.vertex_grid[1])
-    r.render(cam, tf, variant="iptint", iso=[0.5])
+    r.render(cam, tf, variant="iptint", iso_units="normalized", iso=[0.5])
     assert r.bytes_per_tet() > before  # gradients texture, 2 more targets and buffers
     over, _ = r.render(cam, tf, variant="ptint", background=(0.0, 0.0, 1.0))
     assert np.allclose(over[..., 3], 1.0)
@@ -329,13 +329,13 @@ def test_gpu_bytes_and_background_and_errors():
     with pytest.raises(PtintError, match="iso-value"):
         r.render(cam, tf, variant="iptint")
     with pytest.raises(PtintError, match="iptint"):
-        r.render(cam, tf, variant="ptint", iso=[0.5])
+        r.render(cam, tf, variant="ptint", iso_units="normalized", iso=[0.5])
     with pytest.raises(PtintError, match="at most 4"):
-        r.render(cam, tf, variant="iptint", iso=[0.1, 0.2, 0.3, 0.4, 0.5])
+        r.render(cam, tf, variant="iptint", iso_units="normalized", iso=[0.1, 0.2, 0.3, 0.4, 0.5])
     with pytest.raises(PtintError, match="sort"):
         r.render(cam, tf, sort="bubble")
     with pytest.raises(PtintError, match="light"):
-        r.render(cam, tf, variant="iptint", iso=[0.5], light=(1, 2))
+        r.render(cam, tf, variant="iptint", iso_units="normalized", iso=[0.5], light=(1, 2))
     with pytest.raises(PtintError, match="slices"):
         r.render(cam, tf, sort="slices", slices=0)
     r.release()
@@ -374,7 +374,7 @@ def test_time_series_frame_by_frame_equals_each_frame_alone():
     series = TimeSeries(mesh=base, scalars=frames)
     tf = linear_tf()
     cam = Camera.orbit(20, 10, size=48)
-    kw = dict(variant="iptint", iso=[(0.55, (1, 1, 1, 0.7))])
+    kw = dict(variant="iptint", iso_units="normalized", iso=[(0.55, (1, 1, 1, 0.7))])
     images, timings = render_ptint(series, cam, tf, **kw)
     assert len(images) == 3 and len(timings) == 3
     for i in range(3):
