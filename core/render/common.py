@@ -186,7 +186,3 @@ def transparent_tets(smin: np.ndarray, smax: np.ndarray, table: np.ndarray, iso=
     return empty
 
 
-def image_stats(image: np.ndarray) -> dict:
-    """Small summary of an output image (coverage, mean alpha) for logs and the CLI."""
-    a = image[..., 3]
-    return {"coverage": float(np.mean(a > 1e-6)), "mean_alpha": float(a.mean())}

@@ -51,7 +51,7 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, gl_info, load_program
+from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -496,10 +496,6 @@ def render_time_series(series, camera, tf, **kw):
             images.append(img)
             timings.append(t)
     return images, timings
-
-
-def renderer_info() -> dict:
-    return {"gl_renderer": gl_info().get("gl_renderer", "")}
 
 
 def register_cli(register_renderer) -> None:

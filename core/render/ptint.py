@@ -590,10 +590,6 @@ def render_ptint(volume, camera, tf, *, variant: str = "ptint", iso=(), iso_unit
         r.release()
 
 
-def renderer_info() -> dict:
-    return {"gl_renderer": gl_info().get("gl_renderer", "")}
-
-
 # ---------------------------------------------------------------------------- command line
 def _csv_floats(n, what):
     def parse(text):

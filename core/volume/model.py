@@ -22,7 +22,6 @@ Conventions
 """
 from __future__ import annotations
 
-import hashlib
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -303,13 +302,6 @@ class TetVolume:
             degenerate_removed=self.degenerate_removed, reoriented=self.reoriented,
             grid_dims=self.grid_dims, center=self.center, scale=self.scale,
         )
-
-    def content_hash(self) -> str:
-        """A short hash of positions, tetrahedra and scalars (cache keys)."""
-        h = hashlib.sha1()
-        for a in (self.positions, self.tets, self.scalars):
-            h.update(np.ascontiguousarray(a).tobytes())
-        return h.hexdigest()[:16]
 
     def info(self) -> dict:
         """The summary printed by ``python -m core.volume info``."""

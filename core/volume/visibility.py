@@ -76,14 +76,6 @@ def behind_edges(volume: TetVolume, camera: Camera):
     return behind.astype(np.int64), front.astype(np.int64)
 
 
-def count_violations(volume: TetVolume, camera: Camera, order) -> int:
-    """Number of face-adjacent pairs drawn in the wrong order by ``order`` (back to front)."""
-    pos = np.empty(volume.n_tets, dtype=np.int64)
-    pos[np.asarray(order)] = np.arange(volume.n_tets)
-    b, f = behind_edges(volume, camera)
-    return int(np.count_nonzero(pos[b] > pos[f]))
-
-
 def _levels(n: int, behind: np.ndarray, front: np.ndarray) -> np.ndarray:
     """Kahn's algorithm in waves on a DAG of n nodes: level = longest chain of behind nodes."""
     indeg = np.bincount(front, minlength=n)
