@@ -127,6 +127,18 @@ class BlendedPass(NamedTuple):
     read: float
 
 
+def sized_target(target, camera, ctx):
+    """``target`` if it has the camera's image size, else a new RGBA32F RenderTarget of that size
+    (the old one released)."""
+    if target is not None and (target.width, target.height) == (camera.width, camera.height):
+        return target
+    from ..gpu import RenderTarget
+
+    if target is not None:
+        target.release()
+    return RenderTarget(camera.width, camera.height, ctx=ctx)
+
+
 def draw_back_to_front(ctx, target, draw: Callable[[], Any], background=None) -> BlendedPass:
     """One back-to-front compositing pass of the cell-projection renderers (thesis 2.1, 3.3,
     3.4): ``target`` (a RenderTarget) is bound and cleared to transparent black, depth test and

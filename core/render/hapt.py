@@ -55,7 +55,7 @@ from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
-                     transfer_table)
+                     sized_target, transfer_table)
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
@@ -290,18 +290,14 @@ class HaptRenderer:
         return prog, key
 
     def _target_for(self, camera) -> RenderTarget:
-        t = self._target
-        if t is None or (t.width, t.height) != (camera.width, camera.height):
-            if camera.width * camera.height * 16 > self._target_reserve:
-                raise HaptError(
-                    f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
-                    f"({self._target_reserve // 16} pixels); pass max_image_pixels"
-                )
-            if t is not None:
-                t.release()
-            t = self._target = RenderTarget(camera.width, camera.height, ctx=self.ctx)
-            self._allocated["render_target"] = camera.width * camera.height * 16
-        return t
+        if camera.width * camera.height * 16 > self._target_reserve:
+            raise HaptError(
+                f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
+                f"({self._target_reserve // 16} pixels); pass max_image_pixels"
+            )
+        self._target = sized_target(self._target, camera, self.ctx)
+        self._allocated["render_target"] = camera.width * camera.height * 16
+        return self._target
 
     @property
     def gpu_bytes(self) -> int:

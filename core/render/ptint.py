@@ -49,7 +49,7 @@ from ..gpu import RenderTarget, get_context, gl_info, load_program
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
-                     transfer_table, transparent_tets)
+                     sized_target, transfer_table, transparent_tets)
 from .hapt import HaptError, parse_iso
 
 VARIANTS = ("pt", "ptint", "iptint")
@@ -347,13 +347,9 @@ class PtintRenderer:
         return t
 
     def _target_for(self, camera) -> RenderTarget:
-        t = self._target
-        if t is None or (t.width, t.height) != (camera.width, camera.height):
-            if t is not None:
-                t.release()
-            t = self._target = RenderTarget(camera.width, camera.height, ctx=self.ctx)
-            self._allocated["render_target"] = camera.width * camera.height * 16
-        return t
+        self._target = sized_target(self._target, camera, self.ctx)
+        self._allocated["render_target"] = camera.width * camera.height * 16
+        return self._target
 
     @property
     def gpu_bytes(self) -> int:

@@ -73,12 +73,10 @@ def zernike_basis(grid: int = 16, order: int = 8) -> np.ndarray:
     return np.array(rows, dtype=np.complex128)
 
 
-def moments(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
-    """Complex Zernike moments (N, K) of heightmaps (N, G, G) (NaN -> 0), heights / scale.
-
-    One matrix product for all heightmaps: the real and imaginary parts of the basis are stacked
-    into one real (G*G, 2K) matrix.
-    """
+def _projection(heightmaps, basis, scale: float):
+    """Real and imaginary parts (N, K) float32 of the heightmaps (NaN -> 0, heights / scale)
+    projected on the conjugate basis, in one matrix product: the basis's real and imaginary parts
+    are stacked into one real (G*G, 2K) matrix."""
     basis = np.asarray(basis)
     h = np.asarray(heightmaps, dtype=np.float32).reshape(-1, basis.shape[1])
     f = np.nan_to_num(h, nan=0.0, posinf=0.0, neginf=0.0)
@@ -87,17 +85,16 @@ def moments(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
     k = basis.shape[0]
     stacked = np.concatenate([basis.real, basis.imag], axis=0).T.astype(np.float32)
     prod = f @ stacked
-    return prod[:, :k].astype(np.float64) + 1j * prod[:, k:].astype(np.float64)
+    return prod[:, :k], prod[:, k:]
+
+
+def moments(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
+    """Complex Zernike moments (N, K) of heightmaps (N, G, G) (NaN -> 0), heights / scale."""
+    re, im = _projection(heightmaps, basis, scale)
+    return re.astype(np.float64) + 1j * im.astype(np.float64)
 
 
 def magnitudes(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
     """|z_pq| (N, K) float32: the rotation-invariant per-vertex descriptor (thesis 4.1)."""
-    basis = np.asarray(basis)
-    h = np.asarray(heightmaps, dtype=np.float32).reshape(-1, basis.shape[1])
-    f = np.nan_to_num(h, nan=0.0, posinf=0.0, neginf=0.0)
-    if scale != 1.0:
-        f = f * np.float32(1.0 / scale)
-    k = basis.shape[0]
-    stacked = np.concatenate([basis.real, basis.imag], axis=0).T.astype(np.float32)
-    prod = f @ stacked
-    return np.hypot(prod[:, :k], prod[:, k:]).astype(np.float32)
+    re, im = _projection(heightmaps, basis, scale)
+    return np.hypot(re, im).astype(np.float32)

@@ -170,6 +170,12 @@ def test_propagate_uv_same_on_every_bump_up_to_rotation(bumpy):
         a = np.empty(len(obj.data.loops) * 2, np.float32)
         obj.data.uv_layers[name].data.foreach_get("uv", a)
         old[name] = a
+    probe = obj.data.copy()  # what Blender puts in a new UV map of this mesh
+    layer = probe.uv_layers.new(name="probe")
+    initial = np.empty(len(probe.loops) * 2, np.float32)
+    layer.data.foreach_get("uv", initial)
+    initial = initial.reshape(-1, 2)
+    bpy.data.meshes.remove(probe)
     assert bpy.ops.volsample.propagate_uv(source="MVC", target_map="Bumps") == {"FINISHED"}
     _object_mode()
     mesh = obj.data
@@ -207,9 +213,12 @@ def test_propagate_uv_same_on_every_bump_up_to_rotation(bumpy):
     for s, r in profiles[1:]:
         np.testing.assert_allclose(s, s0, rtol=0.05)
         assert r < 0.05 * spread
-    # away from every bump the new map keeps Blender's initial values (nothing written there)
+    # away from every bump the new map keeps the values Blender gives a new map of this mesh:
+    # nothing was written there
     far = np.linalg.norm(pos[:, None] - pos[tips][None], axis=2).min(axis=1) > 1.5 * eps
-    assert np.isnan(per_vertex[far]).sum() == 0
+    far_loops = far[lv]
+    assert far_loops.any()
+    np.testing.assert_array_equal(uv[far_loops], initial[far_loops])
 
 
 def test_propagate_edit_moves_every_bump_and_undo_restores(bumpy):

@@ -47,10 +47,9 @@ def test_coarse_rotation_of_a_rotated_analytic_heightmap():
 def test_attribute_on_exact_copies_equals_exemplar(scene):
     space, g, info = scene
     cm = info["copy_map"]
-    rng = np.random.default_rng(5)
     colours = np.zeros((space.n_vertices, 3))
-    colours[cm[0]] = rng.uniform(size=(cm.shape[1], 3))  # paint the exemplar copy
-    # smooth the random paint so interpolation at tiny rotation errors stays exact to 1e-3
+    # paint the exemplar copy with a smooth field, so interpolation at tiny rotation errors stays
+    # exact to 1e-3
     colours[cm[0]] = np.stack([np.sin(3 * space.vertices[cm[0], 0]), np.cos(2 * space.vertices[cm[0], 1]),
                                space.vertices[cm[0], 2]], axis=1)
     ex = exemplar_region(space, info["centres"][0], radius=info["region_radius"])

@@ -303,9 +303,10 @@ def test_cli_build_query_propagate_on_every_mesh(built, tmp_path):
         rc, p = _cli(["propagate", mesh, npz, "--vertex", vertex, "--apply", "uv", "--k", 3,
                       "--region-radius", f"{radius:.6f}", "--out", obj])
         assert rc == 0, name
-        assert p["apply"] == "uv" and p["out"] == str(obj) and len(p["regions"]) <= 3
+        assert p["apply"] == "uv" and p["out"] == str(obj) and 1 <= len(p["regions"]) <= 3
         assert len(p["alphas_deg"]) == len(p["regions"])
-        assert p["exemplar_vertices"] > 0 and p["affected_vertices"] >= p["exemplar_vertices"]
+        # the similar regions got values too, not only the exemplar
+        assert p["exemplar_vertices"] > 0 and p["affected_vertices"] > p["exemplar_vertices"]
         assert p["time_s"] >= 0 and p["query_s"] >= 0
         text = obj.read_text().splitlines()
         assert sum(s.startswith("v ") for s in text) == len(v)

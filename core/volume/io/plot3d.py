@@ -128,15 +128,19 @@ def _detect(path, data: bytes, kind: str, grid_dims=None) -> _Layout:
                         ok = True
                         for dm in dims:
                             n = dm[0] * dm[1] * dm[2]
-                            if kind == "xyz":
-                                rec = n * (3 * precision + (4 if iblank else 0))
+                            # xyz: one record per grid (x, y, z [, iblank]); q: a record of 4
+                            # header reals (mach, alpha, Re, time), then the 5 fields
+                            records = ([(n * (3 * precision + (4 if iblank else 0)), True)] if kind == "xyz"
+                                       else [(4 * precision, False), (5 * n * precision, True)])
+                            for rec, keep in records:
                                 if markers:
                                     m = _ints(data, pos, 1, endian)
                                     if m is None or m[0] != rec:
                                         ok = False
                                         break
                                     pos += 4
-                                offsets.append(pos)
+                                if keep:
+                                    offsets.append(pos)
                                 pos += rec
                                 if markers:
                                     m = _ints(data, pos, 1, endian)
@@ -144,25 +148,8 @@ def _detect(path, data: bytes, kind: str, grid_dims=None) -> _Layout:
                                         ok = False
                                         break
                                     pos += 4
-                            else:
-                                for rec, keep in ((4 * precision, False), (5 * n * precision, True)):
-                                    if markers:
-                                        m = _ints(data, pos, 1, endian)
-                                        if m is None or m[0] != rec:
-                                            ok = False
-                                            break
-                                        pos += 4
-                                    if keep:
-                                        offsets.append(pos)
-                                    pos += rec
-                                    if markers:
-                                        m = _ints(data, pos, 1, endian)
-                                        if m is None or m[0] != rec:
-                                            ok = False
-                                            break
-                                        pos += 4
-                                if not ok:
-                                    break
+                            if not ok:
+                                break
                             if pos > size:
                                 ok = False
                                 break
