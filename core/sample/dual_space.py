@@ -1,14 +1,34 @@
 """The SAMPLE dual space (thesis 4.1, "Establishing the Dual Space", equation 4.5).
 
 Each vertex is embedded in R^K (K = 25 for order 8) by its region descriptor z_sigma (the
-Gaussian-weighted average of the Zernike magnitudes of its heightmap); similar vertices are
+Gaussian-weighted average of Zernike magnitudes of heightmaps around it); similar vertices are
 nearest neighbours under the Euclidean metric, s(v_i, v_j) = d(z_sigma_i, z_sigma_j) (4.5).
 
-Pipeline of ``DualSpace.build``: clean the mesh (``mesh.clean_mesh``), local frames
-(``frames.vertex_frames``, angle-weighted normals by default), heightmaps
-(``heightmap.heightmaps``, disc radius eps = radius * bounding-box diagonal; then the sign of u
-fixed by the heightmap, ``orient_frames``), Zernike magnitudes of heights / eps
-(``zernike.magnitudes``), region average with sigma = eps / 2 (``region.region_descriptors``).
+Pipeline of ``DualSpace.build``: clean the mesh (``mesh.clean_mesh``), vertex frames, heightmaps
+(``heightmap.heightmaps``, disc radius eps = radius * bounding-box diagonal), Zernike magnitudes of
+heights / eps (``zernike``), Gaussian region average with sigma = eps / 2 (``region``).  Where the
+heightmaps are taken (``sampling``):
+
+* ``"surface"``: on surface samples at ``spacing`` * eps (``sampling.surface_samples``: at most
+  one per cube of that side, each standing for its area), and the region average of equation 4.4
+  runs from the samples to every vertex, area-weighted.  The cost is set by the area / eps^2, not
+  by the vertex count, and the descriptor no longer depends on how densely a region is
+  tessellated.  Frames: angle-weighted vertex normals, and u along the region-averaged direction
+  in which the heights rise (``rising_frames``; intrinsic like a principal direction, but averaged
+  over the region, no curvature fit per vertex).
+* ``"vertex"``: the thesis: one heightmap per vertex in its principal-direction frame
+  (``frames.vertex_frames``), the region average over vertices (4.4 as printed).
+* ``"auto"`` (default): ``"surface"`` unless it would take more heightmaps than there are
+  vertices (coarse meshes), then ``"vertex"``.
+
+The sign of the tangent u is fixed intrinsically (``orient_frames``): u points where the heights
+rise (first moment of the heightmap along u positive); in surface mode the samples' first moments
+are region-averaged to the vertices like the magnitudes and give u itself.
+
+Heightmaps are not kept: propagation needs them only at a few region centres
+(``DualSpace.heightmaps_at`` casts them in the stored frames on demand).  The saved space
+(``save``/``load``, format 2) keeps what queries and propagation read: vertices (float64), faces
+and index maps (int32), frames (float32), descriptors (float32); see docs/benchmarks.md for sizes.
 
 The fraction 0.2 was chosen on the planted synthetic surface (tests/core/sample_synthetic.py,
 seeds 1 and 2, every copy centre queried): precision and recall 1.0 at 0.2; at 0.15 recall
@@ -22,26 +42,38 @@ independent of the descriptor's units.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
+import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .frames import NORMAL_WEIGHTINGS, vertex_frames
-from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
+from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_normals
+from .heightmap import EmbreeIntersector, face_side, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh
 from .region import region_descriptors
-from .zernike import magnitudes as zernike_magnitudes, zernike_basis
+from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
+from .zernike import magnitudes_and_first_moment, zernike_basis, zernike_indices
 
-__all__ = ["DualSpace", "StaleDualSpaceError", "BuildCancelled", "mesh_hash", "orient_frames",
-           "DEFAULT_RADIUS", "DEFAULT_GRID", "DEFAULT_ORDER", "DEFAULT_THRESHOLD_FRACTION"]
+__all__ = ["DualSpace", "StaleDualSpaceError", "DualSpaceFileError", "BuildCancelled",
+           "mesh_hash", "orient_frames", "rising_frames", "SAMPLINGS", "DEFAULT_RADIUS", "DEFAULT_GRID",
+           "DEFAULT_ORDER", "DEFAULT_SAMPLING", "DEFAULT_SPACING", "DEFAULT_THRESHOLD_FRACTION"]
 
 DEFAULT_RADIUS = 0.025
 DEFAULT_GRID = 16
 DEFAULT_ORDER = 8
+DEFAULT_SAMPLING = "auto"
+SAMPLINGS = ("auto", "surface", "vertex")
 DEFAULT_THRESHOLD_FRACTION = 0.2
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_FORMAT_NAME = "volsample-dual-space"
+# heightmaps cast and projected at once (a batch holds batch * grid^2 float32 heights)
+_HEIGHTMAP_BATCH = 1 << 15
+# surface sampling is used when its estimated sample count times this (the orientation factor of
+# cube sampling, 1 to sqrt(3)) stays below the vertex count
+_SAMPLE_COUNT_FACTOR = 1.5
 
 
 def orient_frames(tangent_u, tangent_v, heightmaps):
@@ -65,8 +97,38 @@ def orient_frames(tangent_u, tangent_v, heightmaps):
     return tangent_u, tangent_v, heightmaps
 
 
+#: Smallest region-averaged first moment (in units of eps^3 / eps, i.e. about pi/4 x the slope
+#: of the heights) that defines a rising direction; below it the frame keeps its fallback tangent.
+RISING_MIN_MOMENT = 1e-3
+
+
+def rising_frames(normals, rising, fallback):
+    """Intrinsic tangent frames for surface sampling: u along ``rising`` (N, 3), the
+    region-averaged direction in which the samples' heights rise (their heightmaps' first moments
+    sum h (u, v) dA as 3-D tangent vectors), projected onto each vertex's tangent plane; the
+    ``fallback`` tangent where that projection is shorter than ``RISING_MIN_MOMENT``.
+    Like principal directions the frame turns with the surface (rigid copies get the same frame
+    relative to their shape), and it is oriented: the first moment along u is positive
+    (``orient_frames``'s rule).  Returns (tangent_u, tangent_v, defined) float64 / bool."""
+    n = np.asarray(normals, np.float64)
+    r = np.asarray(rising, np.float64)
+    r = r - np.einsum("ij,ij->i", r, n)[:, None] * n
+    length = np.linalg.norm(r, axis=1)
+    defined = length > RISING_MIN_MOMENT
+    tu = np.array(fallback, dtype=np.float64)
+    tu[defined] = r[defined] / length[defined, None]
+    tv = np.cross(n, tu)
+    tv /= np.linalg.norm(tv, axis=1, keepdims=True)
+    return tu, tv, defined
+
+
 class StaleDualSpaceError(ValueError):
     """The stored dual space was built for a different mesh (hash mismatch)."""
+
+
+class DualSpaceFileError(ValueError):
+    """A dual space file that cannot be used: the message names the file and what is wrong
+    (not an archive, an older format, missing or inconsistent arrays)."""
 
 
 class BuildCancelled(Exception):
@@ -84,8 +146,44 @@ def mesh_hash(vertices, faces) -> str:
     return h.hexdigest()
 
 
-_ARRAYS = ("vertices", "faces", "vertex_map", "source_vertex", "normals", "tangent_u",
-           "tangent_v", "heightmaps", "magnitudes", "descriptors")
+# saved arrays: name -> (allowed dtypes on disk, dtype in memory, shape with symbolic sizes)
+_SAVED = {
+    "vertices": (("<f8",), np.float64, ("N", 3)),
+    "faces": (("<i4", "<i8"), np.int64, ("F", 3)),
+    "vertex_map": (("<i4", "<i8"), np.int64, ("N_in",)),
+    "source_vertex": (("<i4", "<i8"), np.int64, ("N",)),
+    "normals": (("<f4",), np.float32, ("N", 3)),
+    "tangent_u": (("<f4",), np.float32, ("N", 3)),
+    "tangent_v": (("<f4",), np.float32, ("N", 3)),
+    "descriptors": (("<f4", "<f2"), np.float32, ("N", "K")),
+}
+
+
+def _index_dtype(n):
+    return np.int32 if n < np.iinfo(np.int32).max else np.int64
+
+
+class _Stages:
+    """Wall-clock and process CPU seconds per build stage (a stage may be entered many times)."""
+
+    def __init__(self):
+        self.wall, self.cpu = {}, {}
+        self.start = (time.perf_counter(), time.process_time())
+
+    def run(self, stage, fn, *args, **kwargs):
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            self.wall[stage] = self.wall.get(stage, 0.0) + time.perf_counter() - t
+            self.cpu[stage] = self.cpu.get(stage, 0.0) + time.process_time() - c
+
+    def timings(self, names):
+        out = {f"{k}_s": self.wall.get(k, 0.0) for k in names}
+        out["total_s"] = time.perf_counter() - self.start[0]
+        out.update({f"{k}_cpu_s": self.cpu.get(k, 0.0) for k in names})
+        out["total_cpu_s"] = time.process_time() - self.start[1]
+        return out
 
 
 @dataclass
@@ -94,41 +192,47 @@ class DualSpace:
 
     Arrays are indexed by CLEANED vertex; ``vertex_map[k]`` is the cleaned vertex of caller vertex
     k (-1 if it was dropped as unreferenced), ``source_vertex[i]`` the first caller vertex of
-    cleaned vertex i.  Heightmap cell (i, j) has its centre at tangent coordinates
-    (u, v) = (((j + .5)/G*2 - 1) eps, ((i + .5)/G*2 - 1) eps) in the (tangent_u, tangent_v) frame.
+    cleaned vertex i.  The heightmap of a vertex (``heightmaps_at``) has cell (i, j) centred at
+    tangent coordinates (u, v) = (((j + .5)/G*2 - 1) eps, ((i + .5)/G*2 - 1) eps) in the
+    (tangent_u, tangent_v) frame.  ``sampling``: "surface" or "vertex" (module docstring);
+    ``spacing``: the surface sample spacing in units of eps.
     """
 
     vertices: np.ndarray  # (N, 3) float64
     faces: np.ndarray  # (F, 3) int64
     vertex_map: np.ndarray  # (N_in,) int64
     source_vertex: np.ndarray  # (N,) int64
-    normals: np.ndarray  # (N, 3) float64
-    tangent_u: np.ndarray  # (N, 3) float64
-    tangent_v: np.ndarray  # (N, 3) float64
-    heightmaps: np.ndarray  # (N, G, G) float32, NaN = miss or outside the disc
-    magnitudes: np.ndarray  # (N, K) float32
+    normals: np.ndarray  # (N, 3) float32, unit
+    tangent_u: np.ndarray  # (N, 3) float32, unit, normal to the normal
+    tangent_v: np.ndarray  # (N, 3) float32, normal x tangent_u
     descriptors: np.ndarray  # (N, K) float32
     eps: float
     radius: float = DEFAULT_RADIUS
     grid: int = DEFAULT_GRID
     order: int = DEFAULT_ORDER
+    sampling: str = "vertex"
+    spacing: float = DEFAULT_SPACING
     mesh_hash: str = ""
     timings: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
+    _intersector: object = field(default=None, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
     def build(cls, vertices, faces, radius: float = DEFAULT_RADIUS, grid: int = DEFAULT_GRID,
               order: int = DEFAULT_ORDER, progress=None, threads: int = 2, name: str = "mesh",
-              normal_weighting: str = "angle"):
+              normal_weighting: str = "angle", sampling: str = DEFAULT_SAMPLING,
+              spacing: float = DEFAULT_SPACING):
         """Compute the dual space of a caller mesh.
 
         ``progress(fraction, stage_name)``: called between and during stages; returning False
-        cancels the build with ``BuildCancelled``.  ``timings``: heightmap_s, zernike_s,
-        region_s, total_s (plus clean_s, frames_s) wall-clock seconds, and the same keys with
+        cancels the build with ``BuildCancelled``.  ``timings``: clean_s, frames_s, samples_s,
+        heightmap_s, zernike_s, region_s, total_s wall-clock seconds, and the same keys with
         ``_cpu_s`` for the process CPU time (all threads) of each stage.  ``normal_weighting``:
-        the vertex normals of the frames, "angle" (default) or "area" (``frames.vertex_normals``;
-        recorded in ``report``).
+        the vertex normals, "angle" (default) or "area" (``frames.vertex_normals``).
+        ``sampling``: "auto" (default), "surface" or "vertex" (module docstring); ``spacing``:
+        the surface sample spacing in units of eps.  ``report`` records the mesh cleaning, the
+        sampling used and the sample count.
         """
         if not 0 < float(radius) < 1:
             raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
@@ -139,65 +243,110 @@ class DualSpace:
         if normal_weighting not in NORMAL_WEIGHTINGS:
             raise ValueError(f"{name}: unknown normal_weighting {normal_weighting!r} "
                              f"(use one of {', '.join(NORMAL_WEIGHTINGS)})")
+        if sampling not in SAMPLINGS:
+            raise ValueError(f"{name}: unknown sampling {sampling!r} (use one of "
+                             f"{', '.join(SAMPLINGS)})")
+        if not (np.isfinite(spacing) and 0 < float(spacing) <= 1):
+            raise ValueError(f"{name}: spacing must be in (0, 1] (units of eps), got {spacing}")
+        spacing = float(spacing)
 
         def report(fraction, stage):
             if progress is not None and progress(float(fraction), stage) is False:
                 raise BuildCancelled(f"{name}: dual space build cancelled during {stage}")
 
-        clock = []
-
-        def mark():
-            clock.append((time.perf_counter(), time.process_time()))
-
-        mark()
+        stages = _Stages()
         report(0.0, "clean")
         digest = mesh_hash(vertices, faces)
-        mesh = clean_mesh(vertices, faces, name=name)
-        mark()
-        report(0.02, "frames")
-        normals, tu, tv, used = vertex_frames(mesh.vertices, mesh.faces,
-                                              normal_weighting=normal_weighting)
-        mark()
-        diag = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
+        mesh = stages.run("clean", clean_mesh, vertices, faces, name=name)
+        V, F = mesh.vertices, mesh.faces
+        diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
         eps = float(radius) * diag
-        report(0.08, "heightmaps")
-        scene = EmbreeIntersector(mesh.vertices, mesh.faces)
-        hm = compute_heightmaps(mesh.vertices, mesh.faces, mesh.vertices, normals, tu, tv, eps,
-                                grid=grid, intersector=scene, threads=threads,
-                                side=surface_side(mesh.vertices, mesh.faces, normals),
-                                progress=lambda f: (progress is None
-                                                    or progress(0.08 + 0.8 * f, "heightmaps")
-                                                    is not False))
-        if hm is None:
-            raise BuildCancelled(f"{name}: dual space build cancelled during heightmaps")
-        tu, tv, hm = orient_frames(tu, tv, hm)
-        mark()
-        report(0.88, "zernike")
-        mags = zernike_magnitudes(hm, zernike_basis(grid, order), scale=eps)
-        mark()
+        areas = face_areas(V, F)
+        if sampling == "auto":
+            estimate = estimated_sample_count(V, F, spacing * eps, areas) * _SAMPLE_COUNT_FACTOR
+            sampling = "surface" if estimate < len(V) else "vertex"
+        report(0.02, "frames")
+        if sampling == "vertex":
+            normals, tu, tv, used = stages.run("frames", vertex_frames, V, F,
+                                               normal_weighting=normal_weighting)
+        else:
+            normals = stages.run("frames", vertex_normals, V, F, weighting=normal_weighting)
+            tu = fallback_tangent(normals)
+            tv = np.cross(normals, tu)
+            used = np.zeros(len(V), dtype=bool)
+        scene = EmbreeIntersector(V, F)
+        if sampling == "surface":
+            report(0.06, "samples")
+            samples = stages.run("samples", surface_samples, V, F, normals, spacing * eps,
+                                 areas=areas)
+            centres, c_n = samples.points, samples.normals
+            c_u = fallback_tangent(c_n)
+            c_v = np.cross(c_n, c_u)
+            c_side = face_side(V, F, normals, samples.face)
+        else:
+            centres, c_n, c_u, c_v = V, normals, tu, tv
+            c_side = surface_side(V, F, normals)
+        # heightmaps -> Zernike magnitudes and first moments, batch by batch (heights not kept)
+        basis = zernike_basis(grid, order)
+        m = len(centres)
+        mags = np.empty((m, basis.shape[0]), dtype=np.float32)
+        first = np.empty((m, 2), dtype=np.float32)
+        hit_cells = 0.0
+        for s in range(0, m, _HEIGHTMAP_BATCH):
+            e = min(s + _HEIGHTMAP_BATCH, m)
+            report(0.08 + 0.8 * s / m, "heightmaps")
+
+            def batch_progress(f, s=s, e=e):
+                return progress is None or progress(0.08 + 0.8 * (s + f * (e - s)) / m,
+                                                    "heightmaps") is not False
+
+            hm = stages.run("heightmap", compute_heightmaps, V, F, centres[s:e], c_n[s:e],
+                            c_u[s:e], c_v[s:e], eps, grid=grid, intersector=scene,
+                            threads=threads, side=c_side[s:e], progress=batch_progress)
+            if hm is None:
+                raise BuildCancelled(f"{name}: dual space build cancelled during heightmaps")
+            report(0.08 + 0.8 * e / m, "zernike")
+            hit_cells += float(np.isfinite(hm).sum())
+            mags[s:e], first[s:e] = stages.run("zernike", magnitudes_and_first_moment, hm, basis,
+                                               scale=eps)
+            del hm
         report(0.9, "region")
-        desc = region_descriptors(mesh.vertices, mags, sigma=eps / 2.0, cutoff=2.0)
-        mark()
+        k = mags.shape[1]
+        if sampling == "surface":
+            rising = first[:, :1] * c_u + first[:, 1:] * c_v  # (M, 3): where the heights rise
+            out = stages.run("region", region_descriptors, V, np.hstack([mags, rising]),
+                             sigma=eps / 2.0, cutoff=2.0, sources=centres, weights=samples.area,
+                             threads=threads)
+            desc = out[:, :k]
+            tu, tv, used = rising_frames(normals, out[:, k:], tu)
+        else:
+            desc = stages.run("region", region_descriptors, V, mags, sigma=eps / 2.0, cutoff=2.0,
+                              threads=threads)
+            flip = first[:, 0] < 0  # orient_frames's rule, from the same heightmaps
+            tu[flip] *= -1.0
+            tv[flip] *= -1.0
         report(1.0, "done")
         info = dict(mesh.report)
         info["normal_weighting"] = normal_weighting
-        info["curvature_frames"] = int(np.count_nonzero(used))
+        info["sampling"] = sampling
+        info["heightmaps"] = int(m)
+        info["curvature_frames" if sampling == "vertex" else "rising_frames"] = \
+            int(np.count_nonzero(used))
         info["fallback_frames"] = int(len(used) - np.count_nonzero(used))
-        disc = np.isfinite(hm).sum(axis=(1, 2))
-        info["mean_hit_cells"] = float(disc.mean())
-        names = ("clean", "frames", "heightmap", "zernike", "region")
-        timings = {}
-        for k, stage in enumerate(names):
-            timings[f"{stage}_s"] = clock[k + 1][0] - clock[k][0]
-        timings["total_s"] = clock[-1][0] - clock[0][0]
-        for k, stage in enumerate(names):  # process CPU time (all threads) per stage
-            timings[f"{stage}_cpu_s"] = clock[k + 1][1] - clock[k][1]
-        timings["total_cpu_s"] = clock[-1][1] - clock[0][1]
-        return cls(vertices=mesh.vertices, faces=mesh.faces, vertex_map=mesh.vertex_map,
-                   source_vertex=mesh.source_vertex, normals=normals, tangent_u=tu,
-                   tangent_v=tv, heightmaps=hm, magnitudes=mags, descriptors=desc, eps=eps,
-                   radius=float(radius), grid=grid, order=order, mesh_hash=digest,
-                   timings=timings, report=info)
+        info["mean_hit_cells"] = hit_cells / max(m, 1)
+        if sampling == "surface":
+            info["vertex_samples"] = int(np.count_nonzero(samples.vertex >= 0))
+        space = cls(vertices=V, faces=F, vertex_map=mesh.vertex_map,
+                    source_vertex=mesh.source_vertex, normals=normals.astype(np.float32),
+                    tangent_u=tu.astype(np.float32), tangent_v=tv.astype(np.float32),
+                    descriptors=np.ascontiguousarray(desc, dtype=np.float32), eps=eps,
+                    radius=float(radius), grid=grid, order=order, sampling=sampling,
+                    spacing=spacing, mesh_hash=digest,
+                    timings=stages.timings(("clean", "frames", "samples", "heightmap", "zernike",
+                                            "region")),
+                    report=info)
+        space._intersector = scene
+        return space
 
     # ------------------------------------------------------------------ index helpers
     @property
@@ -225,6 +374,24 @@ class DualSpace:
         out[ok] = values[self.vertex_map[ok]]
         return out
 
+    # ------------------------------------------------------------------ heightmaps on demand
+    def intersector(self) -> EmbreeIntersector:
+        """The Embree scene of the cleaned mesh (built once, kept with the space, never saved)."""
+        if self._intersector is None:
+            self._intersector = EmbreeIntersector(self.vertices, self.faces)
+        return self._intersector
+
+    def heightmaps_at(self, vertices, threads: int = 2) -> np.ndarray:
+        """Heightmaps (n, G, G) float32 of the given cleaned vertices in their stored frames
+        (thesis 4.1, Figure 4.2; NaN = miss or outside the disc), cast now (``heightmap``)."""
+        ids = np.asarray(vertices, dtype=np.int64).ravel()
+        if ids.size and (ids.min() < 0 or ids.max() >= self.n_vertices):
+            raise IndexError(f"heightmaps_at: vertex index out of range [0, {self.n_vertices})")
+        return compute_heightmaps(self.vertices, self.faces, self.vertices[ids],
+                                  self.normals[ids], self.tangent_u[ids], self.tangent_v[ids],
+                                  self.eps, grid=self.grid, intersector=self.intersector(),
+                                  threads=threads)
+
     # ------------------------------------------------------------------ dual distances
     def dual_distances(self, vertex: int) -> np.ndarray:
         """s(v_i, v_j) = |z_sigma_i - z_sigma_j| for all j (equation 4.5), float64 (N,)."""
@@ -240,48 +407,184 @@ class DualSpace:
 
     # ------------------------------------------------------------------ storage
     def save(self, path) -> None:
-        """Write an (uncompressed) .npz with the arrays, parameters and mesh hash."""
+        """Write an (uncompressed) .npz, format 2: the arrays of ``_SAVED`` (indices as int32
+        where they fit), a JSON ``meta`` record with the parameters, mesh hash, timings, report."""
         path = os.fspath(path)
-        meta = np.array([self.eps, self.radius, self.grid, self.order, FORMAT_VERSION],
-                        dtype=np.float64)
-        arrays = {k: getattr(self, k) for k in _ARRAYS}
+        meta = {"format": _FORMAT_NAME, "version": FORMAT_VERSION, "eps": self.eps,
+                "radius": self.radius, "grid": self.grid, "order": self.order,
+                "sampling": self.sampling, "spacing": self.spacing, "mesh_hash": self.mesh_hash,
+                "timings": self.timings, "report": self.report}
+        n, n_in = self.n_vertices, len(self.vertex_map)
+        arrays = {
+            "vertices": np.asarray(self.vertices, np.float64),
+            "faces": np.asarray(self.faces).astype(_index_dtype(n), copy=False),
+            "vertex_map": np.asarray(self.vertex_map).astype(_index_dtype(n), copy=False),
+            "source_vertex": np.asarray(self.source_vertex).astype(_index_dtype(n_in),
+                                                                   copy=False),
+        }
+        for key in ("normals", "tangent_u", "tangent_v", "descriptors"):
+            arrays[key] = np.asarray(getattr(self, key), np.float32)
         with open(path, "wb") as fh:
-            np.savez(fh, params=meta, mesh_hash=np.array(self.mesh_hash),
-                     timings=np.array(repr(self.timings)), report=np.array(repr(self.report)),
-                     **arrays)
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path, vertices=None, faces=None):
         """Read a .npz written by ``save``.  With ``vertices`` and ``faces`` (the caller's mesh),
-        raise ``StaleDualSpaceError`` if its hash differs from the stored one."""
-        import ast
-
+        raise ``StaleDualSpaceError`` if its hash differs from the stored one.  Any other problem
+        (not an archive, an older format, missing, mis-shaped or inconsistent arrays) raises
+        ``DualSpaceFileError`` naming the file."""
         path = os.fspath(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: no such dual space file") from None
-        except Exception as exc:
-            raise ValueError(f"{path}: not a dual space .npz ({exc})") from None
-        with data:
-            missing = [k for k in _ARRAYS + ("params", "mesh_hash") if k not in data.files]
-            if missing:
-                raise ValueError(f"{path}: not a dual space file (missing {', '.join(missing)})")
-            eps, radius, grid, order, version = data["params"].tolist()
-            if int(version) != FORMAT_VERSION:
-                raise ValueError(f"{path}: dual space format {int(version)} is not supported "
-                                 f"(expected {FORMAT_VERSION})")
-            arrays = {k: data[k] for k in _ARRAYS}
-            stored = str(data["mesh_hash"])
-            timings = ast.literal_eval(str(data["timings"])) if "timings" in data.files else {}
-            info = ast.literal_eval(str(data["report"])) if "report" in data.files else {}
         if (vertices is None) != (faces is None):
             raise ValueError(f"{path}: give both vertices and faces to check the mesh, or neither")
+        meta, arrays = _read_space_file(path)
         if vertices is not None:
             current = mesh_hash(vertices, faces)
-            if current != stored:
+            if current != meta["mesh_hash"]:
                 raise StaleDualSpaceError(
-                    f"{path}: the dual space was built for a different mesh (hash {stored[:12]}, "
-                    f"this mesh {current[:12]}); rebuild it")
-        return cls(eps=float(eps), radius=float(radius), grid=int(grid), order=int(order),
-                   mesh_hash=stored, timings=timings, report=info, **arrays)
+                    f"{path}: the dual space was built for a different mesh (hash "
+                    f"{meta['mesh_hash'][:12]}, this mesh {current[:12]}); rebuild it")
+        return cls(eps=meta["eps"], radius=meta["radius"], grid=meta["grid"],
+                   order=meta["order"], sampling=meta["sampling"], spacing=meta["spacing"],
+                   mesh_hash=meta["mesh_hash"], timings=meta["timings"], report=meta["report"],
+                   **arrays)
+
+
+# ---------------------------------------------------------------------- reading a space file
+_UNICODE = "a unicode string"
+
+
+def _read_member(zf, member, path, allowed, shape=None, limit=None):
+    """One .npy member of the archive, its header checked before any data is read: dtype in
+    ``allowed`` (dtype strings, or ``_UNICODE`` for any little-endian unicode string), C order, the declared size within the member's stored size (a
+    lying header cannot make us allocate), ``shape`` (ints, or None for any) when given."""
+    info = zf.getinfo(member)
+    name = member[:-4]
+    with zf.open(info) as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            reader = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                      else np.lib.format.read_array_header_2_0)
+            declared, fortran, dtype = reader(fh)
+        except (ValueError, OSError, SyntaxError, EOFError) as exc:
+            raise DualSpaceFileError(f"{path}: array {name!r} has a corrupted header ({exc})") \
+                from None
+        ok = (dtype.str.startswith("<U") if allowed is _UNICODE else dtype.str in allowed)
+        if not ok or fortran:
+            expected = allowed if allowed is _UNICODE else " or ".join(allowed)
+            raise DualSpaceFileError(f"{path}: array {name!r} is {dtype.str}"
+                                     f"{' (Fortran order)' if fortran else ''}, expected "
+                                     f"{expected}")
+        if shape is not None and (len(declared) != len(shape)
+                                  or any(d != s for d, s in zip(declared, shape) if s is not None)):
+            raise DualSpaceFileError(f"{path}: array {name!r} has shape {declared}, expected "
+                                     f"{tuple('?' if s is None else s for s in shape)}")
+        nbytes = int(np.prod(declared, dtype=np.int64)) * dtype.itemsize
+        if nbytes > info.file_size or (limit is not None and nbytes > limit):
+            raise DualSpaceFileError(f"{path}: array {name!r} declares {nbytes} bytes but the "
+                                     f"file holds {info.file_size} (truncated or corrupted)")
+        out = np.empty(declared, dtype=dtype)
+        try:
+            got = fh.readinto(memoryview(out.reshape(-1).view(np.uint8))) if nbytes else 0
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            raise DualSpaceFileError(f"{path}: array {name!r} cannot be read ({exc})") from None
+        if got != nbytes:
+            raise DualSpaceFileError(f"{path}: array {name!r} is truncated ({got} of {nbytes} "
+                                     "bytes)")
+    return out
+
+
+def _read_space_file(path):
+    """(meta dict, arrays dict in memory dtypes) of a format-2 file, everything validated."""
+    try:
+        zf = zipfile.ZipFile(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such dual space file") from None
+    except IsADirectoryError:
+        raise DualSpaceFileError(f"{path}: is a folder, not a dual space file") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise DualSpaceFileError(f"{path}: not a dual space file (not an .npz archive: {exc})") \
+            from None
+    with zf:
+        members = {m[:-4]: m for m in zf.namelist() if m.endswith(".npy")}
+        if "meta" not in members:
+            if "params" in members:  # format 1: params = [eps, radius, grid, order, version]
+                try:
+                    params = _read_member(zf, members["params"], path, ("<f8",), (5,))
+                    version = int(params[4])
+                except (DualSpaceFileError, ValueError, OverflowError):
+                    version = 1
+                raise DualSpaceFileError(
+                    f"{path}: dual space format {version} (an earlier VolSample, with per-vertex "
+                    f"heightmaps) is not read by this version (format {FORMAT_VERSION}); "
+                    "rebuild the similarity space")
+            raise DualSpaceFileError(f"{path}: not a dual space file (no 'meta' record)")
+        raw = _read_member(zf, members["meta"], path, _UNICODE, (), limit=1 << 24)
+        try:
+            meta = json.loads(str(raw[()]))
+            assert isinstance(meta, dict)
+        except (ValueError, AssertionError):
+            raise DualSpaceFileError(f"{path}: the 'meta' record is not valid JSON") from None
+        if meta.get("format") != _FORMAT_NAME:
+            raise DualSpaceFileError(f"{path}: not a dual space file (format "
+                                     f"{meta.get('format')!r})")
+        if meta.get("version") != FORMAT_VERSION:
+            raise DualSpaceFileError(f"{path}: dual space format {meta.get('version')!r} is not "
+                                     f"supported (expected {FORMAT_VERSION}); rebuild it")
+        meta = _check_meta(meta, path)
+        missing = [k for k in _SAVED if k not in members]
+        if missing:
+            raise DualSpaceFileError(f"{path}: dual space file lacks {', '.join(missing)}")
+        sizes = {"K": len(zernike_indices(meta["order"]))}
+        arrays = {}
+        for key in ("vertices", "faces", "vertex_map", "source_vertex", "normals", "tangent_u",
+                    "tangent_v", "descriptors"):
+            allowed, dtype, symbolic = _SAVED[key]
+            shape = tuple(sizes.get(s) if isinstance(s, str) else s for s in symbolic)
+            a = _read_member(zf, members[key], path, allowed, shape)
+            for s, d in zip(symbolic, a.shape):
+                if isinstance(s, str):
+                    sizes.setdefault(s, d)
+            arrays[key] = a.astype(dtype, copy=False)
+    _check_arrays(arrays, sizes, path)
+    return meta, arrays
+
+
+def _check_meta(meta, path):
+    try:
+        out = dict(meta)
+        out["eps"] = float(meta["eps"])
+        out["radius"] = float(meta["radius"])
+        out["grid"] = int(meta["grid"])
+        out["order"] = int(meta["order"])
+        out["spacing"] = float(meta["spacing"])
+        out["sampling"] = str(meta["sampling"])
+        out["mesh_hash"] = str(meta["mesh_hash"])
+        out["timings"] = dict(meta.get("timings") or {})
+        out["report"] = dict(meta.get("report") or {})
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DualSpaceFileError(f"{path}: the 'meta' record is incomplete ({exc})") from None
+    if not (np.isfinite(out["eps"]) and out["eps"] > 0 and 0 < out["radius"] < 1
+            and 2 <= out["grid"] <= 1024 and 0 <= out["order"] <= 64
+            and out["sampling"] in ("surface", "vertex") and 0 < out["spacing"] <= 1):
+        raise DualSpaceFileError(f"{path}: the 'meta' record has invalid parameters (eps "
+                                 f"{out['eps']}, radius {out['radius']}, grid {out['grid']}, "
+                                 f"order {out['order']}, sampling {out['sampling']!r})")
+    return out
+
+
+def _check_arrays(a, sizes, path):
+    n, n_in = sizes["N"], sizes["N_in"]
+    if n == 0:
+        raise DualSpaceFileError(f"{path}: the dual space has no vertices")
+    problems = []
+    if len(a["faces"]) and (a["faces"].min() < 0 or a["faces"].max() >= n):
+        problems.append("face indices out of range")
+    if n_in and (a["vertex_map"].min() < -1 or a["vertex_map"].max() >= n):
+        problems.append("vertex_map out of range")
+    if a["source_vertex"].min() < 0 or a["source_vertex"].max() >= max(n_in, 1):
+        problems.append("source_vertex out of range")
+    for key in ("vertices", "normals", "tangent_u", "tangent_v", "descriptors"):
+        if not np.all(np.isfinite(a[key])):
+            problems.append(f"non-finite {key}")
+    if problems:
+        raise DualSpaceFileError(f"{path}: inconsistent dual space ({'; '.join(problems)})")

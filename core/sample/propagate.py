@@ -731,13 +731,12 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         axes = transport_frames(axes, region_normals(vector_areas, np.concatenate(whole),
                                                      np.repeat(np.arange(T), sizes), T))
     uvw = np.einsum("mij,mj->mi", axes[owner], V[verts] - origins[owner])
-    # rotation search: coarse on the stored heightmaps, fine on the region heights
+    # rotation search: coarse on the centres' heightmaps (cast on demand), fine on the region heights
     t1 = time.perf_counter()
-    hm = np.asarray(space.heightmaps, dtype=np.float64)
-    G = hm.shape[-1]
+    pair = np.asarray(space.heightmaps_at(np.concatenate([[exemplar.centre], targets])), dtype=np.float64)
+    G = pair.shape[-1]
     cc = (np.arange(G) + 0.5) / G * 2 - 1
     gu, gv = np.meshgrid(cc, cc)
-    pair = hm[np.concatenate([[exemplar.centre], targets])]
     pair = _plane_residual(np.broadcast_to(gu, pair.shape), np.broadcast_to(gv, pair.shape), pair,
                            np.isfinite(pair))
     _, coarse_cost, coarse_angles = coarse_rotation(pair[0], pair[1:], step_degrees=coarse_step)

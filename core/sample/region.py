@@ -90,7 +90,7 @@ def _pairs_within(query_tree, source_tree, radius):
 
 
 def gaussian_average(points, sources, values, sigma: float, cutoff: float = 2.0, weights=None,
-                     max_pairs: int = DEFAULT_MAX_PAIRS, threads: int = 2,
+                     max_pairs: int = DEFAULT_MAX_PAIRS, threads: int = 2, missing="nearest",
                      stats=None) -> np.ndarray:
     """Gaussian averages (N, K) float32 at ``points`` (N, 3) of ``values`` (M, K) given at
     ``sources`` (M, 3), with source weights ``weights`` (M,) (default 1): equation 4.4.
@@ -98,8 +98,11 @@ def gaussian_average(points, sources, values, sigma: float, cutoff: float = 2.0,
     Bounded memory (module docstring); ``threads`` chunks are processed at once (each holds at
     most ``max_pairs`` pairs).  ``stats``: a dict that receives ``chunks``, ``pairs`` (all pairs
     found), ``largest_chunk_pairs`` and ``max_pairs``.  A point without any source
-    within the cut-off takes the nearest source's values.
+    within the cut-off takes the nearest source's values (``missing="nearest"``) or NaN
+    (``missing="nan"``).
     """
+    if missing not in ("nearest", "nan"):
+        raise ValueError(f"gaussian_average: unknown missing {missing!r} (use 'nearest' or 'nan')")
     sigma = float(sigma)
     if not sigma > 0:
         raise ValueError(f"gaussian_average: sigma must be positive, got {sigma}")
@@ -156,10 +159,13 @@ def gaussian_average(points, sources, values, sigma: float, cutoff: float = 2.0,
     info["pairs"] = int(sum(r[0] for r in results))
     info["largest_chunk_pairs"] = int(max(r[0] for r in results))
     empty = [r[1] for r in results if len(r[1])]
-    if empty:  # no source within the cut-off: the nearest one's values
+    if empty:  # no source within the cut-off: the nearest one's values, or NaN
         lonely = np.concatenate(empty)
-        _, nearest = source_tree.query(pts_c[lonely])
-        out[lonely] = vals[nearest]
+        if missing == "nan":
+            out[lonely] = np.nan
+        else:
+            _, nearest = source_tree.query(pts_c[lonely])
+            out[lonely] = vals[nearest]
     if stats is not None:
         stats.update(info)
     return out

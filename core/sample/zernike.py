@@ -26,7 +26,7 @@ import numpy as np
 from .heightmap import cell_coordinates, disc_mask
 
 __all__ = ["zernike_indices", "radial_polynomial", "zernike_polynomial", "zernike_basis",
-           "moments", "magnitudes"]
+           "first_moment_basis", "moments", "magnitudes", "magnitudes_and_first_moment"]
 
 
 def zernike_indices(order: int = 8):
@@ -73,28 +73,51 @@ def zernike_basis(grid: int = 16, order: int = 8) -> np.ndarray:
     return np.array(rows, dtype=np.complex128)
 
 
-def _projection(heightmaps, basis, scale: float):
+def first_moment_basis(grid: int = 16) -> np.ndarray:
+    """(2, grid*grid) real rows: u dA and v dA on the disc cells (0 outside), so that
+    ``rows @ f.ravel()`` is the first moment sum f(u, v) (u, v) dA of a heightmap (the direction
+    in which its heights rise; (pi / 2) (Re z_11, -Im z_11) when order >= 1)."""
+    c = cell_coordinates(grid)
+    inside = disc_mask(grid).ravel()
+    dA = (2.0 / grid) ** 2
+    return np.stack([np.where(inside, np.tile(c, grid) * dA, 0.0),
+                     np.where(inside, np.repeat(c, grid) * dA, 0.0)])
+
+
+def _projection(heightmaps, basis, scale: float, extra=None):
     """Real and imaginary parts (N, K) float32 of the heightmaps (NaN -> 0, heights / scale)
     projected on the conjugate basis, in one matrix product: the basis's real and imaginary parts
-    are stacked into one real (G*G, 2K) matrix."""
+    (and the real rows ``extra``, (R, G*G), when given) are stacked into one real matrix.
+    Returns (re, im, extra projections (N, R) or None)."""
     basis = np.asarray(basis)
     h = np.asarray(heightmaps, dtype=np.float32).reshape(-1, basis.shape[1])
     f = np.nan_to_num(h, nan=0.0, posinf=0.0, neginf=0.0)
     if scale != 1.0:
         f = f * np.float32(1.0 / scale)
     k = basis.shape[0]
-    stacked = np.concatenate([basis.real, basis.imag], axis=0).T.astype(np.float32)
+    rows = [basis.real, basis.imag] + ([np.asarray(extra, np.float64)] if extra is not None else [])
+    stacked = np.concatenate(rows, axis=0).T.astype(np.float32)
     prod = f @ stacked
-    return prod[:, :k], prod[:, k:]
+    return prod[:, :k], prod[:, k:2 * k], (prod[:, 2 * k:] if extra is not None else None)
 
 
 def moments(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
     """Complex Zernike moments (N, K) of heightmaps (N, G, G) (NaN -> 0), heights / scale."""
-    re, im = _projection(heightmaps, basis, scale)
+    re, im, _ = _projection(heightmaps, basis, scale)
     return re.astype(np.float64) + 1j * im.astype(np.float64)
 
 
 def magnitudes(heightmaps, basis, scale: float = 1.0) -> np.ndarray:
     """|z_pq| (N, K) float32: the rotation-invariant per-vertex descriptor (thesis 4.1)."""
-    re, im = _projection(heightmaps, basis, scale)
+    re, im, _ = _projection(heightmaps, basis, scale)
     return np.hypot(re, im).astype(np.float32)
+
+
+def magnitudes_and_first_moment(heightmaps, basis, scale: float = 1.0):
+    """(|z_pq| (N, K) float32, first moments (N, 2) float32) in one matrix product: the
+    rotation-invariant descriptor and the direction the heights rise, sum f (u, v) dA
+    (``first_moment_basis``; heights / scale), which orients the frames
+    (``dual_space.orient_frames``)."""
+    grid = int(round(np.sqrt(np.asarray(basis).shape[1])))
+    re, im, first = _projection(heightmaps, basis, scale, extra=first_moment_basis(grid))
+    return np.hypot(re, im).astype(np.float32), first

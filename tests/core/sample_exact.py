@@ -93,17 +93,21 @@ def exact_space(n_copies=5, seed=1, region_radius=0.8, eps=0.6, spin_frames=True
     """A DualSpace of ``exact_copies`` plus ground truth, cleaned-vertex indexed.
 
     spin_frames: the tangent frames of every copy c >= 1 are spun in their tangent planes by a
-    planted angle beta_c (each vertex's frame is arbitrary, thesis 4.1) and the heightmaps of those
-    vertices are recomputed in the spun frames, so the rotation search must find alpha_c = beta_c.
+    planted angle beta_c (each vertex's frame is arbitrary, thesis 4.1); their heightmaps are cast
+    in the spun frames (``DualSpace.heightmaps_at``), so the rotation search must find
+    alpha_c = beta_c.
+    The space uses the thesis's per-vertex heightmaps (``sampling="vertex"``): identical
+    triangulations then give every copy bit-identical frames (the principal directions turn with
+    the copy), which the planted angles are measured against; surface samples are placed on a
+    world-aligned grid, so their region-averaged frames differ between copies by a few degrees.
     Returns (space, copies, info) with info: centres (cleaned ids), betas (radians),
     copy_map (C, n_tile) cleaned ids of tile vertex k in copy c.
     """
     from core.sample.dual_space import DualSpace
-    from core.sample.heightmap import heightmaps
 
     g = exact_copies(n_copies, seed=seed)
     diag = float(np.linalg.norm(g.vertices.max(0) - g.vertices.min(0)))
-    space = DualSpace.build(g.vertices, g.faces, radius=eps / diag)
+    space = DualSpace.build(g.vertices, g.faces, radius=eps / diag, sampling="vertex")
     vm = space.vertex_map
     copy_map = np.stack([vm[g.copy_vertices(c)] for c in range(n_copies)])
     rng = np.random.default_rng(seed + 100)
@@ -116,9 +120,6 @@ def exact_space(n_copies=5, seed=1, region_radius=0.8, eps=0.6, spin_frames=True
             cb, sb = np.cos(betas[c]), np.sin(betas[c])
             space.tangent_u[ids] = cb * u + sb * v
             space.tangent_v[ids] = -sb * u + cb * v
-            space.heightmaps[ids] = heightmaps(space.vertices, space.faces, space.vertices[ids],
-                                               space.normals[ids], space.tangent_u[ids],
-                                               space.tangent_v[ids], space.eps, grid=space.grid)
     info = dict(centres=copy_map[:, int(np.flatnonzero(g.copy_vertices(0) == g.centres[0])[0])],
                 betas=betas, copy_map=copy_map, region_radius=region_radius)
     return space, g, info

@@ -104,3 +104,35 @@ def planted_surface(copies: int = 6, distractors: int = 6, radius: float = 0.025
                           centre_vertices=centre_vertices, vertex_sets=vertex_sets,
                           rotations=rotations, distractor_centres=c3[copies:],
                           distractor_kinds=kinds, feature_radius=float(feature_radius))
+
+
+def copy_labels(surface: PlantedSurface, points):
+    """Per point (N, 2+): the planted feature within 2 feature radii of it (copies first, then
+    distractors), or -1; and whether that feature is a copy."""
+    xy = np.asarray(points)[:, :2]
+    centres = np.vstack([surface.centres, surface.distractor_centres])[:, :2]
+    dist = np.hypot(xy[:, None, 0] - centres[None, :, 0], xy[:, None, 1] - centres[None, :, 1])
+    nearest = np.argmin(dist, axis=1)
+    label = np.where(dist[np.arange(len(xy)), nearest] < 2 * surface.feature_radius, nearest, -1)
+    return label, (label >= 0) & (label < len(surface.centres))
+
+
+def query_precision_recall(surface: PlantedSurface, space, points=None, vertex_sets=None,
+                           query_vertices=None):
+    """Precision and recall of one default-threshold query from each copy's centre vertex
+    (caller indices): precision = share of the caller vertices under the threshold that lie on a
+    copy, recall = share of the copies with at least one vertex under it.  ``points`` /
+    ``vertex_sets`` / ``query_vertices`` default to the surface's own (give them for a remeshed
+    version of it).  Returns (precisions, recalls), one per query."""
+    points = surface.vertices if points is None else points
+    vertex_sets = surface.vertex_sets if vertex_sets is None else vertex_sets
+    queries = surface.centre_vertices if query_vertices is None else query_vertices
+    _, on_copy = copy_labels(surface, points)
+    precisions, recalls = [], []
+    for q in queries:
+        c = int(space.vertex_map[q])
+        d = space.dual_distances(c)
+        found = space.to_caller(d < space.default_threshold(c, distances=d), fill=False)
+        precisions.append(float(np.mean(on_copy[found])))
+        recalls.append(float(np.mean([found[vs].any() for vs in vertex_sets])))
+    return precisions, recalls

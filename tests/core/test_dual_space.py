@@ -13,7 +13,7 @@ from core.sample.dual_space import (DEFAULT_THRESHOLD_FRACTION, BuildCancelled, 
 from core.sample.mesh import MeshError, clean_mesh, load_mesh
 
 sys.path.insert(0, os.path.dirname(__file__))
-from sample_synthetic import planted_surface  # noqa: E402
+from sample_synthetic import planted_surface, query_precision_recall  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes")
@@ -22,50 +22,107 @@ MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / 
 @pytest.fixture(scope="module")
 def planted():
     surface = planted_surface(copies=6, distractors=6, seed=1)
-    return surface, DualSpace.build(surface.vertices, surface.faces)
+    space = DualSpace.build(surface.vertices, surface.faces)
+    assert space.sampling == "surface"  # "auto": fewer samples than vertices
+    return surface, space
 
 
-def test_planted_copies_find_each_other(planted):
+@pytest.fixture(scope="module")
+def planted_vertex(planted):
+    surface, _ = planted
+    return surface, DualSpace.build(surface.vertices, surface.faces, sampling="vertex")
+
+
+@pytest.mark.parametrize("mode", ["surface", "vertex"])
+def test_planted_copies_find_each_other(mode, request):
     """Query each copy's centre vertex: the vertices under the default threshold lie on copies
-    (precision) and every copy is hit (recall), both >= 0.95."""
-    s, space = planted
-    assert space.vertices.shape == s.vertices.shape
-    assert np.array_equal(space.vertex_map, np.arange(len(s.vertices)))  # clean input: identity
+    (precision) and every copy is hit (recall), both >= 0.95, with surface-sampled heightmaps
+    (the default) and with the thesis's per-vertex heightmaps."""
+    s, space = request.getfixturevalue("planted" if mode == "surface" else "planted_vertex")
+    assert space.sampling == mode
+    precisions, recalls = query_precision_recall(s, space)
     xy = s.vertices[:, :2]
-    centres = np.vstack([s.centres, s.distractor_centres])[:, :2]
-    dist = np.hypot(xy[:, None, 0] - centres[None, :, 0], xy[:, None, 1] - centres[None, :, 1])
-    nearest = np.argmin(dist, axis=1)
-    label = np.where(dist[np.arange(len(xy)), nearest] < 2 * s.feature_radius, nearest, -1)
-    on_copy = (label >= 0) & (label < len(s.centres))
-    precisions, recalls = [], []
+    distractor_vertices = [np.argmin(np.hypot(*(xy - c[:2]).T)) for c in s.distractor_centres]
     for q in s.centre_vertices:
-        d = space.dual_distances(q)
-        found = d < space.default_threshold(q, distances=d)
-        precisions.append(np.mean(on_copy[found]))
-        recalls.append(np.mean([found[vs].any() for vs in s.vertex_sets]))
         # the other copies' centre vertices are far closer in the dual space than distractors'
-        distractor_vertices = [np.argmin(np.hypot(*(xy - c[:2]).T)) for c in s.distractor_centres]
+        d = space.dual_distances(q)
         assert np.max(d[s.centre_vertices]) < np.min(d[distractor_vertices])
     assert min(precisions) >= 0.95, precisions
     assert min(recalls) >= 0.95, recalls
     assert DEFAULT_THRESHOLD_FRACTION == 0.2
 
 
-def test_frames_are_right_handed_and_heightmaps_match_the_surface(planted):
-    s, space = planted
-    n, u, v = space.normals, space.tangent_u, space.tangent_v
+def test_surface_sampled_descriptors_agree_with_per_vertex(planted, planted_vertex):
+    """Heightmaps on surface samples a quarter of eps apart (13K of them for 20K vertices),
+    region-averaged to the vertices, against the thesis's one heightmap per vertex.  Measured
+    (docs/benchmarks.md): relative error on the featured vertices median 0.076, 95th percentile
+    0.14; the per-vertex descriptors are themselves 0.064 (median) from a fine surface reference.
+    The dual distances move by less than a fifth of the query threshold for 95% of the vertices."""
+    s, surface = planted
+    _, vertex = planted_vertex
+    assert surface.report["heightmaps"] < 0.7 * vertex.report["heightmaps"]
+    z = vertex.descriptors.astype(np.float64)
+    norm = np.linalg.norm(z, axis=1)
+    featured = norm >= 0.1 * np.percentile(norm, 99)
+    assert featured.sum() > 1000
+    err = np.linalg.norm(surface.descriptors - z, axis=1)
+    assert np.median(err[featured] / norm[featured]) < 0.10
+    assert np.percentile(err[featured] / norm[featured], 95) < 0.20
+    tau = np.median([vertex.default_threshold(q) for q in s.centre_vertices])
+    assert np.percentile(err / tau, 95) < 0.2
+
+
+@pytest.mark.parametrize("seed", [3, 6])
+def test_planted_copies_on_other_triangulations(seed):
+    """Other jittered triangulations (seeds where the per-vertex design's precision drops to 0.89
+    and surface samples with 8 candidates per cube lost a copy): one query from every copy finds
+    every copy and little else."""
+    s = planted_surface(copies=6, distractors=6, seed=seed)
+    space = DualSpace.build(s.vertices, s.faces)
+    assert space.sampling == "surface"
+    precisions, recalls = query_precision_recall(s, space)
+    assert min(precisions) >= 0.95 and min(recalls) >= 0.95, (precisions, recalls)
+
+
+def test_a_finely_remeshed_copy_is_still_found(planted):
+    """Tessellation independence: one copy midpoint-subdivided three times (64x the triangles,
+    T-junctions at its border) is found from every other copy and finds them (surface samples:
+    their count and normals do not depend on the triangulation)."""
+    import trimesh
+
+    s, _ = planted
+    v, f = s.vertices, s.faces
+    for _ in range(3):
+        near = np.linalg.norm(v[f].mean(axis=1)[:, :2] - s.centres[0, :2], axis=1)
+        v, f = trimesh.remesh.subdivide(v, f, face_index=np.flatnonzero(near < 1.2 * s.feature_radius))
+    assert len(v) > len(s.vertices) + 5000
+    xy = v[:, :2]
+    sets = [np.flatnonzero(np.hypot(*(xy - c[:2]).T) <= s.feature_radius) for c in s.centres]
+    queries = [int(np.argmin(np.hypot(*(xy - c[:2]).T))) for c in s.centres]
+    space = DualSpace.build(v, f)
+    assert space.sampling == "surface"
+    precisions, recalls = query_precision_recall(s, space, points=v, vertex_sets=sets,
+                                                 query_vertices=queries)
+    assert min(precisions) >= 0.95 and min(recalls) >= 0.95, (precisions, recalls)
+
+
+@pytest.mark.parametrize("mode", ["surface", "vertex"])
+def test_frames_are_right_handed_and_heightmaps_match_the_surface(mode, request):
+    s, space = request.getfixturevalue("planted" if mode == "surface" else "planted_vertex")
+    n, u, v = (x.astype(np.float64) for x in (space.normals, space.tangent_u, space.tangent_v))
     assert np.allclose(np.einsum("ij,ij->i", np.cross(u, v), n), 1.0, atol=1e-6)
     assert np.allclose(np.einsum("ij,ij->i", u, n), 0.0, atol=1e-6)
-    assert space.heightmaps.shape == (len(s.vertices), 16, 16)
-    assert space.magnitudes.shape == space.descriptors.shape == (len(s.vertices), 25)
+    assert space.descriptors.shape == (len(s.vertices), 25)
+    assert not hasattr(space, "heightmaps")  # cast on demand, never kept (issue 11)
     # flat background far from every feature: heights ~ 0 on every covered cell
     xy = s.vertices[:, :2]
     centres = np.vstack([s.centres, s.distractor_centres])[:, :2]
     far = np.min(np.hypot(xy[:, None, 0] - centres[None, :, 0],
                           xy[:, None, 1] - centres[None, :, 1]), axis=1) > 3 * s.feature_radius
     far &= np.all(np.abs(xy) < 1 - 2 * space.eps, axis=1)
-    h = space.heightmaps[far]
     assert far.sum() > 1000
+    h = space.heightmaps_at(np.flatnonzero(far))
+    assert h.shape == (far.sum(), 16, 16) and h.dtype == np.float32
     assert np.nanmax(np.abs(h)) < 1e-4 * space.eps
     assert np.all(np.isfinite(h).sum(axis=(1, 2)) == 208)
 
@@ -75,9 +132,23 @@ def test_save_load_and_stale(planted, tmp_path):
     path = tmp_path / "space.npz"
     space.save(path)
     back = DualSpace.load(path, s.vertices, s.faces)
-    for name in ("vertices", "faces", "vertex_map", "normals", "heightmaps", "descriptors"):
-        assert np.array_equal(getattr(back, name), getattr(space, name), equal_nan=True)
+    for name in ("vertices", "faces", "vertex_map", "source_vertex", "normals", "tangent_u",
+                 "tangent_v", "descriptors"):
+        assert np.array_equal(getattr(back, name), getattr(space, name)), name
+        assert getattr(back, name).dtype == getattr(space, name).dtype, name
     assert (back.eps, back.radius, back.grid, back.order) == (space.eps, 0.025, 16, 8)
+    assert (back.sampling, back.spacing, back.mesh_hash) == ("surface", 0.25, space.mesh_hash)
+    assert back.report == space.report
+    # what is stored: float64 positions, int32 indices, float32 frames and descriptors -- no
+    # heightmaps (1 KiB per vertex in format 1): under 200 bytes per vertex here
+    n, f = space.n_vertices, len(space.faces)
+    expected = n * (24 + 4 + 4 + 3 * 12 + 25 * 4) + f * 12
+    assert expected <= path.stat().st_size < expected + 64 * 1024
+    assert path.stat().st_size < 200 * n
+    # the loaded space answers queries and casts heightmaps as the built one does
+    q = int(space.vertex_map[s.centre_vertices[0]])
+    assert np.array_equal(back.dual_distances(q), space.dual_distances(q))
+    assert np.array_equal(back.heightmaps_at([q, 7]), space.heightmaps_at([q, 7]), equal_nan=True)
     moved = s.vertices.copy()
     moved[10, 2] += 1e-3
     with pytest.raises(StaleDualSpaceError, match="different mesh"):
@@ -110,8 +181,20 @@ def test_clean_mesh_planted_defects():
         clean_mesh(v, [[0, 0, 1]])
 
 
+def _bumpy_sphere(subdivisions=4):
+    """An icosphere with eight radial bumps (generated: no file beside the checkout needed)."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    v = np.asarray(ico.vertices, dtype=np.float64)
+    bumps = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1], [1, 1, -1], [-1, -1, 1], [-1, 1, -1],
+                      [1, -1, -1], [-1, -1, -1]], float) / np.sqrt(3)
+    v *= (1 + 0.15 * np.exp(-np.sum((v[:, None] - bumps[None]) ** 2, axis=2) / 0.05).sum(1))[:, None]
+    return v, np.asarray(ico.faces, dtype=np.int64)
+
+
 def test_messy_mesh_builds_and_maps_back():
-    v, f = load_mesh(os.path.join(MESHES, "bumpy.off"))
+    v, f = _bumpy_sphere()
     rng = np.random.default_rng(0)
     n = len(v)
     dup = rng.choice(n, 50, replace=False)
@@ -152,23 +235,28 @@ def test_progress_and_cancel(planted):
     with pytest.raises(BuildCancelled):
         DualSpace.build(s.vertices, s.faces, progress=progress)
     names = [name for _, name in stages]
-    assert names[:3] == ["clean", "frames", "heightmaps"] and names[-1] == "zernike"
+    assert names[:4] == ["clean", "frames", "samples", "heightmaps"] and names[-1] == "zernike"
     fr = [f for f, _ in stages]
     assert fr == sorted(fr) and 0 <= fr[0] and fr[-1] <= 1
 
 
 def test_cli_build(tmp_path):
+    v, f = _bumpy_sphere(subdivisions=3)
+    mesh = tmp_path / "bumpy.off"
+    mesh.write_text(f"OFF\n{len(v)} {len(f)} 0\n"
+                    + "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in v)
+                    + "".join(f"3 {a} {b} {c}\n" for a, b, c in f))
     out = tmp_path / "bumpy.npz"
     env = dict(os.environ, PYTHONPATH=ROOT)
-    run = subprocess.run([sys.executable, "-m", "core.sample", "build",
-                          os.path.join(MESHES, "bumpy.off"), "--out", str(out)],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    run = subprocess.run([sys.executable, "-m", "core.sample", "build", str(mesh), "--out",
+                          str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=120)
     assert run.returncode == 0, run.stderr
     line = json.loads(run.stdout.strip().splitlines()[-1])
-    assert line["vertices"] == 1250 and line["faces"] == 2496
+    assert line["vertices"] == len(v) == 642 and line["faces"] == len(f) == 1280
     for key in ("heightmap_s", "zernike_s", "region_s", "total_s", "peak_memory_mb"):
         assert line[key] >= 0
-    assert DualSpace.load(out).descriptors.shape == (1250, 25)
+    assert DualSpace.load(out).descriptors.shape == (642, 25)
     bad = tmp_path / "broken.obj"
     bad.write_text("v 0 0 0\nf 1 2 3\n")
     for mesh in (str(bad), str(tmp_path / "missing.ply"), str(tmp_path / "x.xyz")):
@@ -272,11 +360,12 @@ def test_frames_on_cylinder_and_plane():
     assert np.allclose(np.cross(u, w), n)
 
 
-def test_orient_frames_removes_the_sign_ambiguity(planted):
+def test_orient_frames_removes_the_sign_ambiguity(planted_vertex):
+    """Per-vertex heightmaps (the thesis): the stored frames follow orient_frames's rule."""
     from core.sample.dual_space import orient_frames
     from core.sample.heightmap import heightmaps
 
-    s, space = planted
+    s, space = planted_vertex
     ids = np.concatenate([vs[:20] for vs in s.vertex_sets])
     ids = space.vertex_map[ids]
     args = (space.vertices, space.faces, space.vertices[ids], space.normals[ids])
@@ -289,3 +378,117 @@ def test_orient_frames_removes_the_sign_ambiguity(planted):
     u2, v2, h2 = orient_frames(-space.tangent_u[ids], -space.tangent_v[ids], h_minus)
     assert np.allclose(u2, u1) and np.allclose(v2, v1)
     assert np.allclose(np.nan_to_num(h2), np.nan_to_num(h1), atol=1e-6 * space.eps)
+
+
+@pytest.fixture(scope="module")
+def small_space_file(tmp_path_factory):
+    v, f = _bumpy_sphere(subdivisions=3)
+    space = DualSpace.build(v, f)
+    path = tmp_path_factory.mktemp("spaces") / "good.npz"
+    space.save(path)
+    return space, path
+
+
+def _rewrite(src, dst, replace=None, drop=()):
+    """Copy the .npz ``src`` to ``dst`` with members replaced (name -> bytes) or dropped."""
+    import zipfile
+
+    replace = replace or {}
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            name = item.filename[:-4]
+            if name in drop:
+                continue
+            zout.writestr(item.filename, replace.get(name, zin.read(item.filename)))
+
+
+def _npy(array=None, header=None, payload=b""):
+    import io
+
+    fh = io.BytesIO()
+    if header is None:
+        np.lib.format.write_array(fh, np.asarray(array), allow_pickle=False)
+    else:
+        np.lib.format.write_array_header_1_0(fh, header)
+        fh.write(payload)
+    return fh.getvalue()
+
+
+_LOAD_SCRIPT = """
+import sys
+from core.sample.dual_space import DualSpace, DualSpaceFileError
+try:
+    DualSpace.load(sys.argv[1])
+except DualSpaceFileError as exc:
+    print(f"error: {exc}", file=sys.stderr)
+    sys.exit(2)
+print("loaded")
+"""
+
+
+def _corrupt(case, good, path, space):
+    """Write the hostile variant ``case`` of the good file at ``path``; return the words the error
+    must contain."""
+    n = space.n_vertices
+    if case == "format 1":  # what the earlier VolSample wrote: params + per-vertex heightmaps
+        np.savez(path, params=np.array([space.eps, 0.025, 16, 8, 1.0]),
+                 mesh_hash=np.array(space.mesh_hash), vertices=space.vertices,
+                 heightmaps=np.zeros((n, 16, 16), np.float32), descriptors=space.descriptors)
+        return ["format 1", "rebuild"]
+    if case == "not a zip":
+        path.write_bytes(b"not a zip at all")
+        return ["not an .npz archive"]
+    if case == "truncated":
+        path.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+        return ["not an .npz archive"]
+    if case == "lying header":  # declares 24 GB of vertices, holds a few bytes
+        _rewrite(good, path, {"vertices": _npy(header={"descr": "<f8", "fortran_order": False,
+                                                       "shape": (10 ** 9, 3)},
+                                               payload=b"\0" * 64)})
+        return ["'vertices'", "declares"]
+    if case == "wrong shape":
+        _rewrite(good, path, {"descriptors": _npy(space.descriptors[:, :24])})
+        return ["'descriptors'", "shape"]
+    if case == "bad index":
+        faces = space.faces.astype(np.int32)
+        faces[3, 1] = n + 5
+        _rewrite(good, path, {"faces": _npy(faces)})
+        return ["face indices out of range"]
+    if case == "nan":
+        d = space.descriptors.copy()
+        d[5, 2] = np.nan
+        _rewrite(good, path, {"descriptors": _npy(d)})
+        return ["non-finite descriptors"]
+    if case == "bad meta":
+        _rewrite(good, path, {"meta": _npy(np.array("{not json"))})
+        return ["'meta'", "JSON"]
+    if case == "missing array":
+        _rewrite(good, path, drop=("tangent_v",))
+        return ["lacks tangent_v"]
+    if case == "pickled object":
+        _rewrite(good, path, {"vertices": _npy(header={"descr": "|O", "fortran_order": False,
+                                                       "shape": (n, 3)}, payload=b"\x80\x04N.")})
+        return ["'vertices'", "expected <f8"]
+    if case == "folder":
+        path.mkdir()
+        return ["folder"]
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize("case", ["format 1", "not a zip", "truncated", "lying header",
+                                  "wrong shape", "bad index", "nan", "bad meta", "missing array",
+                                  "pickled object", "folder"])
+def test_old_format_and_corrupted_space_files(case, small_space_file, tmp_path):
+    """Each hostile file loaded in its own process: a clean exit with one line naming the file
+    and the problem (a crash would fail the test, not the run)."""
+    space, good = small_space_file
+    path = tmp_path / f"space {case}.npz"
+    words = _corrupt(case, good, path, space)
+    run = subprocess.run([sys.executable, "-c", _LOAD_SCRIPT, str(path)], cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 2, (run.returncode, run.stdout, run.stderr)
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0], run.stderr
+    for word in words:
+        assert word in lines[0], (word, lines[0])
