@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_normals
-from .heightmap import EmbreeIntersector, face_side, heightmaps as compute_heightmaps, surface_side
+from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh
 from .region import region_descriptors
 from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
@@ -274,7 +274,7 @@ class DualSpace:
             tu = fallback_tangent(normals)
             tv = np.cross(normals, tu)
             used = np.zeros(len(V), dtype=bool)
-        scene = EmbreeIntersector(V, F)
+        scene = stages.run("heightmap", EmbreeIntersector, V, F)
         if sampling == "surface":
             report(0.06, "samples")
             samples = stages.run("samples", surface_samples, V, F, normals, spacing * eps,
@@ -282,7 +282,7 @@ class DualSpace:
             centres, c_n = samples.points, samples.normals
             c_u = fallback_tangent(c_n)
             c_v = np.cross(c_n, c_u)
-            c_side = face_side(V, F, normals, samples.face)
+            c_side = None  # the ray-order guess saves nothing here (1.27 rays per cell without)
         else:
             centres, c_n, c_u, c_v = V, normals, tu, tv
             c_side = surface_side(V, F, normals)
@@ -302,7 +302,8 @@ class DualSpace:
 
             hm = stages.run("heightmap", compute_heightmaps, V, F, centres[s:e], c_n[s:e],
                             c_u[s:e], c_v[s:e], eps, grid=grid, intersector=scene,
-                            threads=threads, side=c_side[s:e], progress=batch_progress)
+                            threads=threads, side=None if c_side is None else c_side[s:e],
+                            progress=batch_progress)
             if hm is None:
                 raise BuildCancelled(f"{name}: dual space build cancelled during heightmaps")
             report(0.08 + 0.8 * e / m, "zernike")
@@ -314,9 +315,8 @@ class DualSpace:
         k = mags.shape[1]
         if sampling == "surface":
             rising = first[:, :1] * c_u + first[:, 1:] * c_v  # (M, 3): where the heights rise
-            out = stages.run("region", region_descriptors, V, np.hstack([mags, rising]),
-                             sigma=eps / 2.0, cutoff=2.0, sources=centres, weights=samples.area,
-                             threads=threads)
+            out = stages.run("region", _sampled_region, V, centres, np.hstack([mags, rising]),
+                             samples.area, eps, spacing * eps, threads)
             desc = out[:, :k]
             tu, tv, used = rising_frames(normals, out[:, k:], tu)
         else:
@@ -447,6 +447,23 @@ class DualSpace:
                    order=meta["order"], sampling=meta["sampling"], spacing=meta["spacing"],
                    mesh_hash=meta["mesh_hash"], timings=meta["timings"], report=meta["report"],
                    **arrays)
+
+
+#: Surface sampling: "direct" evaluates equation 4.4 at every vertex from the samples (N x ~70
+#: pairs); "samples" evaluates it at the samples and interpolates to the vertices with a
+#: Gaussian of sigma = spacing / 2 (N x ~7 pairs).
+REGION_EVALUATION = "samples"
+
+
+def _sampled_region(vertices, samples, values, areas, eps, spacing, threads):
+    """Region descriptors (eq. 4.4, sigma = eps / 2) of sample values at the vertices."""
+    if REGION_EVALUATION == "direct":
+        return region_descriptors(vertices, values, sigma=eps / 2.0, cutoff=2.0, sources=samples,
+                                  weights=areas, threads=threads)
+    at_samples = region_descriptors(samples, values, sigma=eps / 2.0, cutoff=2.0,
+                                    sources=samples, weights=areas, threads=threads)
+    return region_descriptors(vertices, at_samples, sigma=spacing / 2.0, cutoff=3.0,
+                              sources=samples, weights=areas, threads=threads)
 
 
 # ---------------------------------------------------------------------- reading a space file

@@ -28,7 +28,6 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 __all__ = ["EmbreeIntersector", "disc_mask", "cell_coordinates", "heightmaps", "surface_side",
-           "face_side",
            "DEFAULT_MAX_HEIGHT", "RAY_OFFSET"]
 
 DEFAULT_MAX_HEIGHT = 1.0  # rays reach max_height = DEFAULT_MAX_HEIGHT * eps on each side
@@ -133,19 +132,6 @@ def surface_side(vertices, faces, normals) -> np.ndarray:
     acc = (np.bincount(a, weights=np.einsum("ij,ij->i", v[b] - v[a], n[a]), minlength=len(v))
            + np.bincount(b, weights=np.einsum("ij,ij->i", v[a] - v[b], n[b]), minlength=len(v)))
     return np.where(acc <= 0, 1.0, -1.0)
-
-
-def face_side(vertices, faces, normals, face_ids) -> np.ndarray:
-    """``surface_side`` for points on the given faces (K,): +1 where the face bends away from its
-    vertex normals (sum over its edges of (n_b - n_a) . (p_b - p_a) >= 0: locally convex along
-    +n, the surface below the tangent plane), else -1.  Only a guess that orders the rays."""
-    v = np.asarray(vertices, np.float64)
-    n = np.asarray(normals, np.float64)
-    tri = np.asarray(faces, np.int64)[np.asarray(face_ids, np.int64)]
-    bend = np.zeros(len(tri))
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        bend += np.einsum("ij,ij->i", n[tri[:, b]] - n[tri[:, a]], v[tri[:, b]] - v[tri[:, a]])
-    return np.where(bend >= 0, 1.0, -1.0)
 
 
 def _closest_heights(intersector, p, m, reach, offset, threads):

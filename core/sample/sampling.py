@@ -42,6 +42,9 @@ DEFAULT_CANDIDATES = 32
 _BLOCK = 1 << 20  # candidates generated at once
 _MAX_CANDIDATES = 1 << 26
 _MAX_NORMAL_SOURCES = 1 << 22  # candidates kept for the patch normals (32 bytes each)
+#: Candidates per spacing^2 that the patch normals average (the first ones drawn: a uniform
+#: sample of the surface by area).
+NORMAL_CANDIDATES = 8
 _MAX_CUBES_PER_AXIS = 1 << 20  # cube keys of three axes fit an int64
 
 
@@ -111,12 +114,19 @@ class _Cubes:
 
 
 def _best_per_key(keys, score):
-    """Index of the lowest score per distinct key, and the distinct keys (sorted)."""
-    order = np.lexsort((score, keys))
+    """Index of the lowest score per distinct key (the first such when tied), and the distinct
+    keys (sorted): one stable sort of the keys and a per-group minimum (no two-key lexsort)."""
+    order = np.argsort(keys, kind="stable")
     k = keys[order]
     first = np.ones(len(k), dtype=bool)
     first[1:] = k[1:] != k[:-1]
-    return order[first], k[first]
+    starts = np.flatnonzero(first)
+    sc = score[order]
+    group = np.cumsum(first) - 1
+    minimal = np.flatnonzero(sc == np.minimum.reduceat(sc, starts)[group])
+    keep = np.ones(len(minimal), dtype=bool)
+    keep[1:] = group[minimal][1:] != group[minimal][:-1]
+    return order[minimal[keep]], k[starts]
 
 
 def surface_samples(vertices, faces, vertex_normals, spacing, candidates: int = DEFAULT_CANDIDATES,
@@ -145,6 +155,8 @@ def surface_samples(vertices, faces, vertex_normals, spacing, candidates: int = 
     lo, hi = v.min(axis=0), v.max(axis=0)
     cubes = _Cubes(lo, hi, spacing)
     count = int(min(max(1.0, np.ceil(candidates * total / cubes.size ** 2)), _MAX_CANDIDATES))
+    normal_count = int(min(max(1.0, np.ceil(NORMAL_CANDIDATES * total / cubes.size ** 2)),
+                           _MAX_NORMAL_SOURCES, count))
     cumulative = np.cumsum(areas)
     rng = np.random.default_rng(seed)
     # per block: the best candidate of each cube and the cube's candidate count; then merged.
@@ -168,8 +180,8 @@ def surface_samples(vertices, faces, vertex_normals, spacing, candidates: int = 
         keep_key.append(distinct)
         keep_score.append(score[best])
         keep_count.append(per)
-        if normals == "patch" and kept_sources < _MAX_NORMAL_SOURCES:
-            take = min(m, _MAX_NORMAL_SOURCES - kept_sources)
+        if normals == "patch" and kept_sources < normal_count:
+            take = min(m, normal_count - kept_sources)
             source_points.append(p[:take])
             source_faces.append(face[:take])
             kept_sources += take
