@@ -1,86 +1,89 @@
-"""SAMPLE dual-space build speed (thesis 4.1 / 5.2 timings): one JSON line.
+"""SAMPLE dual-space build speed and memory (thesis 4.1 / 5.2 timings; issue 11): one JSON line.
 
-Builds the dual space of the Armadillo (43K vertices, ../shared/data/meshes) and of a 100K-vertex
-mesh made from it (midpoint subdivision, then pymeshlab quadric decimation to 200K faces; the
-making is not timed), each in its own process so peak memory is per mesh.  Per stage: wall-clock
-seconds and process CPU seconds (all threads): on a shared machine the CPU seconds are the
-steadier number; the load average is reported with each run.
+Meshes (``bench/lib/sample_meshes.py``, made by generation, not timed): the Armadillo 43K, a
+134K-vertex scan (the Armadillo subdivided and decimated), the Armadillo with three densely refined
+spots (67K vertices, up to 8,800 per eps-ball), a 1M-vertex jittered torus, a 1M-vertex subdivided
+scan and the 1M-vertex planted sheet.  Each build runs in its own process (``--repeat`` times; the
+medians are reported) so that peak memory (the child's ru_maxrss) is per mesh.  Per stage:
+wall-clock seconds and process CPU seconds (all threads): on a shared machine the CPU seconds are
+the steadier number; the 1-minute load average is recorded before and after each run.
 
-    python bench/sample_speed.py [--threads 2] [--mesh PATH_OR_NAME]
+    python bench/sample_speed.py [--threads 2] [--repeat 3] [--meshes a,b] [--sampling auto]
+    python bench/sample_speed.py --one NAME [--sampling vertex]     # one build, this process
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-from pathlib import Path
 import platform
 import resource
 import subprocess
 import sys
-import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
-MESHES = os.environ.get("VOLSAMPLE_MESHES", str((Path(__file__).resolve().parents[1].parent / "shared" / "data") / "meshes"))
+sys.path.insert(0, os.path.join(HERE, "lib"))
+
+MESHES = ("armadillo", "scan_134k", "clustered", "torus_1m", "scan_1m", "sheet_1m")
 
 
-def make_100k(path):
-    import numpy as np
-    import pymeshlab
-    import trimesh
+def load(name):
+    import sample_meshes
 
-    from core.sample.mesh import load_mesh
-
-    v, f = load_mesh(os.path.join(MESHES, "armadillo.obj"))
-    v, f = trimesh.remesh.subdivide(v, f)
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(v, f))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=200000, preservetopology=True)
-    m = ms.current_mesh()
-    np.savez(path, vertices=m.vertex_matrix(), faces=m.face_matrix())
+    if name == "sheet_1m":
+        s = sample_meshes.planted_sheet(vertices=1_000_000)
+        return s.vertices, s.faces
+    return getattr(sample_meshes, name)()
 
 
-def run_one(mesh, threads):
-    import numpy as np
-
+def run_one(name, threads, sampling):
     from core.sample.dual_space import DualSpace
-    from core.sample.mesh import load_mesh
 
-    if mesh.endswith(".npz"):
-        data = np.load(mesh)
-        v, f = data["vertices"], data["faces"]
-    else:
-        v, f = load_mesh(mesh)
-    space = DualSpace.build(v, f, threads=threads)
-    t = space.timings
-    out = {"mesh": os.path.basename(mesh), "vertices": space.n_vertices,
-           "faces": int(len(space.faces))}
-    out.update({k: round(x, 3) for k, x in t.items()})
+    v, f = load(name)
+    load_before = os.getloadavg()[0]
+    space = DualSpace.build(v, f, threads=threads, sampling=sampling)
+    out = {"mesh": name, "vertices": space.n_vertices, "faces": int(len(space.faces)),
+           "sampling": space.sampling, "heightmaps": space.report["heightmaps"]}
+    out.update({k: round(x, 3) for k, x in space.timings.items()})
     out["peak_memory_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
-    out["load_avg_1min"] = round(os.getloadavg()[0], 2)
+    out["load_avg_1min"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
     return out
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mesh", help="run one mesh in this process")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--meshes", default=",".join(MESHES))
+    ap.add_argument("--sampling", default="auto")
+    ap.add_argument("--one", help="build one mesh in this process and print its line")
     args = ap.parse_args()
-    if args.mesh:
-        print(json.dumps(run_one(args.mesh, args.threads)))
+    if args.one:
+        print(json.dumps(run_one(args.one, args.threads, args.sampling)))
         return
-    runs = []
-    with tempfile.TemporaryDirectory() as tmp:
-        big = os.path.join(tmp, "armadillo_100k.npz")
-        make_100k(big)
-        for mesh in (os.path.join(MESHES, "armadillo.obj"), big):
-            res = subprocess.run([sys.executable, __file__, "--mesh", mesh, "--threads",
-                                  str(args.threads)], capture_output=True, text=True, check=True)
+    results = []
+    for name in args.meshes.split(","):
+        load(name)  # make and cache the mesh outside the timed processes
+        runs = []
+        for _ in range(args.repeat):
+            res = subprocess.run([sys.executable, __file__, "--one", name, "--threads",
+                                  str(args.threads), "--sampling", args.sampling],
+                                 capture_output=True, text=True, check=True)
             runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
-    machine = platform.processor() or platform.machine()
-    print(json.dumps({"bench": "sample_speed", "machine": machine, "cpus": os.cpu_count(),
-                      "threads": args.threads, "runs": runs}))
+        median = {k: float(np.median([r[k] for r in runs])) for k in runs[0]
+                  if k.endswith("_s") or k == "peak_memory_mb"}
+        results.append({"mesh": name, "vertices": runs[0]["vertices"],
+                        "faces": runs[0]["faces"], "sampling": runs[0]["sampling"],
+                        "heightmaps": runs[0]["heightmaps"], "median": median,
+                        "total_s_runs": [r["total_s"] for r in runs],
+                        "load_avg_1min": [r["load_avg_1min"] for r in runs]})
+    print(json.dumps({"bench": "sample_speed", "machine": platform.processor() or platform.machine(),
+                      "cpus": os.cpu_count(), "threads": args.threads, "repeat": args.repeat,
+                      "results": results}))
 
 
 if __name__ == "__main__":
