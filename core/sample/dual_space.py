@@ -53,6 +53,7 @@ import numpy as np
 from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_normals
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh
+from .query import dual_distances as query_dual_distances
 from .region import region_descriptors
 from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
 from .zernike import magnitudes_and_first_moment, zernike_basis, zernike_indices
@@ -216,6 +217,7 @@ class DualSpace:
     timings: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
     _intersector: object = field(default=None, init=False, repr=False, compare=False)
+    _sq_norms: object = field(default=None, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -393,10 +395,17 @@ class DualSpace:
                                   threads=threads)
 
     # ------------------------------------------------------------------ dual distances
+    def descriptor_sq_norms(self) -> np.ndarray:
+        """|z_sigma_j|^2 (N,) float32, computed once (the descriptors are never changed)."""
+        if self._sq_norms is None:
+            d = self.descriptors
+            self._sq_norms = np.einsum("ij,ij->i", d, d)
+        return self._sq_norms
+
     def dual_distances(self, vertex: int) -> np.ndarray:
-        """s(v_i, v_j) = |z_sigma_i - z_sigma_j| for all j (equation 4.5), float64 (N,)."""
-        d = self.descriptors.astype(np.float64)
-        return np.linalg.norm(d - d[int(vertex)], axis=1)
+        """s(v_i, v_j) = |z_sigma_i - z_sigma_j| for all j (equation 4.5), float64 (N,)
+        (``query.dual_distances``)."""
+        return query_dual_distances(self, vertex)
 
     def default_threshold(self, vertex: int, fraction: float = DEFAULT_THRESHOLD_FRACTION,
                           distances=None) -> float:

@@ -71,13 +71,22 @@ def default_region_radius(space) -> float:
 def dual_distances(space, vertex) -> np.ndarray:
     """s(vertex, v_j) for every vertex j (thesis eq 4.5): Euclidean distance of the descriptors.
 
-    Returns (N,) float64.  Descriptors containing NaN give NaN distances (they are never selected).
+    Computed as sqrt(|z_j|^2 - 2 z_j . z + |z|^2): one matrix-vector product (float32) with the
+    squared norms cached by the space (``descriptor_sq_norms``) when it offers them; the
+    rounding is ~1e-7 of |z|^2 (at most ~3e-4 |z| for identical descriptors, far below any
+    threshold), the query vertex itself gets exactly 0.  Returns (N,) float64.  Descriptors
+    containing NaN give NaN distances (they are never selected).
     """
     v = _check_vertex(space, vertex)
     d = np.asarray(space.descriptors)
-    diff = d - d[v]
-    # einsum keeps float32 arithmetic for speed, accumulate in float64 at the end
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff)).astype(np.float64)
+    sq_norms = getattr(space, "descriptor_sq_norms", None)
+    norms = sq_norms() if callable(sq_norms) else np.einsum("ij,ij->i", d, d)
+    q = d[v]
+    d2 = norms - 2.0 * (d @ q) + np.dot(q, q)
+    out = np.sqrt(np.maximum(d2, 0.0), dtype=np.float64)
+    out[np.isnan(d2)] = np.nan
+    out[v] = 0.0
+    return out
 
 
 # Blue -> cyan -> green -> yellow -> red: most similar to least similar (thesis figures 5.10, 5.11).
@@ -121,29 +130,49 @@ def non_overlapping_centres(positions, order, region_radius, exclude=(), limit=N
     accepted earlier).  Stops after ``limit`` accepted centres when given.  Returns the accepted
     indices (a subset of order, in order).
 
-    Vectorised as non-maximum suppression: each accepted centre removes all remaining candidates
-    within its 2 * radius ball in one array operation, and removed candidates are dropped from the
-    working array, so the Python loop runs once per accepted region, not once per candidate.
+    Vectorised as non-maximum suppression: the excluded centres remove their candidates in one
+    matrix product per 256 of them; then each accepted centre removes the remaining candidates
+    within its 2 * radius ball in one pass over the candidates' contiguous coordinates (an alive
+    mask, no gathers), so the Python loop runs once per accepted region, not per candidate.
     """
     positions = np.asarray(positions, dtype=np.float64)
     order = np.asarray(order, dtype=np.int64)
-    r2 = (2.0 * float(region_radius)) ** 2
-    pts = positions[order]
-    alive = np.ones(order.shape[0], dtype=bool)
+    r2 = (2.0 * float(region_radius)) ** 2 * (1 - 1e-12)
     ex = np.atleast_1d(np.asarray(exclude, dtype=np.int64))
+    if order.shape[0] == 0:
+        return order[:0]
+    pts = positions[order]
+    centre = pts.mean(axis=0)
+    pts -= centre
+    alive = np.ones(order.shape[0], dtype=bool)
+    # excluded centres, many at once: |p|^2 - 2 p.e + |e|^2 in blocks (one matrix product each)
+    pp = np.einsum("ij,ij->i", pts, pts)
     for block in range(0, ex.shape[0], 256):
-        e = positions[ex[block:block + 256]]
-        d2 = (np.einsum("ij,ij->i", pts, pts)[:, None] - 2.0 * pts @ e.T
-              + np.einsum("ij,ij->i", e, e)[None, :])
-        alive &= np.all(d2 >= r2 * (1 - 1e-12), axis=1) if e.shape[0] else True
-    live = np.flatnonzero(alive)
+        e = positions[ex[block:block + 256]] - centre
+        d2 = pp[:, None] - 2.0 * (pts @ e.T) + np.einsum("ij,ij->i", e, e)[None, :]
+        alive &= np.all(d2 >= r2, axis=1)
+    # accepted centres one by one, each suppressing the candidates within its ball: in place on
+    # contiguous coordinates with an alive mask (no gathers of the candidate list)
+    x, y, z = (np.ascontiguousarray(pts[:, a]) for a in range(3))
+    d2 = np.empty(order.shape[0])
+    tmp = np.empty(order.shape[0])
     accepted = []
-    while live.shape[0] and (limit is None or len(accepted) < limit):
-        i = live[0]
+    start = 0
+    n = order.shape[0]
+    while start < n and (limit is None or len(accepted) < limit):
+        start += int(np.argmax(alive[start:]))
+        if not alive[start]:
+            break
+        i = start
         accepted.append(i)
-        rest = live[1:]
-        diff = pts[rest] - pts[i]
-        live = rest[np.einsum("ij,ij->i", diff, diff) >= r2]
+        np.subtract(x, x[i], out=d2)
+        np.multiply(d2, d2, out=d2)
+        for axis in (y, z):
+            np.subtract(axis, axis[i], out=tmp)
+            np.multiply(tmp, tmp, out=tmp)
+            np.add(d2, tmp, out=d2)
+        alive[d2 < r2] = False
+        start = i + 1
     return order[np.asarray(accepted, dtype=np.int64)]
 
 
@@ -177,12 +206,11 @@ def similar_regions(space, vertex, threshold=None, k=None, region_radius=None) -
         k = int(k)
         if k < 1:
             raise QueryError(f"k must be at least 1, got {k}")
-        finite = np.flatnonzero(np.isfinite(dist))
         # walk the candidates in sorted, geometrically growing chunks, carrying the accepted
         # centres: only the prefix that is needed gets sorted (argpartition)
         centres = np.zeros(0, dtype=np.int64)
-        chunk = max(1024, 16 * k)
-        remaining = finite
+        chunk = max(4096, 64 * k)
+        remaining = np.flatnonzero(np.isfinite(dist))
         while centres.shape[0] < k and remaining.shape[0]:
             take = min(chunk, remaining.shape[0])
             if take < remaining.shape[0]:
