@@ -18,8 +18,15 @@ heightmaps are taken (``sampling``):
   over the region, no curvature fit per vertex).
 * ``"vertex"``: the thesis: one heightmap per vertex in its principal-direction frame
   (``frames.vertex_frames``), the region average over vertices (4.4 as printed).
-* ``"auto"`` (default): ``"surface"`` unless it would take more heightmaps than there are
-  vertices (coarse meshes), then ``"vertex"``.
+* ``"auto"`` (default): ``"vertex"`` for meshes of up to ``AUTO_VERTEX_LIMIT`` (50,000)
+  vertices whose density is even (the region stage's pair bound at most ``AUTO_PAIRS_PER_VERTEX``
+  per vertex), else ``"surface"``, unless that would take more heightmaps than there are vertices.
+  Measured (docs/benchmarks.md): the per-vertex descriptor locates the corresponding centres of
+  re-triangulated copies more tightly (90th percentile 0.30 against 0.39 feature radii), and
+  propagation, which starts from those centres, never fell into its half-turn trap with it (0 of
+  40 copies, 4 of 40 with surface samples); surface samples bound the cost and memory on large or
+  clustered meshes, give the better planted-copy precision (worst over eight sheets 0.99, per
+  vertex 0.89) and keep a re-meshed region's descriptor.
 
 The sign of the tangent u is fixed intrinsically (``orient_frames``): u points where the heights
 rise (first moment of the heightmap along u positive); in surface mode the samples' first moments
@@ -54,13 +61,14 @@ from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_n
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh
 from .query import dual_distances as query_dual_distances
-from .region import region_descriptors
+from .region import pair_bound, region_descriptors
 from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
 from .zernike import magnitudes_and_first_moment, zernike_basis, zernike_indices
 
 __all__ = ["DualSpace", "StaleDualSpaceError", "DualSpaceFileError", "BuildCancelled",
            "mesh_hash", "orient_frames", "rising_frames", "SAMPLINGS", "DEFAULT_RADIUS", "DEFAULT_GRID",
-           "DEFAULT_ORDER", "DEFAULT_SAMPLING", "DEFAULT_SPACING", "DEFAULT_THRESHOLD_FRACTION"]
+           "DEFAULT_ORDER", "DEFAULT_SAMPLING", "DEFAULT_SPACING", "DEFAULT_THRESHOLD_FRACTION",
+           "AUTO_VERTEX_LIMIT", "AUTO_PAIRS_PER_VERTEX"]
 
 DEFAULT_RADIUS = 0.025
 DEFAULT_GRID = 16
@@ -75,6 +83,12 @@ _HEIGHTMAP_BATCH = 1 << 15
 # surface sampling is used when its estimated sample count times this (the orientation factor of
 # cube sampling, 1 to sqrt(3)) stays below the vertex count
 _SAMPLE_COUNT_FACTOR = 1.5
+#: "auto" keeps the thesis's per-vertex heightmaps up to this many vertices ...
+AUTO_VERTEX_LIMIT = 50_000
+#: ... when the region stage's pair bound (``region.pair_bound``) stays below this per vertex
+#: (measured: 212 on the planted sheet, 475 on the Armadillo, 757 on the Armadillo with two
+#: levels of refined spots, 3,486 with three)
+AUTO_PAIRS_PER_VERTEX = 1000
 
 
 def orient_frames(tangent_u, tangent_v, heightmaps):
@@ -265,8 +279,7 @@ class DualSpace:
         eps = float(radius) * diag
         areas = face_areas(V, F)
         if sampling == "auto":
-            estimate = estimated_sample_count(V, F, spacing * eps, areas) * _SAMPLE_COUNT_FACTOR
-            sampling = "surface" if estimate < len(V) else "vertex"
+            sampling = _auto_sampling(V, F, eps, spacing, areas)
         report(0.02, "frames")
         if sampling == "vertex":
             normals, tu, tv, used = stages.run("frames", vertex_frames, V, F,
@@ -456,6 +469,14 @@ class DualSpace:
                    order=meta["order"], sampling=meta["sampling"], spacing=meta["spacing"],
                    mesh_hash=meta["mesh_hash"], timings=meta["timings"], report=meta["report"],
                    **arrays)
+
+
+def _auto_sampling(V, F, eps, spacing, areas) -> str:
+    """The sampling "auto" stands for (module docstring)."""
+    if len(V) <= AUTO_VERTEX_LIMIT and pair_bound(V, eps) <= AUTO_PAIRS_PER_VERTEX * len(V):
+        return "vertex"
+    estimate = estimated_sample_count(V, F, spacing * eps, areas) * _SAMPLE_COUNT_FACTOR
+    return "surface" if estimate < len(V) else "vertex"
 
 
 #: Surface sampling: "direct" evaluates equation 4.4 at every vertex from the samples (N x ~70

@@ -30,7 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-__all__ = ["DEFAULT_MAX_PAIRS", "gaussian_weights", "gaussian_average", "region_descriptors"]
+__all__ = ["DEFAULT_MAX_PAIRS", "gaussian_weights", "gaussian_average", "region_descriptors",
+           "pair_bound"]
 
 #: Neighbour pairs materialised at once (24 bytes each from the kd-tree, plus the weights).
 DEFAULT_MAX_PAIRS = 1 << 21
@@ -66,6 +67,16 @@ def _neighbour_bounds(points, sources, radius):
             per_cube += hi_k - lo_k  # the three cubes dz = -1, 0, 1 are consecutive keys
     counts = np.diff(np.append(first, len(order)))
     return order, np.repeat(per_cube, counts)
+
+
+def pair_bound(points, radius) -> int:
+    """An upper bound (3-8x on meshes) of the point pairs within ``radius`` (each ordered pair, self
+    included) that ``region_descriptors`` with the points as their own sources would visit: the
+    cost of the region stage, found in one sort of the points' cube keys."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return 0
+    return int(_neighbour_bounds(pts, pts, float(radius))[1].sum())
 
 
 def _chunks(bound, max_pairs):

@@ -22,9 +22,7 @@ MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / 
 @pytest.fixture(scope="module")
 def planted():
     surface = planted_surface(copies=6, distractors=6, seed=1)
-    space = DualSpace.build(surface.vertices, surface.faces)
-    assert space.sampling == "surface"  # "auto": fewer samples than vertices
-    return surface, space
+    return surface, DualSpace.build(surface.vertices, surface.faces, sampling="surface")
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +76,7 @@ def test_planted_copies_on_other_triangulations(seed):
     and surface samples with 8 candidates per cube lost a copy): one query from every copy finds
     every copy and little else."""
     s = planted_surface(copies=6, distractors=6, seed=seed)
-    space = DualSpace.build(s.vertices, s.faces)
-    assert space.sampling == "surface"
+    space = DualSpace.build(s.vertices, s.faces, sampling="surface")
     precisions, recalls = query_precision_recall(s, space)
     assert min(precisions) >= 0.95 and min(recalls) >= 0.95, (precisions, recalls)
 
@@ -99,11 +96,40 @@ def test_a_finely_remeshed_copy_is_still_found(planted):
     xy = v[:, :2]
     sets = [np.flatnonzero(np.hypot(*(xy - c[:2]).T) <= s.feature_radius) for c in s.centres]
     queries = [int(np.argmin(np.hypot(*(xy - c[:2]).T))) for c in s.centres]
-    space = DualSpace.build(v, f)
-    assert space.sampling == "surface"
+    space = DualSpace.build(v, f, sampling="surface")
     precisions, recalls = query_precision_recall(s, space, points=v, vertex_sets=sets,
                                                  query_vertices=queries)
     assert min(precisions) >= 0.95 and min(recalls) >= 0.95, (precisions, recalls)
+
+
+def test_auto_sampling_rule(planted):
+    """"auto": per-vertex heightmaps for an evenly tessellated mesh of up to 50K vertices, surface
+    samples when the vertices cluster (the per-vertex region stage would visit too many pairs) or
+    the mesh is larger."""
+    import trimesh
+
+    from core.sample.dual_space import AUTO_VERTEX_LIMIT, _auto_sampling
+    from core.sample.sampling import face_areas
+
+    def rule(v, f):
+        v, f = np.asarray(v, float), np.asarray(f, np.int64)
+        eps = 0.025 * np.linalg.norm(v.max(axis=0) - v.min(axis=0))
+        return _auto_sampling(v, f, eps, 0.25, face_areas(v, f))
+
+    s, _ = planted
+    assert rule(s.vertices, s.faces) == "vertex"
+    v, f = s.vertices, s.faces
+    for _ in range(4):  # a dense spot: ~15K vertices inside one eps-ball
+        near = np.linalg.norm(v[f].mean(axis=1)[:, :2] - s.centres[0, :2], axis=1)
+        v, f = trimesh.remesh.subdivide(v, f, face_index=np.flatnonzero(near < s.feature_radius))
+    assert len(v) < AUTO_VERTEX_LIMIT and rule(v, f) == "surface"
+    g = np.linspace(0, 1, 240)  # 57,600 vertices, evenly spread
+    xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    q = (np.arange(239)[:, None] * 240 + np.arange(239)[None]).ravel()
+    fq = np.vstack([np.column_stack([q, q + 1, q + 241]), np.column_stack([q, q + 241, q + 240])])
+    assert rule(np.column_stack([xy, np.zeros(len(xy))]), fq) == "surface"
+    ico = trimesh.creation.icosphere(subdivisions=2)  # a coarse mesh
+    assert rule(ico.vertices, ico.faces) == "vertex"
 
 
 @pytest.mark.parametrize("mode", ["surface", "vertex"])
@@ -233,7 +259,7 @@ def test_progress_and_cancel(planted):
         return stage != "zernike"
 
     with pytest.raises(BuildCancelled):
-        DualSpace.build(s.vertices, s.faces, progress=progress)
+        DualSpace.build(s.vertices, s.faces, progress=progress, sampling="surface")
     names = [name for _, name in stages]
     assert names[:4] == ["clean", "frames", "samples", "heightmaps"] and names[-1] == "zernike"
     fr = [f for f, _ in stages]
