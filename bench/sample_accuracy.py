@@ -14,8 +14,9 @@ JSON line.  The measurements behind the design choice (docs/benchmarks.md):
 * the 134K scan: surface vs per-vertex descriptors and the agreement of the two designs' query
   results (Jaccard index of the vertex sets under the default threshold, 20 random queries), and
   of float32 against float16 descriptors (the saved precision);
-* propagation on re-triangulated copies with the default space (``tests/core/
-  test_propagate_frames.py``'s mapping error, seeds 0-19, both normal weightings).
+* propagation on re-triangulated copies with either sampling (``tests/core/
+  test_propagate_frames.py``'s mapping error, seeds 0-19, both normal weightings) and how far
+  the k-query's target centres lie from the true copy centres (what "auto" is decided by).
 
     python bench/sample_accuracy.py [--seeds 1-8] [--no-scan] [--no-1m]
 """
@@ -154,21 +155,46 @@ def scan_agreement(queries=20):
             "query_jaccard_min": round(float(np.min(jaccard)), 3)}
 
 
-def propagation_errors(seeds=range(20)):
-    from test_propagate_frames import _mapping_errors
+def propagation_errors(sampling, seeds=range(20)):
+    """Propagation of the planted copies' coordinates from copy 0 to the three copies the k = 3
+    query returns (``test_propagate_frames._mapping_errors``), with spaces of the given
+    sampling; and how far those target centres lie from the true copy centres."""
+    import test_propagate_frames
+    from core.sample.query import similar_regions
 
-    errs, misses = [], 0
-    for seed in seeds:
-        for weighting in ("angle", "area"):
-            try:
-                errs.append(_mapping_errors(seed, weighting)[0])
-            except AssertionError:  # the k = 3 query did not return the three other copies
-                misses += 1
+    build_default = DualSpace.build.__func__
+
+    def build(cls, *args, **kwargs):
+        kwargs.setdefault("sampling", sampling)
+        return build_default(cls, *args, **kwargs)
+
+    errs, misses, offsets = [], 0, []
+    DualSpace.build = classmethod(build)
+    try:
+        for seed in seeds:
+            for weighting in ("angle", "area"):
+                try:
+                    e, space, _, targets = test_propagate_frames._mapping_errors(seed, weighting)
+                except AssertionError:  # the k = 3 query did not return the three other copies
+                    misses += 1
+                    continue
+                errs.append(e)
+                if weighting == "angle":
+                    ps = planted_surface(copies=4, distractors=2, seed=seed)
+                    xy = space.vertices[targets, :2]
+                    offsets.extend(np.min(np.linalg.norm(xy[:, None] - ps.centres[None, 1:, :2],
+                                                         axis=2), axis=1) / ps.feature_radius)
+    finally:
+        DualSpace.build = classmethod(build_default)
     errs = np.concatenate(errs)
+    offsets = np.asarray(offsets)
     return {"copies": int(len(errs)), "query_misses": misses,
             "median_eps": round(float(np.median(errs)), 4),
             "worst_eps": round(float(np.max(errs)), 4),
-            "above_0.2_eps": int(np.count_nonzero(errs > 0.2))}
+            "above_0.2_eps": int(np.count_nonzero(errs > 0.2)),
+            "target_centre_offset_median_R": round(float(np.median(offsets)), 3),
+            "target_centre_offset_p90_R": round(float(np.percentile(offsets, 90)), 3),
+            "target_centre_offset_max_R": round(float(np.max(offsets)), 3)}
 
 
 def main():
@@ -184,7 +210,7 @@ def main():
            "cpus": os.cpu_count(),
            "descriptor_error": descriptor_errors([1 / 3, 1 / 4, 1 / 6]),
            "planted_queries": planted_queries(seeds, not args.no_1m)}
-    out["propagation_retriangulated"] = propagation_errors()
+    out["propagation_retriangulated"] = {m: propagation_errors(m) for m in ("surface", "vertex")}
     if not args.no_scan:
         out["scan_134k"] = scan_agreement()
     load.append(round(os.getloadavg()[0], 2))
