@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // HAPT fragment stage (thesis 3.4 "Ray Integration"): the ray integral over the segment
 // (scalar_front, scalar_back, thickness) interpolated from the triangle's vertices.
 // INTEGRATION_AVERAGE: the averaging of PT (thesis eqs 2.2-2.3); otherwise partial

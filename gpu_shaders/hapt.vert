@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // HAPT vertex stage (thesis 3.4, "Projection"): one point primitive per sorted tetrahedron.
 // The four vertices (position xyz, normalised scalar w) arrive either as four vec4 vertex
 // attributes of the point (FETCH_SSBO undefined) or as four vertex indices into a resident

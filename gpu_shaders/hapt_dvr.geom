@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // HAPT geometry stage, direct volume rendering (thesis 3.4 "Projection", appendices C and D).
 // Classification after the perspective divide with the four cross products of appendix D and
 // the Ternary Truth Table TTT_TABLE (derived in core/render/classification.py). The thick vertex

@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // Bench probe only: the emission floor. Same points and vertex stage; the geometry stage skips
 // classification and emits the 4 faces of the cell as one 6-vertex strip (4 triangles) with the
 // thin-vertex attributes (s, s, 0), so the fragment stage runs on every covered pixel.

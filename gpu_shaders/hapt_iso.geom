@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // HAPT geometry stage, iso-surfaces alone (thesis 3.4 "Iso-surfaces Rendering"): marching
 // tetrahedra on the fly, one triangle (1 vertex on the other side) or a quad strip (2 and 2)
 // per crossed iso-value, flat normal = the cell's scalar gradient, head-light diffuse+specular.

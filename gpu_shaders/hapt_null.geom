@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // The pipeline's floor (bench only): the same points and vertex stage, a geometry stage that
 // reads the cell and emits nothing.
 layout(points) in;

@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // PTINT / IPTINT step 1 (thesis 3.3 "Gradient Information", Fig. 3.9-3.10; appendix D): one
 // fragment per tetrahedron. The mesh lives on the GPU as float textures: the Tetrahedra Texture
 // (RGBA32I, the four vertex indices of one tetrahedron per texel, laid out like this target),

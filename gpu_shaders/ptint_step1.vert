@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // PTINT / IPTINT step 1 (thesis 3.3, appendix D): one full-screen triangle over the step-1
 // target, whose texels are the tetrahedra (texel (x, y) <-> tetrahedron y * width + x), so the
 // fragment stage runs once per tetrahedron. No vertex attributes: the corners come from

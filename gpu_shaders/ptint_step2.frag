@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // PTINT / IPTINT step 2, fragment stage (thesis 3.3 "Rendering Iso-surfaces"; appendix D):
 // the colour of the ray segment (scalar_front, scalar_back, thickness) interpolated by the
 // rasteriser over the tetrahedron's triangle fan.

@@ -1,4 +1,4 @@
-#version 430
+#version 410
 // PTINT / IPTINT step 2, vertex stage (thesis 3.3 "Preparing the Arrays for Rendering",
 // Fig. 3.11; appendix D): the vertices of the triangle fans. The first N vertices are the mesh's
 // (thin vertices: scalar_front = scalar_back = s, thickness 0, both gradients = the vertex

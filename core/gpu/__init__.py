@@ -1,5 +1,8 @@
-"""Headless OpenGL for the renderers: one moderngl EGL context per process, shader loading from
-``gpu_shaders/``, and float offscreen render targets."""
-from .context import GLContextError, get_context, gl_info  # noqa: F401
+"""Headless OpenGL for the renderers: one moderngl context per process (EGL on Linux, WGL on
+Windows, CGL on macOS), what it can run (capabilities, per-renderer requirements), shader
+loading from ``gpu_shaders/``, and float offscreen render targets."""
+from .context import (GLCapabilities, GLContextError, capabilities, get_context, gl_info,  # noqa: F401
+                      gl_scope)
+from .requirements import GLRequirement, GLRequirementError, requires  # noqa: F401
 from .shaders import ShaderError, load_program, shader_source  # noqa: F401
 from .target import RenderTarget  # noqa: F401

@@ -16,10 +16,14 @@ class ShaderError(RuntimeError):
     """A shader failed to compile or link; the message names the file and line."""
 
 
-def shader_source(name: str, defines: dict | None = None, directory: Path | None = None) -> str:
+def shader_source(name: str, defines: dict | None = None, directory: Path | None = None,
+                  version: int | None = None) -> str:
     """Text of ``gpu_shaders/<name>`` with ``defines`` inserted after ``#version``.
 
-    A ``#line`` directive restores the file's own line numbers for error messages.
+    ``version`` (e.g. 430) replaces the file's ``#version`` line when it is higher: a file states
+    the lowest GLSL version it compiles with (``#version 410`` for the paths that must run on
+    macOS), and a program variant that needs more (a storage-buffer path) asks for it. A
+    ``#line`` directive restores the file's own line numbers for error messages.
     """
     path = Path(directory or SHADER_DIR) / name
     if not path.is_file():
@@ -41,6 +45,11 @@ def shader_source(name: str, defines: dict | None = None, directory: Path | None
     head, body_start = "", 0
     if lines and lines[0].startswith("#version"):
         head, body_start = lines[0] + "\n", 1
+        m = re.match(r"#version\s+(\d+)", lines[0])
+        if version is not None and m and int(version) > int(m.group(1)):
+            head = f"#version {int(version)}\n"
+    elif version is not None:
+        head = f"#version {int(version)}\n"
     extra = "".join(f"#define {k} {v}\n" for k, v in (defines or {}).items())
     return head + extra + f"#line {body_start + 1}\n" + "\n".join(lines[body_start:]) + "\n"
 
@@ -55,8 +64,10 @@ _LINE_PATTERNS = (
 
 
 def load_program(ctx, *, vertex: str, fragment: str | None = None, geometry: str | None = None,
-                 defines: dict | None = None, varyings: tuple = (), directory: Path | None = None):
-    """Compile and link a moderngl program from stage files in ``gpu_shaders/``.
+                 defines: dict | None = None, varyings: tuple = (), directory: Path | None = None,
+                 version: int | None = None):
+    """Compile and link a moderngl program from stage files in ``gpu_shaders/`` (``version``:
+    the GLSL version the program needs when above the files' own, see :func:`shader_source`).
 
     On failure the driver's log is rewritten so each message names the failing stage's file and
     line (``hapt.geom:42: ...``), and :class:`ShaderError` is raised.
@@ -65,7 +76,7 @@ def load_program(ctx, *, vertex: str, fragment: str | None = None, geometry: str
 
     files = {"vertex": vertex, "geometry": geometry, "fragment": fragment}
     files = {k: v for k, v in files.items() if v}
-    sources = {k: shader_source(v, defines, directory) for k, v in files.items()}
+    sources = {k: shader_source(v, defines, directory, version) for k, v in files.items()}
     try:
         return ctx.program(
             vertex_shader=sources["vertex"],

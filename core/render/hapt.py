@@ -51,7 +51,8 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, load_program
+from ..gpu import RenderTarget, get_context, load_program, requires
+from ..gpu.requirements import GLRequirementError, check_context
 from ..volume.model import TetVolume
 from .classification import glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -61,6 +62,9 @@ MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 SORTS = ("centroid", "exact")
 FETCHES = ("attributes", "ssbo")
+#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
+GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets"),
+               "ssbo": requires(430, "geometry_shaders", "float_targets", "storage_buffers")}
 MAX_ISO = 4
 #: ambient, diffuse, specular, shininess of the head light on iso-surfaces
 DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
@@ -171,6 +175,10 @@ class HaptRenderer:
         if volume.n_tets == 0:
             raise HaptError(f"{volume.source or volume.name}: the volume has no tetrahedra")
         self.ctx = ctx or get_context()
+        try:
+            check_context(GL_REQUIRES[fetch], self.ctx)
+        except GLRequirementError as exc:
+            raise HaptError(f"HAPT fetch={fetch!r} {exc}") from None
         self.volume = volume
         self.fetch = fetch
         self.budget_bytes = int(budget_bytes)
@@ -278,7 +286,8 @@ class HaptRenderer:
             geom, frag = "hapt_iso.geom", "hapt_iso.frag"
         else:
             geom, frag = "hapt_dvr.geom", "hapt.frag"
-        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines)
+        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines,
+                            version=GL_REQUIRES[self.fetch].version)
         idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
         if self.fetch == "attributes":
             vao = self.ctx.vertex_array(

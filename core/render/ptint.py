@@ -45,7 +45,8 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, gl_info, load_program
+from ..gpu import RenderTarget, get_context, gl_info, load_program, requires
+from ..gpu.requirements import GLRequirementError, check_context
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -59,6 +60,8 @@ TEXTURE_WIDTH = 2048
 #: Indices per tetrahedron in the fan index buffer (at most 6 fan vertices + a restart).
 FAN_SLOTS = 7
 RESTART = 0xFFFFFFFF
+#: GL needed by PT, PTINT and IPTINT (core.gpu.requirements): runs on macOS's 4.1 core profile
+GL_REQUIRES = requires(410, "float_targets", "integer_textures")
 DEFAULT_SLICES = 256
 
 
@@ -196,6 +199,10 @@ class PtintRenderer:
         if volume.n_tets == 0:
             raise PtintError(f"{volume.source or volume.name}: the volume has no tetrahedra")
         self.ctx = ctx or get_context()
+        try:
+            check_context(GL_REQUIRES, self.ctx)
+        except GLRequirementError as exc:
+            raise PtintError(f"PTINT {exc}") from None
         max_tex = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384))
         self.volume = volume
         self.n_vertices = int(volume.n_vertices)

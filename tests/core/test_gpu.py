@@ -10,7 +10,7 @@ from core.gpu import GLContextError, RenderTarget, ShaderError, get_context, gl_
 def test_one_context_per_process():
     assert get_context() is get_context()
     info = gl_info()
-    assert info["gl_renderer"] and get_context().version_code >= 430
+    assert info["gl_renderer"] and get_context().version_code >= 410
 
 
 def test_context_error_is_clear(monkeypatch):
