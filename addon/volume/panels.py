@@ -1,8 +1,8 @@
 """The Volume Preview panel: in the 3D View sidebar tab "VolSample" (a child of
 ``VOLSAMPLE_PT_main``) and in the Object properties, drawn by one function.
 
-Fields: data (file, time steps, field + reload), algorithm (only the renderers that exist in
-core), what to show (volume / iso-surfaces / both), resolution, camera source, transfer function
+Fields: data (file, time steps, field + reload), algorithm (only the renderers of core that the
+OpenGL context can run; the others are listed with the reason they are missing), what to show (volume / iso-surfaces / both), resolution, camera source, transfer function
 (colour ramp + preset + opacity scale + unit distance), up to four iso-values with colours, sort
 and integration modes, Render Preview / Render Animation, Live, the last frame time and error,
 and the preview image (``template_ID`` + a large thumbnail).
@@ -57,6 +57,14 @@ def draw_volume_panel(layout, context):
         col.prop(s, "integration")
     if algo is not None and s.mode not in algo.modes:
         col.label(text=f"{algo.label} cannot show this: choose another algorithm", icon="ERROR")
+    missing = [(a, reason) for a, reason in renderers.availability() if reason is not None]
+    if algo is None:
+        col.label(text="The saved algorithm cannot run here: choose one", icon="ERROR")
+    if missing:
+        sub = layout.column(align=True)
+        sub.label(text="Not available with this OpenGL:", icon="INFO")
+        for a, reason in missing:
+            sub.label(text=f"{a.label}: {reason}")
 
     box = layout.box()
     row = box.row(align=True)

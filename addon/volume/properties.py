@@ -37,7 +37,7 @@ def _live_update(self, context):
 
 
 def _algorithm_items(self, context):
-    return renderers.ENUM_ITEMS
+    return renderers.enum_items()  # only what this machine's OpenGL context can run
 
 
 class VOLSAMPLE_PG_iso_value(bpy.types.PropertyGroup):

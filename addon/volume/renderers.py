@@ -1,16 +1,25 @@
 """The preview algorithms that exist in ``core`` (one dispatch point for the add-on).
 
-:data:`ALGORITHMS` lists the renderers of ``core`` with the modes each can show, so the panel
-offers only what an algorithm renders. Each entry renders a normalised
-:class:`core.volume.model.TetVolume` with a :class:`core.volume.camera.Camera` and a
+:data:`ALGORITHMS` lists the renderers of ``core`` with the modes each can show and the OpenGL it
+needs (``requires``: the renderer module's ``GL_REQUIRES``, a ``core.gpu.GLRequirement``; None
+for the CPU reference), so the panel offers only what an algorithm renders on this machine's
+context and says why the others are missing (:func:`availability`). Each entry renders a
+normalised :class:`core.volume.model.TetVolume` with a :class:`core.volume.camera.Camera` and a
 :class:`core.volume.transfer_function.TransferFunction` and returns ``(image, timings)``: float32
 (H, W, 4) premultiplied RGBA, row 0 bottom (the house image convention).
 
-* HAPT -- ``core.render.hapt.render_hapt`` (thesis 3.4): DVR, iso-surfaces, DVR + iso.
+* HAPT -- ``core.render.hapt.render_hapt`` (thesis 3.4): DVR, iso-surfaces, DVR + iso; GL 4.1 +
+  geometry shaders (its 'attributes' path, the one the add-on uses).
 * PTINT / IPTINT / PT -- ``core.render.ptint.render_ptint`` variants 'ptint', 'iptint', 'pt'
-  (thesis 3.3, appendices C, D): volume; IPTINT iso-surfaces alone or in the volume.
+  (thesis 3.3, appendices C, D): volume; IPTINT iso-surfaces alone or in the volume; GL 4.1.
 * Reference -- ``core.volume.reference.render_reference``: the exact CPU ray caster (thesis 3.1,
-  appendix B), DVR only.
+  appendix B), DVR only; no GL.
+
+A new renderer is one entry in :func:`_algorithms`, appended at the end (the position is the
+number saved in .blend files), e.g.
+``Algorithm("VFRAY", "VF-Ray", "...", adapter, ("dvr",), (), vfray.GL_REQUIRES)`` with
+``GL_REQUIRES = core.gpu.requires(430, "compute_shaders", "storage_buffers")`` in its module.
+GL work runs inside ``core.gpu.gl_scope`` (Blender's own GL context is current again after it).
 """
 from __future__ import annotations
 
@@ -29,6 +38,7 @@ class Algorithm:
     render: Callable  # (volume, camera, tf, *, mode, iso, integration, sort) -> (image, timings)
     modes: tuple  # the modes it renders: 'dvr', 'iso', 'dvr+iso'
     integrations: tuple  # integration modes it honours (empty: fixed by the algorithm)
+    requires: object = None  # core.gpu.GLRequirement; None: runs without OpenGL
 
 
 def _core(module: str):
@@ -68,7 +78,8 @@ def release_session(session: dict) -> None:
     session.pop("hapt_scalars", None)
     session.pop("hapt_pixels", None)
     if r is not None:
-        r.release()
+        with _core("gpu").gl_scope():
+            r.release()
 
 
 def _ptint_adapter(render_ptint, variant):
@@ -92,20 +103,21 @@ def _reference_adapter(render_reference):
 
 def _algorithms() -> list[Algorithm]:
     hapt = _core("render.hapt")
-    render_ptint = _core("render.ptint").render_ptint
+    ptint = _core("render.ptint")
     render_reference = _core("volume.reference").render_reference
-    return [
+    return [  # append new renderers at the end: the position is the enum number saved in files
         Algorithm("HAPT", "HAPT", "Hardware-Assisted Projected Tetrahedra (thesis 3.4): "
                   "volume, iso-surfaces or both", _hapt_adapter(hapt),
-                  ("dvr", "iso", "dvr+iso"), ("psi", "average")),
+                  ("dvr", "iso", "dvr+iso"), ("psi", "average"), hapt.GL_REQUIRES["attributes"]),
         Algorithm("PTINT", "PTINT", "Projected Tetrahedra with partial pre-integration in two "
-                  "fragment steps (thesis 3.3, appendix D)", _ptint_adapter(render_ptint, "ptint"),
-                  ("dvr",), ()),
+                  "fragment steps (thesis 3.3, appendix D)", _ptint_adapter(ptint.render_ptint, "ptint"),
+                  ("dvr",), (), ptint.GL_REQUIRES),
         Algorithm("IPTINT", "IPTINT", "PTINT with per-fragment lit iso-surfaces (thesis 3.3): "
-                  "iso-surfaces, alone or in the volume", _ptint_adapter(render_ptint, "iptint"),
-                  ("iso", "dvr+iso"), ()),
+                  "iso-surfaces, alone or in the volume", _ptint_adapter(ptint.render_ptint, "iptint"),
+                  ("iso", "dvr+iso"), (), ptint.GL_REQUIRES),
         Algorithm("PT", "PT", "Projected Tetrahedra with averaged colours (appendix C, the "
-                  "thesis's Basic)", _ptint_adapter(render_ptint, "pt"), ("dvr",), ()),
+                  "thesis's Basic)", _ptint_adapter(ptint.render_ptint, "pt"), ("dvr",), (),
+                  ptint.GL_REQUIRES),
         Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
                   "volume only", _reference_adapter(render_reference), ("dvr",), ()),
     ]
@@ -113,10 +125,56 @@ def _algorithms() -> list[Algorithm]:
 
 ALGORITHMS: list[Algorithm] = _algorithms()
 BY_ID = {a.id: a for a in ALGORITHMS}
-#: EnumProperty items (kept alive here: Blender needs the strings to outlive the callback).
-ENUM_ITEMS = [(a.id, a.label, a.description) for a in ALGORITHMS]
+#: enum number of each algorithm (its position: stable while new ones are appended)
+NUMBERS = {a.id: i for i, a in enumerate(ALGORITHMS)}
 
 _MODE_NAMES = {"dvr": "Volume", "iso": "Iso-Surfaces", "dvr+iso": "Volume + Iso"}
+
+#: (capabilities or None, why there are none), found once: the context is one per process
+_CONTEXT_STATE: list = []
+#: EnumProperty items per availability (kept alive here: Blender needs the strings to outlive
+#: the callback)
+_ENUM_CACHE: dict = {}
+
+
+def _context_capabilities():
+    """(GLCapabilities of the process's context, None) or (None, why there is no context)."""
+    if not _CONTEXT_STATE:
+        gpu = _core("gpu")
+        try:
+            _CONTEXT_STATE.append((gpu.capabilities(), None))
+        except gpu.GLContextError as exc:
+            _CONTEXT_STATE.append((None, f"no OpenGL context ({exc})"))
+    return _CONTEXT_STATE[0]
+
+
+def availability(caps=None, no_context: str | None = None) -> list[tuple[Algorithm, str | None]]:
+    """Each algorithm with None (it runs here) or the reason it cannot run on the context.
+
+    ``caps``: a ``core.gpu.GLCapabilities`` to judge against (default: the process's context,
+    created on first use); ``no_context``: the reason to give when there is no context."""
+    if caps is None and no_context is None:
+        caps, no_context = _context_capabilities()
+    out = []
+    for a in ALGORITHMS:
+        if a.requires is None:
+            reason = None
+        elif caps is None:
+            reason = f"needs {a.requires.text}; {no_context}"
+        else:
+            reason = a.requires.unmet(caps)
+        out.append((a, reason))
+    return out
+
+
+def enum_items(caps=None) -> list[tuple]:
+    """EnumProperty items of the algorithms that run on the context (id, label, description,
+    number)."""
+    runs = tuple(a.id for a, reason in availability(caps) if reason is None)
+    if runs not in _ENUM_CACHE:
+        _ENUM_CACHE[runs] = [(BY_ID[i].id, BY_ID[i].label, BY_ID[i].description, NUMBERS[i])
+                             for i in runs]
+    return _ENUM_CACHE[runs]
 
 
 def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integration="psi",
@@ -129,9 +187,12 @@ def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integra
     mode it does not render (the message says what to choose instead).
     """
     algo = BY_ID.get(algorithm_id)
+    runs = {a.id: reason for a, reason in availability()}
     if algo is None:
         raise ValueError(f"renderer {algorithm_id!r} is not available; available: "
-                         f"{', '.join(BY_ID) or 'none'}")
+                         f"{', '.join(i for i, r in runs.items() if r is None) or 'none'}")
+    if runs[algo.id] is not None:
+        raise ValueError(f"{algo.label} cannot run here: it {runs[algo.id]}")
     if mode not in algo.modes:
         can = ", ".join(_MODE_NAMES[m] for m in algo.modes)
         others = [a.label for a in ALGORITHMS if mode in a.modes]
@@ -139,5 +200,9 @@ def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integra
                          + (f"; use {' or '.join(others)}" if others else ""))
     if algo.integrations and integration not in algo.integrations:
         raise ValueError(f"{algo.label} has no {integration!r} integration")
-    return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration, sort=sort,
-                       session=session)
+    if algo.requires is None:
+        return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
+                           sort=sort, session=session)
+    with _core("gpu").gl_scope():
+        return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
+                           sort=sort, session=session)

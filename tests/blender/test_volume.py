@@ -433,14 +433,49 @@ def test_algorithm_menu_lists_what_core_has(spx):
             ok = False
         if ok:
             expected += ids
-    items = [i[0] for i in renderers.ENUM_ITEMS]
+    items = [i[0] for i in renderers.enum_items()]  # this context (llvmpipe 4.5) runs them all
     assert sorted(items) == sorted(expected)
+    assert all(reason is None for _, reason in renderers.availability())
     for ident in items:  # each is a valid value of the property
         spx.volsample_volume.algorithm = ident
         assert spx.volsample_volume.algorithm == ident
     with pytest.raises(TypeError):
         spx.volsample_volume.algorithm = "NO_SUCH_RENDERER"
     assert "HAPT" in expected and "REFERENCE" in expected
+
+
+def test_algorithms_the_context_cannot_run_are_left_out_with_the_reason(spx, monkeypatch):
+    """On a context without what a renderer needs (judged from capabilities: a GL 3.3 one here),
+    the menu leaves it out, the panel says why, and rendering with it fails with that reason;
+    a 4.1 context (macOS) runs every renderer the add-on has today."""
+    from bl_ext.user_default.volsample.addon.volume import panels, renderers
+    from bl_ext.user_default.volsample.core.gpu import GLCapabilities
+
+    def caps(version):
+        return GLCapabilities(version=version, glsl_version=version, backend="test",
+                              renderer="Old GL", vendor="test", version_string="",
+                              max_texture_size=16384, max_geometry_output_vertices=1024)
+
+    assert [i[0] for i in renderers.enum_items(caps(410))] == [a.id for a in renderers.ALGORITHMS]
+    assert [i[0] for i in renderers.enum_items(caps(330))] == ["REFERENCE"]
+    numbers = {i[0]: i[3] for i in renderers.enum_items(caps(410))}
+    assert numbers["REFERENCE"] == renderers.enum_items(caps(330))[0][3]  # stable saved value
+    why = dict((a.id, r) for a, r in renderers.availability(caps(330)))
+    assert "needs OpenGL 4.1" in why["HAPT"] and "geometry shaders" in why["HAPT"]
+    assert "Old GL" in why["PTINT"] and why["REFERENCE"] is None
+
+    monkeypatch.setattr(renderers, "_CONTEXT_STATE", [(caps(330), None)])
+    s = spx.volsample_volume
+    s.algorithm = "REFERENCE"
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    labels = [n for kind, n in log if kind == "label"]
+    assert any("Not available" in t for t in labels)
+    for label in ("HAPT", "PTINT", "IPTINT", "PT"):
+        assert any(t.startswith(f"{label}: needs OpenGL 4.1") for t in labels), labels
+    with pytest.raises(ValueError, match="HAPT cannot run here: it needs OpenGL 4.1"):
+        renderers.render("HAPT", None, None, None)
 
 
 def test_reference_and_ptint_algorithms_equal_core(spx):
