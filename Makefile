@@ -19,19 +19,19 @@ demo: sysdeps venv ext
 
 test: sysdeps venv
 	@mkdir -p $(SCRATCH)
-	$(SANDBOX) VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests $(PY) -m pytest tests -q -p no:cacheprovider
+	$(SANDBOX) VOLSAMPLE_STRICT_SKIPS=1 VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests $(PY) -m pytest tests -q -p no:cacheprovider -rs
 
 test-core: sysdeps venv
-	$(SANDBOX) $(PY) -m pytest tests/core -q -p no:cacheprovider
+	$(SANDBOX) VOLSAMPLE_STRICT_SKIPS=1 $(PY) -m pytest tests/core -q -p no:cacheprovider -rs
 
 test-blender: sysdeps venv
-	$(SANDBOX) $(PY) -m pytest tests/blender -q -p no:cacheprovider
+	$(SANDBOX) VOLSAMPLE_STRICT_SKIPS=1 $(PY) -m pytest tests/blender -q -p no:cacheprovider -rs
 
 # The Blender tests on the 4.2 LTS bpy module as well (a second venv, same pins otherwise).
 VENV_LTS := .venv-lts
 BPY_LTS  := 4.2.23
 test-lts: sysdeps $(VENV_LTS)/.stamp
-	$(SANDBOX) VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests-lts $(VENV_LTS)/bin/python -m pytest tests/blender -q -p no:cacheprovider
+	$(SANDBOX) VOLSAMPLE_STRICT_SKIPS=1 VOLSAMPLE_TEST_SCRATCH=$(SCRATCH)/tests-lts $(VENV_LTS)/bin/python -m pytest tests/blender -q -p no:cacheprovider -rs
 
 $(VENV_LTS)/.stamp: requirements.txt
 	test -x $(VENV_LTS)/bin/python || $(PYTHON_SYS) -m venv $(VENV_LTS)

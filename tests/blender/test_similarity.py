@@ -14,11 +14,11 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 
-MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
+MESH = str(Path(__file__).resolve().parents[2] / "sample_data" / "bumpy-cube.obj")
 EXPECTED_BUMPS = 6
 PKG = "bl_ext.user_default.volsample.addon.similarity"
 
-pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="shared mesh data not present")
+pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="sample_data/bumpy-cube.obj missing")
 
 
 def _positions(mesh):

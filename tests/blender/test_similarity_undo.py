@@ -22,10 +22,10 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 
-MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
+MESH = str(Path(__file__).resolve().parents[2] / "sample_data" / "bumpy-cube.obj")
 UI = ("EXEC_DEFAULT", True)  # execution context, undo: what a button or hotkey does
 
-pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="shared mesh data not present")
+pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="sample_data/bumpy-cube.obj missing")
 
 
 def _obj():

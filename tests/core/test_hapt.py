@@ -415,9 +415,7 @@ def test_cli_render_hapt(tmp_path):
     import sys
     from pathlib import Path
 
-    src = (Path(__file__).resolve().parents[2].parent / "shared" / "data") / "volumes" / "tetraMesh.vtk"
-    if not src.is_file():
-        pytest.skip("tetraMesh.vtk not available")
+    src = Path(__file__).resolve().parents[2] / "sample_data" / "tetraMesh.vtk"
     root = Path(__file__).resolve().parents[2]
     npy = tmp_path / "out.npy"
     cmd = [sys.executable, "-m", "core.volume", "render", str(src), "--algorithm", "hapt", "--size", "48",
