@@ -11,7 +11,7 @@ SANDBOX    := HOME=$(SCRATCH)/home XDG_CACHE_HOME=$(SCRATCH)/cache \
 EXT_ZIP    := build/ext/volsample-$(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml).zip
 SOURCES    := $(shell git ls-files '*.py' '*.toml' 'gpu_shaders/*' 2>/dev/null)
 
-.PHONY: demo test test-core test-blender test-lts package package-check bench sysdeps venv ext clean
+.PHONY: demo test test-core test-blender test-lts package package-check bench bench-vtk sysdeps venv ext clean
 
 demo: sysdeps venv ext
 	@mkdir -p out $(SCRATCH)/home $(SCRATCH)/cache $(SCRATCH)/config $(SCRATCH)/blender-user
@@ -53,9 +53,25 @@ package-check: package
 	  BLENDER_USER_RESOURCES=$(SCRATCH)/bare/blender-user \
 	  $(VENV_BARE)/bin/python tools/check_release_zip.py dist/$(notdir $(basename $(EXT_ZIP)))-linux_x64.zip
 
-bench: sysdeps venv $(VENV)/.bench-stamp
+# Benchmarks (docs/benchmarks.md): each run writes its JSON line to out/bench/<name>.json;
+# `make bench-vtk` runs only the tables that have VTK in them, then prints their Markdown rows
+# (bench/tables.py) for docs/benchmarks.md, with the load average of each run.
+BENCH := $(SANDBOX) VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow $(PY)
+bench-vtk: sysdeps venv $(VENV)/.bench-stamp
 	@mkdir -p out/bench
-	for script in bench/*.py; do $(SANDBOX) VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow $(PY) $$script || exit 1; done
+	$(BENCH) bench/hapt_vs_vtk.py > out/bench/hapt_vs_vtk_bluntfin.json
+	$(BENCH) bench/hapt_vs_vtk.py sample_data/spx.vtk > out/bench/hapt_vs_vtk_spx.json
+	$(BENCH) bench/reference_vs_vtk.py --size 512 > out/bench/reference_vs_vtk.json
+	$(BENCH) bench/load_volumes.py > out/bench/load_volumes.json
+	$(PY) bench/tables.py out/bench
+
+bench: bench-vtk
+	$(BENCH) bench/ptint_table.py > out/bench/ptint_table.json
+	$(BENCH) bench/hapt_iso_fragment.py > out/bench/hapt_iso_fragment.json
+	$(BENCH) bench/hapt_stream.py > out/bench/hapt_stream.json
+	$(BENCH) bench/sample_speed.py > out/bench/sample_speed.json
+	$(BENCH) bench/sample_edit_speed.py > out/bench/sample_edit_speed.json
+	$(PY) bench/tables.py out/bench
 
 ext: $(EXT_ZIP)
 

@@ -5,24 +5,37 @@ ParallelScale sqrt 3, azimuth 30 elevation 20, an N-frame rotation azimuth += 36
 HAPT's default transfer function, unit distance 0.5, black background. The VTK scene is
 ``bench/vtk_scene.py`` (camera from our Camera, opacity convention per mapper: VTK PT reads the
 opacity function as tau x unit distance, 8-bit, so it is handed tau / max tau with unit
-distance 1 / max tau), run in a child process so that VTK's EGL window cannot disturb our
-context and both can be timed alternately, round after round, in one run.
+distance 1 / max tau; ``SetMultiSamples(0)``), run in a child process so that VTK's EGL window
+cannot disturb our context.
 
-Per configuration, medians over rounds x frames of the wall time (ms) and of the process CPU
-time (ms, all threads of the process that renders, i.e. llvmpipe's too: the work per frame,
-much less sensitive than wall time to other jobs on a shared machine):
-HAPT psi (resident cells + index buffer, the default; streamed records; ssbo fetch), the null
-pass (same points and vertex stage, a geometry stage that emits nothing), the emission floor
-(unclassified 4-triangle strips per cell, same fragment stage), the fragment floor (HAPT's
-geometry, a fragment stage without shading: rasterisation + blending), HAPT PT-averaging, a
-repeated view (the cached visibility order), VTK PT (a warm frame: 2 renders of each view first).
-Image error of each against ``core.volume.reference`` (exact ray caster) on the first view, RGB
-(premultiplied = over black), PSNR over the reference's footprint (alpha > 0) and over all
-pixels; VTK PT also with the raw alphas (the setup that gave 19 dB before).
+The protocol is the same on both sides:
+
+* warm-up: one untimed frame of a view outside the rotation (azimuth 12), each renderer and VTK
+  (VTK also renders once at start-up, to create its GL context);
+* timed: every view of the rotation once per round, **interleaved view by view** -- all our
+  configurations, then VTK, on view k before any renders view k + 1 -- so other jobs' load hits
+  both alike; a frame is sort + draw + finish + readback of the image into host memory (ours:
+  ``frame_ms`` of the renderer, RGBA32F readback; VTK: ``Render()`` + ``WaitForCompletion()``
+  + RGBA8 readback, see ``vtk_scene.py``);
+* the view's first frame is timed on both sides; "same view again" rows render it a second time
+  (ours reuses the visibility order, VTK re-sorts).
+
+Reported per configuration: medians of the stage times (ms) and of the process CPU time per
+frame (all threads of the rendering process, llvmpipe's included: the work per frame, much less
+sensitive than wall time to other jobs), the frame-rate ratio HAPT / VTK (ratio of medians, and
+the median of the per-view ratios), the ratio without either side's readback (the one asymmetry
+left: 16 vs 4 bytes per pixel, measured), and the 1-minute load average over the run (a run over
+the core count is marked ``provisional``). Configurations besides HAPT psi (``--no-extras`` drops
+them): streamed records, ``ssbo`` fetch, PT-averaging, the null pass (same points and vertex
+stage, a geometry stage that emits nothing), the emission floor (unclassified 4-triangle strips
+per cell, same fragment stage), the fragment floor (HAPT's geometry, a fragment stage without
+shading). Image error of each against ``core.volume.reference`` (exact ray caster) on the first
+view, RGB (premultiplied = over black), PSNR over the reference's footprint (alpha > 0) and over
+all pixels; VTK PT also with the raw alphas (the setup that gave 19 dB before).
 
     python bench/hapt_vs_vtk.py [PATH] [--q Q] [--field F] [--size 512] [--frames 10] [--rounds 2]
 
-Prints one JSON line.
+PATH defaults to ``sample_data/bluntfinxyz.bin`` (density). Prints one JSON line.
 """
 from __future__ import annotations
 
@@ -41,7 +54,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-DATA = (Path(__file__).resolve().parents[1].parent / "shared" / "data") / "volumes"
+from bench_common import LoadMonitor, data_file  # noqa: E402
 
 
 def psnr(img_rgb, ref_rgb, mask=None):
@@ -77,20 +90,36 @@ def cube_check(tf_cls, size=128):
     out = {"exact": round(float(exact[c, c]), 4), "hapt": round(float(hapt[c, c, 3]), 4)}
     for raw in (False, True):
         vp = VtkProcess(cube, tf, "pt", (size, size), raw_alpha=raw)
-        _, _, img = vp.frames([cam], read_first=True)
+        vp.frame(cam)  # warm-up, as in the timed runs
+        _, img = vp.frame(cam, image=True)
         vp.close()
         out["vtk_pt_raw_alpha" if raw else "vtk_pt"] = round(float(img[c, c, 0]), 4)  # white: R = alpha
     return out
 
 
+def _median_row(ts: list) -> dict:
+    keys = [k for k in ("sort_ms", "filter_ms", "draw_ms", "render_ms", "finish_ms", "readback_ms",
+                        "frame_ms", "cpu_ms") if k in ts[0]]
+    row = {k: round(float(np.median([t[k] for t in ts])), 1) for k in keys}
+    row["n"] = len(ts)
+    return row
+
+
+def _timed(render, cam):
+    c0 = time.process_time()
+    img, t = render(cam)
+    t["cpu_ms"] = (time.process_time() - c0) * 1e3
+    return img, t
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("path", nargs="?", default=str(DATA / "bluntfinxyz.bin"))
-    ap.add_argument("--q", default=None, help="PLOT3D q file (default: bluntfinq.bin for the blunt fin)")
+    ap.add_argument("path", nargs="?", default=None, help="volume (default: sample_data/bluntfinxyz.bin)")
+    ap.add_argument("--q", default=None, help="PLOT3D q file (default: found beside the xyz file)")
     ap.add_argument("--field", default=None)
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--rounds", type=int, default=2, help="alternations of all configurations")
+    ap.add_argument("--rounds", type=int, default=2, help="passes over the rotation")
     ap.add_argument("--no-vtk", action="store_true")
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--no-extras", action="store_true", help="skip ssbo/stream/probes/discard/cube")
@@ -102,22 +131,23 @@ def main(argv=None):
     from core.volume.io import load_tet_volume
     from core.volume.transfer_function import TransferFunction
 
+    path = args.path or str(data_file("bluntfinxyz.bin"))
     opts = {}
-    if "bluntfinxyz" in args.path:
-        opts = {"q": args.q or str(DATA / "bluntfinq.bin"), "field": args.field or "density"}
-    elif args.q:
+    if args.q:
         opts["q"] = args.q
-    if args.field and "field" not in opts:
-        opts["field"] = args.field
+    if args.field or "bluntfinxyz" in path:
+        opts["field"] = args.field or "density"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        vol = load_tet_volume(args.path, **opts).normalized()
+        vol = load_tet_volume(path, **opts).normalized()
     tf = TransferFunction.preset("hapt")
     cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
     warm_cam = Camera.orbit(12.0, 20.0, size=args.size)  # not one of the timed views
-    out = {"bench": "hapt_vs_vtk", "dataset": Path(args.path).name, "tetrahedra": vol.n_tets,
+    load = LoadMonitor()
+    out = {"bench": "hapt_vs_vtk", "dataset": Path(path).name, "tetrahedra": vol.n_tets,
            "size": args.size, "frames": args.frames, "rounds": args.rounds,
-           "machine": f"{platform.machine()}, {os.cpu_count()} cpus", "load_before": os.getloadavg()[0]}
+           "machine": f"{platform.machine()}, {os.cpu_count()} cpus",
+           "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
 
     vtk_proc = None
     if not args.no_vtk:
@@ -126,57 +156,66 @@ def main(argv=None):
         vtk_proc = VtkProcess(vol, tf, "pt", (args.size, args.size))
         out["vtk_version"] = vtk_proc.version
         out["vtk_gl_renderer"] = vtk_proc.gl_renderer
+        out["vtk_multisamples"] = vtk_proc.multisamples
 
-    attr = HaptRenderer(vol)  # resident cell records (the default when the mesh fits the budget)
-    configs = {"hapt": (attr, {}), "null": (attr, {"null": True})}
+    hapt = HaptRenderer(vol)  # resident cell records (the default when the mesh fits the budget)
+    configs = {"hapt": (hapt, {})}
     if not args.no_extras:
-        stream = HaptRenderer(vol, resident=False)
-        ssbo = HaptRenderer(vol, fetch="ssbo")
+        probe = HaptRenderer(vol)
         floor = HaptRenderer(vol)
         floor.extra_defines = {"FRAGMENT_FLOOR": 1}
-        configs.update({"hapt_streamed": (stream, {}), "hapt_ssbo": (ssbo, {}),
-                        "emit_floor": (attr, {"null": "emit"}), "fragment_floor": (floor, {}),
-                        "hapt_average": (attr, {"integration": "average"})})
-    samples = {k: [] for k in configs}
-    samples["vtk_pt"] = []
-    samples["hapt_same_view"] = []
+        configs.update({"hapt_average": (HaptRenderer(vol), {"integration": "average"}),
+                        "hapt_streamed": (HaptRenderer(vol, resident=False), {}),
+                        "hapt_ssbo": (HaptRenderer(vol, fetch="ssbo"), {}),
+                        "null": (probe, {"null": True}), "emit_floor": (probe, {"null": "emit"}),
+                        "fragment_floor": (floor, {})})
+    else:
+        configs["null"] = (HaptRenderer(vol), {"null": True})
+    renders = {name: (lambda c, r=r, kw=kw: r.render(c, tf, **kw)) for name, (r, kw) in configs.items()}
+    for render in renders.values():  # warm-up: compile, upload; a view of its own
+        render(warm_cam)
+    if vtk_proc is not None:
+        vtk_proc.frame(warm_cam)
+    samples = {k: [] for k in (*renders, "hapt_same_view", "vtk_pt", "vtk_pt_same_view")}
+    ratios = []
     images = {}
     for rnd in range(args.rounds):
-        for name, (r, kw) in configs.items():
-            r.render(warm_cam, tf, **kw)  # compile, upload; a view of its own
-            for k, cam in enumerate(cams):
-                c0 = time.process_time()
-                img, t = r.render(cam, tf, **kw)
-                t["cpu_ms"] = (time.process_time() - c0) * 1e3
+        for k, cam in enumerate(cams):
+            first = rnd == 0 and k == 0
+            for name, render in renders.items():
+                img, t = _timed(render, cam)
                 samples[name].append(t)
-                if rnd == 0 and k == 0:
+                if first:
                     images[name] = img
-        for cam in cams[:5]:  # the view did not change: the order is reused
-            attr.render(cam, tf)
-            c0 = time.process_time()
-            _, t = attr.render(cam, tf)
-            t["cpu_ms"] = (time.process_time() - c0) * 1e3
-            samples["hapt_same_view"].append(t)
-        if vtk_proc is not None:
-            wall, cpu, first = vtk_proc.frames(cams, warm=2, read_first=(rnd == 0))
-            samples["vtk_pt"] += [{"frame_ms": w * 1e3, "cpu_ms": c * 1e3} for w, c in zip(wall, cpu)]
-            if rnd == 0:
-                images["vtk_pt"] = first
-    out["load_after"] = os.getloadavg()[0]
+                if name == "hapt":  # the same view again: the visibility order is reused
+                    samples["hapt_same_view"].append(_timed(render, cam)[1])
+            if vtk_proc is not None:
+                t, img = vtk_proc.frame(cam, image=first)
+                samples["vtk_pt"].append(t)
+                ratios.append(t["frame_ms"] / samples["hapt"][-1]["frame_ms"])
+                if first:
+                    images["vtk_pt"] = img
+                t2, img2 = vtk_proc.frame(cam, image=first)
+                samples["vtk_pt_same_view"].append(t2)
+                if first:
+                    out["vtk_pt_second_frame_max_abs"] = round(float(np.abs(img2 - img).max() * 255), 2)
+            load.sample()
+    out.update(load.summary())
     out["gl_renderer"] = gl_info()["gl_renderer"]
-    out["gpu_bytes"] = attr.gpu_bytes
+    out["gpu_bytes"] = hapt.gpu_bytes
     for name, ts in samples.items():
-        if not ts:
-            continue
-        keys = [k for k in ("sort_ms", "filter_ms", "draw_ms", "frame_ms", "cpu_ms") if k in ts[0]]
-        out[name] = {k: round(float(np.median([t[k] for t in ts])), 1) for k in keys}
-        out[name]["n"] = len(ts)
+        if ts:
+            out[name] = _median_row(ts)
     hapt_ms = out["hapt"]["frame_ms"]
     out["mtets_per_s"] = round(vol.n_tets / hapt_ms / 1e3, 3)
     out["draw_over_null"] = round(out["hapt"]["draw_ms"] / out["null"]["draw_ms"], 2)
     if vtk_proc is not None:
-        out["frame_rate_ratio_hapt_over_vtk"] = round(out["vtk_pt"]["frame_ms"] / hapt_ms, 3)
-        out["cpu_ratio_vtk_over_hapt"] = round(out["vtk_pt"]["cpu_ms"] / out["hapt"]["cpu_ms"], 3)
+        v = out["vtk_pt"]
+        out["frame_rate_ratio_hapt_over_vtk"] = round(v["frame_ms"] / hapt_ms, 3)
+        out["frame_rate_ratio_per_view_median"] = round(float(np.median(ratios)), 3)
+        out["frame_rate_ratio_without_readback"] = round(
+            (v["frame_ms"] - v["readback_ms"]) / (hapt_ms - out["hapt"]["readback_ms"]), 3)
+        out["cpu_ratio_vtk_over_hapt"] = round(v["cpu_ms"] / out["hapt"]["cpu_ms"], 3)
         vtk_proc.close()
 
     if not args.no_reference:
@@ -198,7 +237,8 @@ def main(argv=None):
             from vtk_scene import VtkProcess
 
             raw = VtkProcess(vol, tf, "pt", (args.size, args.size), raw_alpha=True)
-            _, _, img = raw.frames(cams[:1], read_first=True)
+            raw.frame(warm_cam)
+            _, img = raw.frame(cams[0], image=True)
             raw.close()
             psnrs["vtk_pt_raw_alpha"] = {"footprint": psnr(img, rgb, mask), "all": psnr(img, rgb)}
         out["psnr_db"] = psnrs
@@ -207,8 +247,8 @@ def main(argv=None):
         rgba[: int(0.3 * 255), 3] = 0.0
         sparse = TransferFunction(rgba, unit_distance=tf.unit_distance)
         for on in (True, False):
-            attr.render(warm_cam, sparse, discard=on)
-            ts = [attr.render(c, sparse, discard=on)[1] for c in cams[:5]]
+            hapt.render(warm_cam, sparse, discard=on)
+            ts = [hapt.render(c, sparse, discard=on)[1] for c in cams[:5]]
             out[f"discard_{'on' if on else 'off'}"] = {
                 "frame_ms": round(float(np.median([t["frame_ms"] for t in ts])), 1),
                 "filter_ms": round(float(np.median([t["filter_ms"] for t in ts])), 1),

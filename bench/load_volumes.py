@@ -1,5 +1,6 @@
 """Reader speed: seconds to load each sample volume as tetrahedra (median of N runs), with VTK's
-own readers as the peer where one exists. Prints one JSON line.
+own readers (+ vtkDataSetTriangleFilter) as the peer, the two alternated run by run so that
+load from other jobs hits both. Prints one JSON line (with the load average over the run).
 
     python bench/load_volumes.py [--runs 3]
 """
@@ -17,6 +18,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 DATA = ROOT / "sample_data"
+sys.path.insert(0, str(ROOT / "bench"))
+from bench_common import LoadMonitor  # noqa: E402
 
 CASES = {
     "spx": ("spx.vtk", {}),
@@ -26,13 +29,17 @@ CASES = {
 }
 
 
-def median_time(fn, runs):
-    times = []
+def alternate(fns, runs):
+    """Median seconds of each callable over ``runs`` rounds (each round calls each once, in
+    turn), and the last result of each."""
+    times = [[] for _ in fns]
+    outs = [None] * len(fns)
     for _ in range(runs):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            outs[i] = fn()
+            times[i].append(time.perf_counter() - t)
+    return [statistics.median(ts) for ts in times], outs
 
 
 def vtk_peer(name):
@@ -75,19 +82,25 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from core.volume.io import load_tet_volume
 
+    load = LoadMonitor()
     out = {"bench": "load_volumes", "runs": args.runs, "machine": platform.machine(),
            "python": platform.python_version(), "results": {}}
     for name, (fname, opts) in CASES.items():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            t, vol = median_time(lambda: load_tet_volume(DATA / fname, **opts), args.runs)
-        row = {"seconds": round(t, 4), "tetrahedra": vol.n_tets, "vertices": vol.n_vertices}
         peer = vtk_peer(name)
+
+        def ours(fname=fname, opts=opts):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return load_tet_volume(DATA / fname, **opts)
+
+        (t, *tv), (vol, *ncells) = alternate([ours] + ([peer] if peer else []), args.runs)
+        row = {"seconds": round(t, 4), "tetrahedra": vol.n_tets, "vertices": vol.n_vertices}
         if peer is not None:
-            tv, ncells = median_time(peer, args.runs)
-            row.update({"vtk_read_and_tetrahedralize_seconds": round(tv, 4), "vtk_tetrahedra": ncells,
-                        "ratio_vs_vtk": round(t / tv, 2) if tv else None})
+            row.update({"vtk_read_and_tetrahedralize_seconds": round(tv[0], 4), "vtk_tetrahedra": ncells[0],
+                        "ratio_vs_vtk": round(t / tv[0], 2) if tv[0] else None})
         out["results"][name] = row
+        load.sample()
+    out.update(load.summary())
     print(json.dumps(out))
 
 

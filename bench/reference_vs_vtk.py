@@ -9,7 +9,11 @@ through EGL. Ours: core.volume.reference.render_reference on the same camera and
 VTK's frame buffer holds the image composited over black, i.e. our premultiplied RGB, so the RGB
 channels are compared (0-255 units; PSNR with peak 1 over all pixels and over the footprint).
 
-    VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow python bench/reference_vs_vtk.py [--size 256]
+    VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow python bench/reference_vs_vtk.py [--size 512]
+
+Timings (noisy side notes, not a target): one warm-up frame each, then ``--repeats`` frames of
+ours and VTK's alternately, each timed to the image in host memory (VTK: ``Render()`` +
+``WaitForCompletion()`` + RGBA8 readback; ours: the CPU ray caster's float image); medians.
 """
 from __future__ import annotations
 
@@ -31,20 +35,35 @@ from core.volume.camera import Camera  # noqa: E402
 from core.volume.io import load_tet_volume  # noqa: E402
 from core.volume.reference import render_reference  # noqa: E402
 from core.volume.transfer_function import TransferFunction  # noqa: E402
+from bench_common import LoadMonitor, data_file  # noqa: E402
 from vtk_scene import VtkScene, pixel_corner_camera  # noqa: E402
 
 
-def vtk_render(vol, tf: TransferFunction, size: int, azimuth=30.0, elevation=20.0, repeats=3, raw_alpha=False):
+def vtk_render(vol, tf: TransferFunction, size: int, azimuth=30.0, elevation=20.0, repeats=3, raw_alpha=False,
+               ours=None):
     """VTK's ray caster + partial pre-integration (``bench/vtk_scene.py``, mapper 'ppi': the
     opacity function is read as attenuation x unit distance, so it is handed tau x unit
     distance, i.e. the values -ln(1 - a); ``raw_alpha`` hands it the alphas instead) on our
-    orbit camera. Returns (RGB image, median seconds of ``repeats`` renders, VTK version)."""
+    orbit camera, ``SetMultiSamples(0)``. One warm-up frame, then ``repeats`` frames, each timed
+    from ``Render()`` to the pixels in host memory; ``ours`` (a callable) is timed alternately
+    with VTK's frames, so load from other jobs hits both. Returns (RGB image, median VTK seconds,
+    median seconds of ``ours`` or None, VTK version)."""
     scene = VtkScene(vol, tf, "ppi", (size, size), raw_alpha=raw_alpha)
     scene.set_camera(Camera.orbit(azimuth, elevation, size=size))
-    times = [scene.render() for _ in range(repeats)]
+    scene.render()  # warm-up (VTK builds its ray caster's cell structures on the first frame)
+    if ours is not None:
+        ours()  # the same warm-up on our side
+    times, ours_times = [], []
+    for _ in range(repeats):
+        times.append(scene.render()["frame_ms"] / 1e3)
+        if ours is not None:
+            t0 = time.perf_counter()
+            ours()
+            ours_times.append(time.perf_counter() - t0)
     img = scene.read()
     scene.close()
-    return img, float(np.median(times)), VtkScene.version()
+    return (img, float(np.median(times)), float(np.median(ours_times)) if ours_times else None,
+            VtkScene.version())
 
 
 def stats(ours_rgb, vtk_rgb):
@@ -67,23 +86,28 @@ def stats(ours_rgb, vtk_rgb):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--repeats", type=int, default=2, help="timed frames per side after a warm-up")
     ap.add_argument("--datasets", default="spx,bluntfin")
     ap.add_argument("--save", metavar="DIR", help="write ours/vtk .npy and PNGs here")
     args = ap.parse_args()
     tf = TransferFunction.preset("hapt")
+    load = LoadMonitor()
     out = {"bench": "reference_vs_vtk", "size": args.size, "machine": platform.machine(),
-           "cpus": os.cpu_count(), "view": "ortho az30 el20 scale sqrt3", "tf": "hapt", "unit_distance": 0.5}
-    data = os.environ.get("VOLSAMPLE_DATA", os.path.join(HERE, "..", "..", "shared", "data", "volumes"))
+           "cpus": os.cpu_count(), "view": "ortho az30 el20 scale sqrt3", "tf": "hapt", "unit_distance": 0.5,
+           "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
     files = {"spx": "spx.vtk", "bluntfin": "bluntfinxyz.bin"}  # blunt fin: density, 77 flat tets dropped
     for name in args.datasets.split(","):
-        vol = load_tet_volume(os.path.join(data, files[name])).normalized()
+        vol = load_tet_volume(str(data_file(files[name]))).normalized()
         cam = Camera.orbit(30, 20, size=args.size)
-        t0 = time.perf_counter()
-        ours = render_reference(vol, cam, tf)
-        t_ours = time.perf_counter() - t0
-        theirs, t_vtk, version = vtk_render(vol, tf, args.size)
-        ours_rgb = np.clip(ours[..., :3].astype(np.float64), 0, 1)
+        result = {}
+
+        def ours():
+            result["image"] = render_reference(vol, cam, tf)
+
+        theirs, t_vtk, t_ours, version = vtk_render(vol, tf, args.size, repeats=args.repeats, ours=ours)
+        load.sample()
+        ours_rgb = np.clip(result["image"][..., :3].astype(np.float64), 0, 1)
         d = {"tetrahedra": vol.n_tets, "degenerate_removed": vol.degenerate_removed,
              "reference_s": round(t_ours, 3), "vtk_ppi_s": round(t_vtk, 3), "pixel_centres": stats(ours_rgb, theirs)}
         # VTK's unstructured ray caster casts its rays through pixel *corners* (x = col, not
@@ -92,19 +116,20 @@ def main():
         ours_c = np.clip(render_reference(vol, cam_c, tf)[..., :3].astype(np.float64), 0, 1)
         d["vtk_pixel_corners"] = stats(ours_c, theirs)
         # VTK fed the raw alphas (its integrator then uses tau = a / unit_distance)
-        raw, _, _ = vtk_render(vol, tf, args.size, repeats=1, raw_alpha=True)
+        raw, _, _, _ = vtk_render(vol, tf, args.size, repeats=1, raw_alpha=True)
         d["raw_alpha_psnr"] = stats(ours_c, raw)["psnr"]
         out[name] = d
         out["vtk"] = version
         if args.save:
             os.makedirs(args.save, exist_ok=True)
-            np.save(os.path.join(args.save, f"{name}_reference.npy"), ours)
+            np.save(os.path.join(args.save, f"{name}_reference.npy"), result["image"])
             np.save(os.path.join(args.save, f"{name}_vtk.npy"), theirs.astype(np.float32))
             from PIL import Image
 
             for tag, im in (("reference", ours_rgb), ("vtk", theirs), ("reference_corners", ours_c)):
                 Image.fromarray(np.round(np.clip(im[::-1], 0, 1) * 255).astype(np.uint8)).save(
                     os.path.join(args.save, f"{name}_{tag}.png"))
+    out.update(load.summary())
     print(json.dumps(out))
 
 

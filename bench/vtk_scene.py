@@ -25,10 +25,21 @@ Builds, from our own objects, what VTK needs to render the same picture we do:
 * :class:`VtkScene` -- mapper + property + renderer + offscreen window (EGL through
   ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow``, set here before vtk is imported), camera
   from our :class:`core.volume.camera.Camera` (parallel scale = our half-height, view angle = our
-  vertical fov, eye, view direction, up and clipping range from our matrices), timed renders,
-  and the frame buffer read back as float RGB in [0, 1], row 0 at the bottom. Over the black
+  vertical fov, eye, view direction, up and clipping range from our matrices), timed frames
+  and the frame buffer as float RGB in [0, 1], row 0 at the bottom. Over the black
   background VTK's frame buffer holds the image composited over black, i.e. our premultiplied
   RGB.
+
+Timing boundary, the same as our renderers' ``frame_ms`` (sort + draw + finish + readback):
+a VTK frame is ``Render()`` (VTK's own sort, projection, draw and the copy of the mapper's float
+framebuffer into the window), ``WaitForCompletion()`` (``glFinish``) and the readback of the
+window's RGBA8 pixels into host memory (``GetRGBACharPixelData``), each stage timed. The window
+has ``SetMultiSamples(0)``: VTK's default asks for 8 samples, our targets have none, and
+timing a multisampled peer makes it about 2.7x slower (``/work/shared/spec/notes.md``). What
+stays asymmetric and is measured per frame (``readback_ms``): VTK reads 4 bytes per pixel (its
+window is RGBA8; the PT mapper blends in a float framebuffer, ``UseFloatingPointFrameBuffer``,
+and copies it into the window inside ``Render()``), we read our RGBA32F target, 16 bytes per
+pixel. ``vtkWindowToImageFilter`` is not used for timed frames: it re-renders the window.
 
 Pixel sampling: VTK's OpenGL mappers (PT) rasterise at pixel centres like ours; VTK's
 unstructured ray caster casts its rays through pixel *corners* (see bench/reference_vs_vtk.py,
@@ -144,10 +155,13 @@ class VtkScene:
         self.renderer.SetBackground(*map(float, background))
         self.renderer.AddVolume(self.volume)
         self.window = vtk.vtkRenderWindow()
+        self.window.SetMultiSamples(0)  # how a peer is timed: our targets are not multisampled
         self.window.SetOffScreenRendering(1)
         self.window.SetSize(*self.size)
         self.window.AddRenderer(self.renderer)
         self._camera_set = False
+        self._pixels = vtk.vtkUnsignedCharArray()
+        self._last = None
 
     def set_camera(self, cam):
         """Copy our Camera (orthographic or perspective) into VTK's active camera."""
@@ -173,26 +187,36 @@ class VtkScene:
         c.SetClippingRange(float(min(n, f)), float(max(n, f)))
         self._camera_set = True
 
-    def render(self) -> float:
-        """One frame; returns its wall time in seconds (finished: VTK's Render swaps/finishes)."""
+    def render(self, read: bool = True) -> dict:
+        """One frame with our renderers' timing boundary: ``Render()``, ``WaitForCompletion()``
+        (glFinish) and, with ``read``, the RGBA8 readback of the window into host memory.
+        Returns milliseconds: render_ms, finish_ms, readback_ms, frame_ms (their sum)."""
         if not self._camera_set:
             raise RuntimeError("set_camera() first")
+        w, h = self.size
         t0 = time.perf_counter()
         self.window.Render()
-        return time.perf_counter() - t0
+        t1 = time.perf_counter()
+        self.window.WaitForCompletion()
+        t2 = time.perf_counter()
+        if read:
+            self.window.GetRGBACharPixelData(0, 0, w - 1, h - 1, 0, self._pixels)
+            self._last = self._pixels
+        t3 = time.perf_counter()
+        return {"render_ms": (t1 - t0) * 1e3, "finish_ms": (t2 - t1) * 1e3,
+                "readback_ms": (t3 - t2) * 1e3, "frame_ms": (t3 - t0) * 1e3}
 
     def read(self) -> np.ndarray:
-        """The frame buffer as float64 (H, W, 3) RGB in [0, 1], row 0 bottom (8-bit precision)."""
+        """The last frame read back (or the window now) as float64 (H, W, 3) RGB in [0, 1], row
+        0 bottom (8-bit precision)."""
         from vtk.util import numpy_support as ns
 
         w, h = self.size
-        w2i = self.vtk.vtkWindowToImageFilter()
-        w2i.SetInput(self.window)
-        w2i.SetInputBufferTypeToRGB()
-        w2i.ReadFrontBufferOff()  # the buffer just rendered
-        w2i.Update()
-        arr = ns.vtk_to_numpy(w2i.GetOutput().GetPointData().GetScalars())
-        return arr.reshape(h, w, 3).astype(np.float64) / 255.0  # rows from the bottom
+        if self._last is None:
+            self.window.GetRGBACharPixelData(0, 0, w - 1, h - 1, 0, self._pixels)
+            self._last = self._pixels
+        arr = ns.vtk_to_numpy(self._last).reshape(h, w, 4)[..., :3]
+        return arr.astype(np.float64) / 255.0  # rows from the bottom
 
     def gl_renderer(self) -> str:
         info = self.window.ReportCapabilities().splitlines()
@@ -221,25 +245,19 @@ class _Mesh:
 def _serve(conn, mesh, tf, mapper, size, raw_alpha):
     scene = VtkScene(mesh, tf, mapper, size, raw_alpha=raw_alpha)
     scene.window.Render()  # creates the GL context (the renderer string needs one)
-    conn.send(("ready", scene.version(), scene.gl_renderer()))
+    conn.send(("ready", scene.version(), scene.gl_renderer(), scene.window.GetMultiSamples()))
     while True:
         msg = conn.recv()
         if msg[0] == "close":
             scene.close()
             conn.send(("closed",))
             return
-        _, cams, warm, read_first = msg
-        wall, cpu, first = [], [], None
-        for k, cam in enumerate(cams):
-            scene.set_camera(cam)
-            for _ in range(warm):  # VTK PT renders a view's first frame too transparent: warm it
-                scene.render()
-            c0 = time.process_time()
-            wall.append(scene.render())
-            cpu.append(time.process_time() - c0)
-            if k == 0 and read_first:
-                first = scene.read()
-        conn.send(("frames", wall, cpu, first))
+        _, cam, want_image = msg
+        scene.set_camera(cam)
+        c0 = time.process_time()
+        t = scene.render()
+        t["cpu_ms"] = (time.process_time() - c0) * 1e3
+        conn.send(("frame", t, scene.read() if want_image else None))
 
 
 class VtkProcess:
@@ -247,8 +265,10 @@ class VtkProcess:
 
     VTK's EGL window initialises and terminates the process's default EGL display, which
     invalidates our moderngl context; in a child process VTK and our renderers can be timed
-    alternately in one bench run. ``frames(cams, warm=2)`` -> (wall seconds, CPU seconds of the
-    child incl. its llvmpipe threads, first image or None), per camera.
+    alternately, view by view, in one bench run. ``frame(cam)`` -> (timings in ms as
+    :meth:`VtkScene.render`, plus ``cpu_ms``: CPU time of the child incl. its llvmpipe threads;
+    the RGB image or None). The child's first frame (made at start-up, untimed) is its only
+    warm-up; each call renders the view once.
     """
 
     def __init__(self, vol, tf, mapper: str = "pt", size=(512, 512), raw_alpha: bool = False):
@@ -262,12 +282,12 @@ class VtkProcess:
         msg = self._conn.recv()
         if msg[0] != "ready":
             raise RuntimeError(f"VTK child process failed: {msg}")
-        self.version, self.gl_renderer = msg[1], msg[2]
+        self.version, self.gl_renderer, self.multisamples = msg[1], msg[2], msg[3]
 
-    def frames(self, cams, warm: int = 2, read_first: bool = False):
-        self._conn.send(("frames", list(cams), int(warm), bool(read_first)))
-        _, wall, cpu, first = self._conn.recv()
-        return wall, cpu, first
+    def frame(self, cam, image: bool = False):
+        self._conn.send(("frame", cam, bool(image)))
+        _, t, img = self._conn.recv()
+        return t, img
 
     def close(self):
         try:
