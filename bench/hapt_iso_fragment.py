@@ -41,7 +41,8 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-DATA = ROOT.parent / "shared" / "data" / "volumes"
+sys.path.insert(0, str(ROOT / "bench"))
+from bench_common import data_file  # noqa: E402
 ISO_FRACTIONS = (0.3, 0.6)
 ISO_COLOURS = ((1.0, 0.85, 0.4, 0.8), (0.3, 0.6, 1.0, 0.5))
 
@@ -78,7 +79,7 @@ def main(argv=None):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        vol = load_tet_volume(str(DATA / "bluntfinxyz.bin"), q=str(DATA / "bluntfinq.bin"),
+        vol = load_tet_volume(str(data_file("bluntfinxyz.bin")), q=str(data_file("bluntfinq.bin")),
                               field="density").normalized()
     lo, hi = vol.scalar_range
     iso = [(lo + f * (hi - lo), c) for f, c in zip(ISO_FRACTIONS, ISO_COLOURS)]

@@ -40,7 +40,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "volumes"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_common import data_file  # noqa: E402
 ISO_FRACTIONS = (0.3, 0.6)
 ISO_COLOURS = ((1.0, 0.85, 0.4, 0.8), (0.3, 0.6, 1.0, 0.5))
 
@@ -51,11 +52,11 @@ def load(name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         if name == "blunt":
-            vol = load_tet_volume(str(DATA / "bluntfinxyz.bin"), q=str(DATA / "bluntfinq.bin"), field="density")
+            vol = load_tet_volume(str(data_file("bluntfinxyz.bin")), q=str(data_file("bluntfinq.bin")), field="density")
         elif name == "spx":
-            vol = load_tet_volume(str(DATA / "spx.vtk"))
+            vol = load_tet_volume(str(data_file("spx.vtk")))
         elif name == "neghip":
-            vol = load_tet_volume(str(DATA / "neghip.nhdr"))
+            vol = load_tet_volume(str(data_file("neghip.nhdr")))
         else:
             raise SystemExit(f"unknown dataset {name!r}")
     return vol.normalized()

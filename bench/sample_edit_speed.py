@@ -1,7 +1,7 @@
 """SAMPLE query and propagation speed (thesis 5.2: one query 0.02 s on 108K vertices; one scale
 parameterised in 0.01 s, propagated to 57 scales in 0.26 s; detail transfer 0.29 s).
 
-Mesh: ../shared/data/meshes/bumpy-cube.obj subdivided once (about 80K vertices) so the
+Mesh: sample_data/bumpy-cube.obj subdivided once (about 80K vertices) so the
 query runs at the thesis's size.  Prints one JSON line with medians (seconds).
 """
 import json
@@ -14,6 +14,9 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "bench"))
+
+from bench_common import data_file  # noqa: E402
 
 from core.sample.detail import propagate_crater  # noqa: E402
 from core.sample.dual_space import DualSpace  # noqa: E402
@@ -44,7 +47,7 @@ def median_time(fn, repeat, name=None):
 def main():
     import trimesh
 
-    path = os.path.join(ROOT, "..", "shared", "data", "meshes", "bumpy-cube.obj")
+    path = str(data_file("bumpy-cube.obj", "meshes"))
     v, f = load_mesh(path)
     v, f = trimesh.remesh.subdivide(v, f)
     t = time.perf_counter()

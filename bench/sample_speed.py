@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from pathlib import Path
 import platform
 import resource
 import subprocess
@@ -22,7 +21,10 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-MESHES = os.environ.get("VOLSAMPLE_MESHES", str((Path(__file__).resolve().parents[1].parent / "shared" / "data") / "meshes"))
+sys.path.insert(0, os.path.join(ROOT, "bench"))
+from bench_common import SHARED_DATA  # noqa: E402
+
+MESHES = os.environ.get("VOLSAMPLE_MESHES", str(SHARED_DATA / "meshes"))  # the Armadillo is not in sample_data/
 
 
 def make_100k(path):
