@@ -144,6 +144,15 @@ def _host_bindings() -> list:
     return [b for b in _current_bindings() if b[0] != _OWN_HANDLE]
 
 
+def _give_back(ctx, host) -> None:
+    """Make the host's contexts current again (ours released first where the host's API is
+    another one: libglvnd refuses a GLX context while an EGL one is current)."""
+    if any(release is not None for _h, release, _r in host):
+        ctx.__exit__(None, None, None)
+    for _handle, _release, restore in host:
+        restore()
+
+
 def _own_handle():
     """The handle of the context current right after ours was made (ours)."""
     for handle, release, _restore in _current_bindings():
@@ -232,24 +241,25 @@ def get_context():
             if release is not None:
                 release()
         try:
-            try:
-                ctx = _create(moderngl, name, backend)
-            except Exception as exc:
-                raise GLContextError(
-                    f"cannot create a headless OpenGL core context through {name.upper()}: "
-                    f"{_explain(exc, name)}") from exc
-            if ctx.version_code < MIN_GL:
-                v = ctx.version_code
-                renderer = ctx.info.get("GL_RENDERER", "?")
-                ctx.release()
-                raise GLContextError(f"OpenGL {_version_text(MIN_GL)} core is required, found "
-                                     f"{_version_text(v)} ({renderer})")
-            _OWN_HANDLE = _own_handle()
-            _CAPABILITIES = _capabilities_of(ctx, name)
-            _CONTEXT = ctx
-        finally:
+            ctx = _create(moderngl, name, backend)
+        except Exception as exc:
             for _handle, _release, restore in host:
                 restore()
+            raise GLContextError(
+                f"cannot create a headless OpenGL core context through {name.upper()}: "
+                f"{_explain(exc, name)}") from exc
+        if ctx.version_code < MIN_GL:
+            v = ctx.version_code
+            renderer = ctx.info.get("GL_RENDERER", "?")
+            ctx.release()
+            for _handle, _release, restore in host:
+                restore()
+            raise GLContextError(f"OpenGL {_version_text(MIN_GL)} core is required, found "
+                                 f"{_version_text(v)} ({renderer})")
+        _OWN_HANDLE = _own_handle()
+        _CAPABILITIES = _capabilities_of(ctx, name)
+        _CONTEXT = ctx
+        _give_back(ctx, host)
         return ctx
 
 
@@ -277,8 +287,7 @@ def gl_scope():
     try:
         yield ctx
     finally:
-        for _handle, _release, restore in host:
-            restore()
+        _give_back(ctx, host)
 
 
 def gl_info() -> dict:
