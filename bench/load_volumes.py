@@ -84,7 +84,8 @@ def main(argv=None):
 
     load = LoadMonitor()
     out = {"bench": "load_volumes", "runs": args.runs, "machine": platform.machine(),
-           "python": platform.python_version(), "results": {}}
+           "python": platform.python_version(), "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+           "results": {}}
     for name, (fname, opts) in CASES.items():
         peer = vtk_peer(name)
 
