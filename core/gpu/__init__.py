@@ -4,5 +4,5 @@ loading from ``gpu_shaders/``, and float offscreen render targets."""
 from .context import (GLCapabilities, GLContextError, capabilities, get_context, gl_info,  # noqa: F401
                       gl_scope)
 from .requirements import GLRequirement, GLRequirementError, requires  # noqa: F401
-from .shaders import ShaderError, load_program, shader_source  # noqa: F401
+from .shaders import ShaderError, load_compute, load_program, shader_source  # noqa: F401
 from .target import RenderTarget  # noqa: F401

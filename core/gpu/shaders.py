@@ -22,9 +22,14 @@ def shader_source(name: str, defines: dict | None = None, directory: Path | None
 
     ``version`` (e.g. 430) replaces the file's ``#version`` line when it is higher: a file states
     the lowest GLSL version it compiles with (``#version 410`` for the paths that must run on
-    macOS), and a program variant that needs more (a storage-buffer path) asks for it. A
-    ``#line`` directive restores the file's own line numbers for error messages.
+    macOS), and a program variant that needs more (a storage-buffer path) asks for it, either
+    with ``version`` or with the entry ``GLSL_VERSION`` of ``defines`` (read here, not emitted
+    as a #define). A ``#line`` directive restores the file's own line numbers for error messages.
     """
+    defines = dict(defines or {})
+    asked = defines.pop("GLSL_VERSION", None)
+    if asked is not None:
+        version = max(int(asked), int(version or 0))
     path = Path(directory or SHADER_DIR) / name
     if not path.is_file():
         raise ShaderError(f"shader file not found: {path}")
@@ -85,16 +90,36 @@ def load_program(ctx, *, vertex: str, fragment: str | None = None, geometry: str
             varyings=varyings,
         )
     except moderngl.Error as exc:
-        msg = str(exc)
-        stage = next((s for s in files if s.upper() + "_SHADER" in msg.upper()), None)
-        where = files.get(stage) if stage else None
-        lines = []
-        for line in msg.splitlines():
-            for pat in _LINE_PATTERNS:
-                m = pat.search(line)
-                if m and where:
-                    line = f"{where}:{m.group(1)}: {line.strip()}"
-                    break
-            lines.append(line)
-        prefix = f"{where}: " if where else ", ".join(files.values()) + ": "
-        raise ShaderError(prefix + "compile/link error\n" + "\n".join(lines)) from exc
+        raise _shader_error(exc, files) from exc
+
+
+def load_compute(ctx, compute: str, *, defines: dict | None = None, directory: Path | None = None,
+                 version: int | None = None):
+    """Compile a moderngl compute shader from ``gpu_shaders/<compute>`` (GL 4.3; declare
+    ``requires(430, "compute_shaders", ...)`` and check it before calling). Errors as
+    :func:`load_program`'s."""
+    import moderngl
+
+    try:
+        return ctx.compute_shader(shader_source(compute, defines, directory, version))
+    except moderngl.Error as exc:
+        raise _shader_error(exc, {"compute": compute}) from exc
+
+
+def _shader_error(exc: Exception, files: dict) -> ShaderError:
+    """The driver's log with each message naming the failing stage's file and line."""
+    msg = str(exc)
+    stage = next((s for s in files if s.upper() + "_SHADER" in msg.upper()), None)
+    if stage is None and len(files) == 1:
+        stage = next(iter(files))
+    where = files.get(stage) if stage else None
+    lines = []
+    for line in msg.splitlines():
+        for pat in _LINE_PATTERNS:
+            m = pat.search(line)
+            if m and where:
+                line = f"{where}:{m.group(1)}: {line.strip()}"
+                break
+        lines.append(line)
+    prefix = f"{where}: " if where else ", ".join(files.values()) + ": "
+    return ShaderError(prefix + "compile/link error\n" + "\n".join(lines))

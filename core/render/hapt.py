@@ -51,8 +51,8 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, load_program, requires
-from ..gpu.requirements import GLRequirementError, check_context
+from ..gpu.requirements import GLRequirementError, check_context, requires
+from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -62,9 +62,6 @@ MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 SORTS = ("centroid", "exact")
 FETCHES = ("attributes", "ssbo")
-#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
-GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets"),
-               "ssbo": requires(430, "geometry_shaders", "float_targets", "storage_buffers")}
 MAX_ISO = 4
 #: ambient, diffuse, specular, shininess of the head light on iso-surfaces
 DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
@@ -144,6 +141,11 @@ def centroid_order_fast(centroids: np.ndarray, camera) -> np.ndarray:
     else:
         key = c @ (-camera.view_direction).astype(np.float32)  # - depth, up to a constant
     return depth_order(key)
+
+
+#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
+GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets"),
+               "ssbo": requires(430, "geometry_shaders", "float_targets", "storage_buffers")}
 
 
 class HaptRenderer:
@@ -268,8 +270,8 @@ class HaptRenderer:
         defines = {"TTT_TABLE": glsl_table(), **self.extra_defines}
         if mode == "iso":  # the smallest max_vertices for this many iso-values (it costs speed)
             defines["ISO_MAX_VERTICES"] = 4 * max(1, int(n_iso))
-        if self.fetch == "ssbo":
-            defines["FETCH_SSBO"] = 1
+        if self.fetch == "ssbo":  # storage buffers: the stages compile as #version 430
+            defines.update(FETCH_SSBO=1, GLSL_VERSION=GL_REQUIRES["ssbo"].version)
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
         if mode == "dvr+iso" and not null:
@@ -286,8 +288,7 @@ class HaptRenderer:
             geom, frag = "hapt_iso.geom", "hapt_iso.frag"
         else:
             geom, frag = "hapt_dvr.geom", "hapt.frag"
-        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines,
-                            version=GL_REQUIRES[self.fetch].version)
+        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines)
         idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
         if self.fetch == "attributes":
             vao = self.ctx.vertex_array(

@@ -45,8 +45,8 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, gl_info, load_program, requires
-from ..gpu.requirements import GLRequirementError, check_context
+from ..gpu.requirements import GLRequirementError, check_context, requires
+from ..gpu import RenderTarget, get_context, gl_info, load_program
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -60,8 +60,6 @@ TEXTURE_WIDTH = 2048
 #: Indices per tetrahedron in the fan index buffer (at most 6 fan vertices + a restart).
 FAN_SLOTS = 7
 RESTART = 0xFFFFFFFF
-#: GL needed by PT, PTINT and IPTINT (core.gpu.requirements): runs on macOS's 4.1 core profile
-GL_REQUIRES = requires(410, "float_targets", "integer_textures")
 DEFAULT_SLICES = 256
 
 
@@ -186,6 +184,10 @@ def _padded(a: np.ndarray, rows: int, width: int) -> np.ndarray:
     out = np.zeros((rows * width,) + a.shape[1:], dtype=a.dtype)
     out[:len(a)] = a
     return out
+
+
+#: GL needed by PT, PTINT and IPTINT (core.gpu.requirements): runs on macOS's 4.1 core profile
+GL_REQUIRES = requires(410, "float_targets", "integer_textures")
 
 
 class PtintRenderer:

@@ -158,3 +158,24 @@ def test_creating_our_context_leaves_the_hosts_current():
     res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-3000:]
     assert res.stdout.split() == ["True"] * 5, res.stdout
+
+
+def test_compute_shader_loading_names_file_and_line(tmp_path):
+    from core.gpu import ShaderError, get_context, load_compute
+
+    ctx = get_context()
+    if requires(430, "compute_shaders").unmet(capabilities()):
+        pytest.skip("this context has no compute shaders")  # not reached on the 4.5 machines here
+    (tmp_path / "ok.comp").write_text(
+        "#version 430\nlayout(local_size_x = 4) in;\nlayout(std430, binding = 0) buffer B { float v[]; };\n"
+        "void main() { v[gl_GlobalInvocationID.x] = float(gl_GlobalInvocationID.x) * SCALE; }\n")
+    cs = load_compute(ctx, "ok.comp", defines={"SCALE": "2.0"}, directory=tmp_path)
+    buf = ctx.buffer(reserve=16)
+    buf.bind_to_storage_buffer(0)
+    cs.run(group_x=1)
+    assert np.frombuffer(buf.read(), dtype="f4").tolist() == [0.0, 2.0, 4.0, 6.0]
+    buf.release()
+    cs.release()
+    (tmp_path / "bad.comp").write_text("#version 430\nlayout(local_size_x = 1) in;\n\nvoid main() { nope = 1; }\n")
+    with pytest.raises(ShaderError, match="bad.comp:4"):
+        load_compute(ctx, "bad.comp", directory=tmp_path)
