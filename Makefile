@@ -69,6 +69,7 @@ bench: bench-vtk
 	$(BENCH) bench/ptint_table.py > out/bench/ptint_table.json
 	$(BENCH) bench/hapt_iso_fragment.py > out/bench/hapt_iso_fragment.json
 	$(BENCH) bench/hapt_stream.py > out/bench/hapt_stream.json
+	$(BENCH) bench/hapt_profile.py > out/bench/hapt_profile.json
 	$(BENCH) bench/sample_speed.py > out/bench/sample_speed.json
 	$(BENCH) bench/sample_edit_speed.py > out/bench/sample_edit_speed.json
 	$(PY) bench/tables.py out/bench
