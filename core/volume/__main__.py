@@ -1,7 +1,10 @@
 """``python -m core.volume`` -- volume command line (thesis 3.4, 5).
 
 Subcommands here: ``info PATH`` (one JSON object: vertices, tetrahedra, degenerate_removed,
-reoriented, scalar_range, bbox, boundary_faces, grid_dims for grids) and ``convert IN OUT``
+reoriented, scalar_range, bbox, boundary_faces, grid_dims for grids, reduced_cells and
+dropped_nodes when higher-order cells were reduced to their corners; a regular grid is not
+tetrahedralized: its ``cells``, ``tetrahedra`` (5 per cell) and ``boundary_faces`` (the box's 6
+quads) are computed, with ``spacing`` and ``origin``) and ``convert IN OUT``
 (``.off`` / ``.npz`` / ``.vtu`` / ``.vtk`` out). Other modules add subcommands through the hook
 ``core.volume.cli_render.register(subparsers)``: each added parser sets
 ``set_defaults(func=handler)`` where ``handler(args) -> int`` returns the exit code; they may use
@@ -16,25 +19,26 @@ import json
 import sys
 import warnings
 
-from .io.cli import add_load_arguments, load_from_args
+from .io import as_tet_volume
+from .io.cli import add_load_arguments, join_option_values, load_from_args
 from .model import CurvilinearVolume, RegularVolume, TetVolume, VolumeError
 
 
 def _info(args) -> int:
     vol = load_from_args(args)
-    kind = "tetrahedral"
-    extra = {}
-    if isinstance(vol, RegularVolume):
-        kind = "regular"
-        extra = {"spacing": list(vol.spacing), "origin": list(vol.origin)}
-    elif isinstance(vol, CurvilinearVolume):
-        kind = "curvilinear"
-    tv = vol if isinstance(vol, TetVolume) else vol.to_tets()
-    d = {"path": str(args.path), "kind": kind}
-    d.update(tv.info())
-    if not isinstance(vol, TetVolume):
-        d["grid_dims"] = list(vol.dims)
-        d.update(extra)
+    d = {"path": str(args.path)}
+    if isinstance(vol, RegularVolume):  # a grid stays a grid: counts computed, nothing split
+        d["kind"] = "regular"
+        d.update(vol.info())
+    else:
+        d["kind"] = "curvilinear" if isinstance(vol, CurvilinearVolume) else "tetrahedral"
+        tv = vol if isinstance(vol, TetVolume) else as_tet_volume(vol, source=str(args.path))
+        d.update(tv.info())
+        if not isinstance(vol, TetVolume):
+            d["grid_dims"] = list(vol.dims)
+        note = tv.reduction_note()
+        if note:
+            print(f"note: {args.path}: {note}", file=sys.stderr)
     print(json.dumps(d))
     return 0
 
@@ -73,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_option_values(sys.argv[1:] if argv is None else argv))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")

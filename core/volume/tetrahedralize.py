@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import VolumeError
+from .errors import VolumeError
 
 # ---------------------------------------------------------------------------- structured grids
 #: Corner ``c`` of a grid cell has offsets ``(c & 1, (c >> 1) & 1, (c >> 2) & 1)`` in (i, j, k).
