@@ -1,12 +1,23 @@
-"""Helpers shared by the volume readers: file access, error wrapping, dtype names, cursors."""
+"""Helpers shared by the volume readers: file access, error wrapping, size checks before
+allocating, bounded decompression, cursors over text + binary files, field choice."""
 from __future__ import annotations
 
+import bz2
+import lzma
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
 
-from ..model import VolumeError
+from ..memory import check_memory, format_bytes
+from ..model import VolumeError, float32_scalars
+
+#: Deflate (zlib, gzip) never expands data more than 1032:1 (RFC 1951: a 258-byte match costs at
+#: least 2 bits), so ``n`` compressed bytes cannot hold more than ``1032 n`` raw bytes.
+DEFLATE_MAX_RATIO = 1032
+#: Bytes one value takes at least in a text file: a digit and a separator.
+MIN_TEXT_BYTES = 2
 
 
 def fail(path, message: str) -> VolumeError:
@@ -14,11 +25,22 @@ def fail(path, message: str) -> VolumeError:
     return VolumeError(f"{path}: {message}")
 
 
+def printable(text, limit: int = 60) -> str:
+    """``text`` (str or bytes) cut to ``limit`` characters with anything unprintable as '?'."""
+    if isinstance(text, (bytes, bytearray, memoryview)):
+        text = bytes(text).decode("latin-1")
+    out = "".join(c if c.isprintable() and ord(c) < 127 else "?" for c in text[:limit])
+    return out + ("..." if len(text) > limit else "")
+
+
 def read_bytes(path) -> bytes:
-    """The whole file, or a VolumeError naming it (missing, a directory, unreadable)."""
+    """The whole file, or a VolumeError naming it (missing, a directory, unreadable, larger than
+    the memory available)."""
     p = Path(path)
     try:
         with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            check_memory(p, size, f"reading the file ({format_bytes(size)})")
             return fh.read()
     except FileNotFoundError:
         raise fail(p, "no such file") from None
@@ -69,6 +91,16 @@ def tokens_to_array(path, tokens, what: str, dtype=np.float64) -> np.ndarray:
     return arr.astype(dtype)
 
 
+def index_values(path, values, what: str) -> np.ndarray:
+    """int64 values of an index array (ascii arrays come as float64: they must be integers)."""
+    a = np.asarray(values)
+    if np.issubdtype(a.dtype, np.integer):
+        return a.astype(np.int64)
+    if a.size and (not np.all(np.isfinite(a)) or np.any(a != np.round(a)) or np.abs(a).max() > 2**62):
+        raise fail(path, f"{what}: the values must be integers")
+    return a.astype(np.int64)
+
+
 def _is_number(tok: bytes) -> bool:
     try:
         float(tok)
@@ -82,8 +114,68 @@ def spatial_dims(path, dims) -> tuple[int, int, int]:
     if len(d) != 3 or min(d) < 1:
         raise fail(path, f"grid dimensions must be three positive integers, got {d}")
     if d[0] * d[1] * d[2] > 2**31 - 1:
-        raise fail(path, f"grid {d} is too large")
+        raise fail(path, f"grid {d[0]}x{d[1]}x{d[2]} has {d[0] * d[1] * d[2]:.3g} points, more than "
+                         "32-bit indices address (2.1e9)")
     return d  # type: ignore[return-value]
+
+
+def check_declared(path, count: float, what: str, holds: float, unit: str = "values") -> None:
+    """Refuse a header count the file cannot hold: "header declares 2.1e9 points, the file holds
+    at most 1.2e6" (``holds`` computed by the caller from the bytes left)."""
+    if count > holds:
+        raise fail(path, f"the header declares {_count(count)} {what}, the file can hold at most "
+                         f"{_count(holds)} {unit} (truncated, or a corrupt count)")
+
+
+def _count(n: float) -> str:
+    n = float(n)
+    return f"{n:,.0f}" if n < 1e7 else f"{n:.3g}"
+
+
+def inflate(path, data: bytes, codec: str, expected: int, what: str, *, exact: bool = True) -> bytes:
+    """Decompress ``data`` (``codec``: zlib, gzip, bz2 or lzma) that must give ``expected`` bytes
+    (``exact``: no more either; otherwise what follows is ignored). Nothing beyond ``expected``
+    is ever inflated, the memory is checked first, and deflate's 1032:1 limit refuses a declared
+    size the compressed bytes cannot hold."""
+    check_memory(path, expected, f"{what}: {format_bytes(expected)} of decompressed data")
+    if codec in ("zlib", "gzip") and expected > DEFLATE_MAX_RATIO * len(data) + 64:
+        raise fail(path, f"{what}: the header declares {format_bytes(expected)} of data, but "
+                         f"{len(data):,} compressed bytes inflate to at most "
+                         f"{format_bytes(DEFLATE_MAX_RATIO * len(data))}")
+    makers = {"zlib": zlib.decompressobj, "gzip": lambda: zlib.decompressobj(wbits=31),
+              "bz2": bz2.BZ2Decompressor, "lzma": lzma.LZMADecompressor}
+    if codec not in makers:
+        raise fail(path, f"{what}: unknown compression {codec!r}")
+    limit = expected + 1  # one byte more than declared tells a stream that goes on
+    out = bytearray()
+    rest = bytes(data)
+    try:
+        while True:
+            d = makers[codec]()
+            out += d.decompress(rest, limit - len(out))
+            if len(out) >= limit:
+                break
+            if not d.eof:
+                if len(out) >= expected and not exact:
+                    break
+                raise fail(path, f"{what}: truncated compressed data (it inflates to {len(out):,} "
+                                 f"bytes, the header declares {expected:,})")
+            rest = d.unused_data
+            # gzip and bzip2 files may be several streams end to end; anything else after the
+            # stream is ignored
+            if not rest or codec not in ("gzip", "bz2") or rest[:2] not in (b"\x1f\x8b", b"BZ"):
+                break
+    except VolumeError:
+        raise
+    except (zlib.error, lzma.LZMAError, OSError, EOFError, ValueError) as exc:
+        raise fail(path, f"{what}: corrupt compressed data ({exc})") from None
+    if len(out) > expected and exact:
+        raise fail(path, f"{what}: the compressed data inflates to more than the "
+                         f"{expected:,} bytes the header declares")
+    if len(out) < expected:
+        raise fail(path, f"{what}: the compressed data inflates to {len(out):,} bytes, the header "
+                         f"declares {expected:,}")
+    return bytes(out[:expected])
 
 
 class ByteCursor:
@@ -119,6 +211,9 @@ class ByteCursor:
     def ascii_values(self, count: int, what: str, dtype=np.float64) -> np.ndarray:
         if count == 0:
             return np.zeros(0, dtype=dtype)
+        left = len(self.data) - self.pos
+        check_declared(self.path, count, f"{what} values", (left + 1) // MIN_TEXT_BYTES)
+        check_memory(self.path, count * 64, f"parsing {_count(count)} {what} values")
         parts = self.data[self.pos:].split(None, count)
         if len(parts) < count:
             raise fail(self.path, f"truncated {what}: expected {count} values, found {len(parts)}")
@@ -132,10 +227,11 @@ class ByteCursor:
         dtype = np.dtype(dtype)
         nbytes = count * dtype.itemsize
         if self.pos + nbytes > len(self.data):
+            left = max(0, len(self.data) - self.pos)
             raise fail(
                 self.path,
-                f"truncated {what}: needs {nbytes} bytes at offset {self.pos}, "
-                f"{max(0, len(self.data) - self.pos)} left",
+                f"truncated {what}: the header declares {_count(count)} values ({nbytes:,} bytes) "
+                f"at offset {self.pos:,}, {left:,} bytes are left",
             )
         arr = np.frombuffer(self.data, dtype=dtype, count=count, offset=self.pos)
         self.pos += nbytes
@@ -179,9 +275,10 @@ def to_scalar(path, name: str, values: np.ndarray, count: int):
     a = np.asarray(values)
     if a.size % max(count, 1) != 0 or a.shape[0] != count:
         raise fail(path, f"array {name!r} has {a.shape[0]} tuples, expected {count}")
-    a = a.reshape(count, -1).astype(np.float64)
+    a = a.reshape(count, -1)
     if a.shape[1] == 1:
-        return a[:, 0], name
+        return a[:, 0], name  # its own type: converted once, to float32, by the model
+    a = a.astype(np.float64)
     warnings.warn(f"{path}: array {name!r} has {a.shape[1]} components; using its magnitude", stacklevel=3)
     return np.linalg.norm(a, axis=1), f"{name} (magnitude)"
 
@@ -203,21 +300,9 @@ def grid_cell_to_point(dims, cell_values: np.ndarray) -> np.ndarray:
 
 
 def finite_or_masked(path, scalars: np.ndarray, mask_nonfinite: bool) -> np.ndarray:
-    """Reject NaN/Inf scalars, or (``mask_nonfinite``) replace them by the finite minimum."""
-    import warnings
-
-    s = np.asarray(scalars, dtype=np.float64)
-    fin = np.isfinite(s)
-    if fin.all():
-        return s
-    bad = int(np.count_nonzero(~fin))
-    if not mask_nonfinite or not fin.any():
-        raise fail(path, f"{bad} scalar values are NaN or infinite"
-                   + ("" if mask_nonfinite else " (ask to mask them to load anyway)"))
-    warnings.warn(f"{path}: {bad} non-finite scalars masked to the minimum", stacklevel=3)
-    s = s.copy()
-    s[~fin] = s[fin].min()
-    return s
+    """The scalars as checked float32 (:func:`..model.float32_scalars`): NaN, infinite and
+    beyond-float32 values rejected, or (``mask_nonfinite``) replaced by the others' minimum."""
+    return float32_scalars(scalars, str(path), mask_nonfinite=mask_nonfinite)
 
 
 def grid_scalars(path, dims, point_arrays, cell_arrays, field, mask_nonfinite: bool):

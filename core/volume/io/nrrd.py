@@ -9,15 +9,14 @@ of size 1), ``sizes``, ``endian``, ``encoding`` raw / gzip / bzip2 / ascii (text
 """
 from __future__ import annotations
 
-import bz2
-import gzip
-import zlib
 from pathlib import Path
 
 import numpy as np
 
+from ..memory import check_memory
 from ..model import CurvilinearVolume, RegularVolume
-from ._common import fail, finite_or_masked, read_bytes, tokens_to_array
+from ._common import (MIN_TEXT_BYTES, check_declared, fail, finite_or_masked, inflate, printable, read_bytes,
+                      tokens_to_array)
 
 NRRD_TYPES = {}
 for _names, _code in (
@@ -79,6 +78,9 @@ def parse_header(path, data: bytes) -> tuple[dict, int]:
                 break
             continue
         if ": " not in text and not text.endswith(":"):
+            if printable(text) != text[:60]:
+                raise fail(path, f"binary data in the header at byte {pos - len(line) - 1:,} (is the blank "
+                                 "line that ends the header missing?)")
             raise fail(path, f"malformed header line {text[:60]!r}")
         key, _, value = text.partition(":")
         fields[key.strip().lower()] = value.strip()
@@ -114,8 +116,9 @@ def read_nrrd(path, *, mask_nonfinite: bool = False, name: str | None = None, **
         raise fail(path, f"a scalar volume needs 3 axes (dimension 3), got dimension {ndim} with sizes {sizes}")
     dims = tuple(sizes[lead:])
     count = int(np.prod(sizes, dtype=np.int64))
-    if count > 2**31:
-        raise fail(path, f"sizes {sizes} are too large")
+    if count > 2**31 - 1 or any(x > 2**31 - 1 for x in sizes):
+        raise fail(path, f"sizes {' '.join(map(str, sizes))} give {float(np.prod(sizes, dtype=np.float64)):.3g} "
+                         "values, more than 32-bit indices address (2.1e9)")
     code = NRRD_TYPES[tname]
     endian = f.get("endian", "little").lower()
     if endian not in ("little", "big"):
@@ -141,41 +144,42 @@ def read_nrrd(path, *, mask_nonfinite: bool = False, name: str | None = None, **
         sources = [(p, read_bytes(p)) for p in names]
     raw_parts = []
     for src, blob in sources:
+        at = 0
         for _ in range(line_skip):
-            nl = blob.find(b"\n")
+            nl = blob.find(b"\n", at)
             if nl < 0:
                 raise fail(src, f"line skip {line_skip} goes past the end of the data")
-            blob = blob[nl + 1:]
+            at = nl + 1
+        blob = blob[at:] if at else blob
         if byte_skip == -1:
             if enc != "raw":
                 raise fail(path, "byte skip -1 is only allowed with raw encoding")
             need = count * dtype.itemsize // len(sources)
             if len(blob) < need:
-                raise fail(src, f"truncated: {len(blob)} bytes, need {need}")
+                raise fail(src, f"truncated data: the header declares {need:,} bytes, the data holds {len(blob):,}")
             blob = blob[len(blob) - need:]
         elif enc not in ("gzip", "gz", "bzip2", "bz2"):
             blob = blob[byte_skip:]
         raw_parts.append((src, blob))
 
+    if enc not in ("raw", "gzip", "gz", "bzip2", "bz2", "ascii", "text", "txt", "hex"):
+        raise fail(path, f"unsupported encoding {f['encoding']!r}")
+    # what the sizes line declares must fit in memory (the scalars as float32, plus the data)
+    check_memory(path, count * (4 + 1) + (count * dtype.itemsize if enc != "raw" else 0),
+                 f"a {'x'.join(map(str, sizes))} grid of {tname}")
     values = []
+    per_file = count * dtype.itemsize // len(raw_parts)
     for src, blob in raw_parts:
-        if enc in ("gzip", "gz"):
-            try:
-                blob = gzip.decompress(blob)
-            except (OSError, EOFError, zlib.error) as exc:
-                raise fail(src, f"corrupt gzip data ({exc})") from None
-            blob = blob[byte_skip:] if byte_skip > 0 else blob
-            values.append(blob)
-        elif enc in ("bzip2", "bz2"):
-            try:
-                blob = bz2.decompress(blob)
-            except (OSError, EOFError, ValueError) as exc:
-                raise fail(src, f"corrupt bzip2 data ({exc})") from None
-            blob = blob[byte_skip:] if byte_skip > 0 else blob
+        if enc in ("gzip", "gz", "bzip2", "bz2"):
+            codec = "gzip" if enc.startswith("g") else "bz2"
+            skip = max(byte_skip, 0)
+            blob = inflate(src, blob, codec, skip + per_file, f"{enc} data", exact=False)[skip:]
             values.append(blob)
         elif enc == "raw":
             values.append(blob)
         elif enc in ("ascii", "text", "txt"):
+            check_declared(src, count // len(raw_parts), "values (ascii encoding)",
+                           (len(blob) + 1) // MIN_TEXT_BYTES)
             values.append(blob)
         elif enc == "hex":
             hexchars = b"".join(blob.split())
@@ -183,8 +187,6 @@ def read_nrrd(path, *, mask_nonfinite: bool = False, name: str | None = None, **
                 values.append(bytes.fromhex(hexchars.decode("latin-1")))
             except ValueError:
                 raise fail(src, "corrupt hex data") from None
-        else:
-            raise fail(path, f"unsupported encoding {f['encoding']!r}")
     if enc in ("ascii", "text", "txt"):
         tokens = b" ".join(values).replace(b",", b" ").split()
         if len(tokens) < count:
@@ -195,8 +197,9 @@ def read_nrrd(path, *, mask_nonfinite: bool = False, name: str | None = None, **
         need = count * dtype.itemsize
         if len(blob) < need:
             raise fail(path if datafile is None else sources[0][0],
-                       f"truncated data: {len(blob)} bytes, sizes {sizes} of {tname} need {need}")
-        arr = np.frombuffer(blob, dtype, count).astype(np.float64)
+                       f"truncated data: the header declares sizes {' '.join(map(str, sizes))} of {tname} "
+                       f"({need:,} bytes), the data holds {len(blob):,} bytes")
+        arr = np.frombuffer(blob, dtype, count)
     scalars = finite_or_masked(path, arr, mask_nonfinite)
 
     # ---- geometry

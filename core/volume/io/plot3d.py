@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model import CurvilinearVolume, TetVolume
+from ..memory import TET_BYTES, check_memory
+from ..model import CurvilinearVolume, TetVolume, VolumeError, check_not_folded, signed_volumes
 from ..tetrahedralize import grid_to_tets
 from ._common import fail, finite_or_masked, read_bytes
 
@@ -166,12 +167,21 @@ def _detect(path, data: bytes, kind: str, grid_dims=None) -> _Layout:
         lay = min(loose, key=lambda lay: lay.trailing)
         warnings.warn(f"{path}: {lay.trailing} trailing bytes after the PLOT3D {kind} data ignored", stacklevel=3)
         return lay
+    seen = []
+    for endian, label in ((">", "big-endian"), ("<", "little-endian")):
+        for off in (0, 4):  # without / with a leading record marker
+            d = _ints(data, off, 3, endian)
+            if d is not None and tuple(d) not in [x for x, _ in seen]:
+                seen.append((tuple(int(v) for v in d), label))
+    heads = "; ".join(f"{'x'.join(map(str, d))} ({label})" for d, label in seen[:2])
     raise fail(
         path,
-        f"not a PLOT3D {kind} file, or truncated: no layout (single/multi-grid, float32/64, "
+        f"not a PLOT3D {kind} file, or truncated or corrupt: no layout (single/multi-grid, float32/64, "
         f"{'with/without iblank, ' if kind == 'xyz' else ''}little/big endian, with/without Fortran "
-        f"record markers) matches its {size} bytes"
-        + (f" with grid dims {grid_dims}" if grid_dims is not None else ""),
+        f"record markers) matches its {size:,} bytes"
+        + (f" with the xyz file's grid dims {' '.join('x'.join(map(str, g)) for g in grid_dims)}"
+           if grid_dims is not None else "")
+        + (f"; its header reads as dims {heads}" if heads else ""),
     )
 
 
@@ -282,12 +292,18 @@ def read_plot3d(
                                  field_name=fname, iblank=ib)
     pos_parts, tet_parts, s_parts, rng_parts = [], [], [], []
     offset = 0
+    n_tets = sum(5 * max(d[0] - 1, 0) * max(d[1] - 1, 0) * max(d[2] - 1, 0) for d, *_ in grids)
+    check_memory(xyz_path, n_tets * TET_BYTES, f"{len(grids)} grids split into {n_tets:,} tetrahedra")
     for g, (dims, xyz, ib, s, fs) in enumerate(grids):
         s = finite_or_masked(qp, s, mask_nonfinite)
         try:
             t = grid_to_tets(dims, iblank=ib)
-        except Exception as exc:
+        except VolumeError as exc:
             raise fail(xyz_path, f"grid {g}: {exc}") from None
+        vol6 = signed_volumes(xyz, t)
+        live = vol6 != 0
+        check_not_folded(int(np.count_nonzero(vol6[live] < 0)), int(np.count_nonzero(live)), dims,
+                         f"{xyz_path}: grid {g}")
         pos_parts.append(xyz)
         tet_parts.append(t.astype(np.int64) + offset)
         s_parts.append(s)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..memory import check_memory
 from ..model import RegularVolume, VolumeError
 from ._common import fail, file_size, finite_or_masked
 
@@ -54,7 +55,13 @@ def read_raw(
     except VolumeError as exc:
         raise fail(path, str(exc)) from None
     if min(d) < 1:
-        raise fail(path, f"dims must be positive, got {d}")
+        raise fail(path, f"dims must be positive, got {d[0]},{d[1]},{d[2]}")
+    try:
+        header_bytes = int(header_bytes or 0)
+    except (TypeError, ValueError):
+        raise fail(path, f"header bytes must be an integer, got {header_bytes!r}") from None
+    if header_bytes < 0:
+        raise fail(path, f"header bytes must be 0 or more, got {header_bytes}")
     if min(sp) <= 0 or not all(np.isfinite(sp)):
         raise fail(path, f"spacing must be positive, got {sp}")
     key = str(dtype).lower()
@@ -65,6 +72,9 @@ def read_raw(
     dt = np.dtype(("<" if endian == "little" else ">") + RAW_TYPES[key])
     count = d[0] * d[1] * d[2]
     need = header_bytes + count * dt.itemsize
+    if count > 2**31 - 1:
+        raise fail(path, f"dims {d[0]}x{d[1]}x{d[2]} give {count:.3g} values, more than 32-bit "
+                         "indices address (2.1e9)")
     size = file_size(path)
     if size != need:
         raise fail(
@@ -73,11 +83,12 @@ def read_raw(
             + (f" + {header_bytes} header bytes" if header_bytes else "")
             + f" = {need} bytes" + (" (truncated)" if size < need else ""),
         )
+    check_memory(path, count * (dt.itemsize + 4 + 1), f"a {d[0]}x{d[1]}x{d[2]} grid of {dt.name}")
     try:
         arr = np.fromfile(path, dtype=dt, count=count, offset=header_bytes)
     except OSError as exc:
         raise fail(path, f"cannot read ({exc.strerror or exc})") from None
     if arr.size != count:
         raise fail(path, f"truncated: read {arr.size} of {count} values")
-    scalars = finite_or_masked(path, arr.astype(np.float64), mask_nonfinite)
+    scalars = finite_or_masked(path, arr, mask_nonfinite)
     return RegularVolume(d, sp, org, scalars, name=name or path.stem, source=str(path), field_name="scalar")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import CurvilinearVolume, RegularVolume, VolumeError
-from ._common import ByteCursor, fail, grid_scalars, read_bytes, read_head, spatial_dims
+from ._common import ByteCursor, fail, grid_scalars, index_values, printable, read_bytes, read_head, spatial_dims
 
 #: Legacy VTK type names -> numpy dtypes (binary data is big-endian).
 VTK_TYPES = {
@@ -59,11 +59,10 @@ class _Legacy:
             raise fail(self.path, f"{what}: the 'bit' data type is not supported")
         if t not in VTK_TYPES:
             raise fail(self.path, f"{what}: unknown data type {vtk_type!r}")
-        if count < 0 or count > 2**34:
-            raise fail(self.path, f"{what}: bad value count {count}")
+        if count < 0:
+            raise fail(self.path, f"{what}: negative value count {count}")
         if self.binary:
-            dt = np.dtype(">" + VTK_TYPES[t])
-            return self.cur.binary_values(count, dt, what).astype(np.float64)
+            return self.cur.binary_values(count, np.dtype(">" + VTK_TYPES[t]), what)
         return self.cur.ascii_values(count, what)
 
     def uchar_or_float(self, count: int, what: str) -> np.ndarray:
@@ -79,18 +78,102 @@ class _Legacy:
         try:
             v = int(word)
         except ValueError:
-            raise fail(self.path, f"{what} must be an integer, got {word!r}") from None
-        if v < 0 or v > 2**33:
-            raise fail(self.path, f"{what} out of range: {v}")
+            raise fail(self.path, f"{what} must be an integer, got {printable(word)!r}") from None
+        if v < 0:
+            raise fail(self.path, f"{what} must be 0 or more, got {v}")
+        if v > len(self.cur.data):  # every count here is of values that take at least a byte
+            raise fail(self.path, f"the header declares a {what} of {v:,}, more than the "
+                                  f"{len(self.cur.data):,} bytes of the file can hold")
         return v
 
 
-def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, name: str | None = None):
-    """Read a legacy STRUCTURED_POINTS / STRUCTURED_GRID / RECTILINEAR_GRID ``.vtk`` file."""
+class LegacyFile:
+    """What a legacy VTK file declares, parsed (:func:`parse_legacy`): the dataset ``kind``,
+    ``dims`` / ``origin`` / ``spacing`` / ``points`` / ``coords`` (structured), ``cells`` /
+    ``cell_types`` (unstructured: ``cells`` is ``(connectivity, offsets)`` with VTK XML's
+    end-offsets), and the ``point_arrays`` / ``cell_arrays`` as ``[(name, (count, components))]``."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.kind = ""
+        self.dims = None
+        self.origin = (0.0, 0.0, 0.0)
+        self.spacing = (1.0, 1.0, 1.0)
+        self.points = None
+        self.coords: dict[str, np.ndarray] = {}
+        self.cells = None
+        self.cell_types = None
+        self.point_arrays: list = []
+        self.cell_arrays: list = []
+
+
+def _legacy_cells(r: "_Legacy", words, cur) -> tuple[np.ndarray, np.ndarray]:
+    """``CELLS n size`` (VTK <= 4.2: per cell its vertex count then its vertices) or VTK 5.1's
+    ``CELLS n+1 m`` + ``OFFSETS`` + ``CONNECTIVITY``. Returns ``(connectivity, offsets)`` where
+    ``offsets[i]`` ends cell ``i`` (the per-cell counts of the old layout are kept in the offsets:
+    see :func:`legacy_cell_arrays`)."""
+    path = r.path
+    if len(words) < 3:
+        raise fail(path, "CELLS needs a cell count and a size")
+    n, size = r.int_(words[1], "CELLS count"), r.int_(words[2], "CELLS size")
+    save = cur.pos
+    nxt = cur.line()
+    if nxt is not None and nxt.upper().startswith(b"OFFSETS"):  # VTK 5.1
+        ow = nxt.decode("latin-1").split()
+        offsets = index_values(path, r.values(n, ow[1] if len(ow) > 1 else "vtktypeint64", "OFFSETS"), "OFFSETS")
+        cw = r.words("CONNECTIVITY line")
+        if cw[0].upper() != "CONNECTIVITY":
+            raise fail(path, f"expected CONNECTIVITY after OFFSETS, got {' '.join(cw)[:60]!r}")
+        conn = index_values(path, r.values(size, cw[1] if len(cw) > 1 else "vtktypeint64", "CONNECTIVITY"), "CONNECTIVITY")
+        if n < 1 or offsets[0] != 0 or np.any(np.diff(offsets) < 0) or offsets[-1] != size:
+            raise fail(path, f"CELLS: OFFSETS must rise from 0 to the connectivity size {size:,}")
+        return conn, offsets[1:]
+    cur.pos = save
+    flat = index_values(path, r.values(size, "int", "CELLS"), "CELLS")
+    return flat, np.array([-1, n], dtype=np.int64)  # marker: old layout, n cells
+
+
+def legacy_cell_arrays(path, flat: np.ndarray, n: int, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The old ``CELLS`` layout ``[k, v0 .. vk-1, k, ...]`` as (connectivity, end offsets).
+    ``nodes``: the vertex count each cell's type fixes (0 where the type allows any)."""
+    if len(nodes) != n:
+        raise fail(path, f"CELL_TYPES has {len(nodes):,} values, CELLS declares {n:,} cells")
+    if np.all(nodes > 0):
+        starts = np.concatenate([[0], np.cumsum(nodes + 1)[:-1]]).astype(np.int64)
+        if n and (starts[-1] + nodes[-1] + 1 != len(flat)):
+            raise fail(path, f"CELLS: {n:,} cells of their types take {int(starts[-1] + nodes[-1] + 1):,} "
+                             f"values, the CELLS size is {len(flat):,}")
+        counts = flat[starts] if n else np.zeros(0, np.int64)
+        bad = np.flatnonzero(counts != nodes)
+        if bad.size:
+            i = int(bad[0])
+            raise fail(path, f"CELLS: cell {i} lists {int(counts[i])} vertices, its type has {int(nodes[i])}")
+    else:  # some cells of a type with any number of vertices (polygons, polylines): walk them
+        starts = np.empty(n, dtype=np.int64)
+        pos = 0
+        for i in range(n):
+            if pos >= len(flat):
+                raise fail(path, f"CELLS: the values end at cell {i} of {n:,}")
+            starts[i] = pos
+            pos += int(flat[pos]) + 1
+            if flat[starts[i]] < 0:
+                raise fail(path, f"CELLS: cell {i} has a negative vertex count")
+        if pos != len(flat):
+            raise fail(path, f"CELLS: {n:,} cells take {pos:,} values, the CELLS size is {len(flat):,}")
+        counts = flat[starts]
+    keep = np.ones(len(flat), dtype=bool)
+    keep[starts] = False
+    return flat[keep], np.cumsum(counts).astype(np.int64)
+
+
+def parse_legacy(path, data: bytes) -> LegacyFile:
+    """Parse a legacy ``.vtk`` file (STRUCTURED_POINTS / STRUCTURED_GRID / RECTILINEAR_GRID /
+    UNSTRUCTURED_GRID, ASCII or BINARY). Every count is checked against the bytes left before
+    its values are read."""
     path = Path(path)
-    data = read_bytes(path)
     r = _Legacy(path, data)
     cur = r.cur
+    out = LegacyFile(path)
     first = cur.raw_line()
     if first is None or not first.lower().startswith(b"# vtk datafile"):
         raise fail(path, "not a legacy VTK file (first line must be '# vtk DataFile Version x.x')")
@@ -106,17 +189,10 @@ def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, na
     w = r.words("DATASET line")
     if len(w) < 2 or w[0].upper() != "DATASET":
         raise fail(path, f"expected 'DATASET <type>', got {' '.join(w)[:60]!r}")
-    kind = w[1].upper()
-    if kind not in STRUCTURED_KINDS:
-        raise fail(path, f"dataset {kind} is not a structured grid")
-
-    dims = None
-    origin = (0.0, 0.0, 0.0)
-    spacing = (1.0, 1.0, 1.0)
-    points = None
-    coords: dict[str, np.ndarray] = {}
-    point_arrays: list = []
-    cell_arrays: list = []
+    kind = out.kind = w[1].upper()
+    if kind not in STRUCTURED_KINDS + ("UNSTRUCTURED_GRID",):
+        raise fail(path, f"dataset {kind} is not a volume")
+    point_arrays, cell_arrays = out.point_arrays, out.cell_arrays
     section = None  # "point" | "cell"
     section_count = 0
 
@@ -140,21 +216,28 @@ def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, na
         if key == "DIMENSIONS":
             if len(words) < 4:
                 raise fail(path, "DIMENSIONS needs three integers")
-            dims = spatial_dims(path, [r.int_(x, "DIMENSIONS") for x in words[1:4]])
+            out.dims = spatial_dims(path, [r.int_(x, "DIMENSIONS") for x in words[1:4]])
         elif key == "ORIGIN":
-            origin = floats3(words, "ORIGIN")
+            out.origin = floats3(words, "ORIGIN")
         elif key in ("SPACING", "ASPECT_RATIO"):
-            spacing = floats3(words, key)
+            out.spacing = floats3(words, key)
         elif key == "POINTS":
             if len(words) < 3:
                 raise fail(path, "POINTS needs a count and a type")
             n = r.int_(words[1], "POINTS count")
-            points = r.values(3 * n, words[2], "POINTS").reshape(n, 3)
+            out.points = r.values(3 * n, words[2], "POINTS").reshape(n, 3)
         elif key in ("X_COORDINATES", "Y_COORDINATES", "Z_COORDINATES"):
             if len(words) < 3:
                 raise fail(path, f"{key} needs a count and a type")
             n = r.int_(words[1], f"{key} count")
-            coords[key[0]] = r.values(n, words[2], key)
+            out.coords[key[0]] = r.values(n, words[2], key)
+        elif key == "CELLS" and kind == "UNSTRUCTURED_GRID":
+            out.cells = _legacy_cells(r, words, cur)
+        elif key == "CELL_TYPES":
+            if len(words) < 2:
+                raise fail(path, "CELL_TYPES needs a count")
+            n = r.int_(words[1], "CELL_TYPES count")
+            out.cell_types = index_values(path, r.values(n, "int", "CELL_TYPES"), "CELL_TYPES")
         elif key in ("POINT_DATA", "CELL_DATA"):
             if len(words) < 2:
                 raise fail(path, f"{key} needs a count")
@@ -211,14 +294,29 @@ def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, na
                 vals = r.values(nc * nt, aw[3], f"FIELD array {aw[0]}")
                 if section is not None and nt == section_count and nc >= 1:
                     (point_arrays if section == "point" else cell_arrays).append((aw[0], vals.reshape(nt, nc)))
-        elif key == "METADATA":
+        elif key in ("METADATA", "INFORMATION"):
             while True:
                 ml = cur.raw_line()
                 if ml is None or ml == b"":
                     break
         else:
-            raise fail(path, f"unexpected keyword {words[0][:40]!r} at byte {cur.pos}")
+            word = printable(words[0])
+            if word != words[0] or not word.replace("_", "").isalpha():
+                raise fail(path, f"data at byte {cur.pos:,} where a keyword (POINTS, CELLS, POINT_DATA, "
+                                 "SCALARS, ...) should be: a count before it is wrong, or the file is corrupt")
+            raise fail(path, f"unexpected keyword {word[:40]!r} at byte {cur.pos:,}")
+    return out
 
+
+def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, name: str | None = None):
+    """Read a legacy STRUCTURED_POINTS / STRUCTURED_GRID / RECTILINEAR_GRID ``.vtk`` file."""
+    path = Path(path)
+    lf = parse_legacy(path, read_bytes(path))
+    kind = lf.kind
+    if kind not in STRUCTURED_KINDS:
+        raise fail(path, f"dataset {kind} is not a structured grid")
+    dims, origin, spacing, points, coords = lf.dims, lf.origin, lf.spacing, lf.points, lf.coords
+    point_arrays, cell_arrays = lf.point_arrays, lf.cell_arrays
     if dims is None:
         raise fail(path, "no DIMENSIONS line")
     nx, ny, nz = dims
@@ -251,6 +349,7 @@ def read_legacy_structured(path, *, field=None, mask_nonfinite: bool = False, na
         c = coords.get(ax)
         if c is None:
             raise fail(path, f"RECTILINEAR_GRID without {ax}_COORDINATES")
+        c = np.asarray(c, dtype=np.float64)
         if len(c) != n:
             raise fail(path, f"{ax}_COORDINATES has {len(c)} values, DIMENSIONS needs {n}")
         if not np.all(np.isfinite(c)):

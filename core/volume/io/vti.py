@@ -1,5 +1,6 @@
-"""VTK XML structured files: ``.vti`` ImageData (and ``.vts`` StructuredGrid, ``.vtr``
-RectilinearGrid, same machinery). Our own parser: xml.etree + base64 + zlib/lzma + numpy.
+"""VTK XML files: ``.vti`` ImageData, ``.vts`` StructuredGrid, ``.vtr`` RectilinearGrid and the
+arrays of ``.vtu`` UnstructuredGrid pieces (:func:`read_xml_unstructured`, assembled by
+:mod:`.vtk`). Our own parser: xml.etree + base64 + zlib/lzma + numpy.
 
 DataArray encodings: ``format="ascii"``; ``format="binary"`` (inline base64, header and data
 encoded together or separately); ``format="appended"`` with ``<AppendedData encoding="raw">``
@@ -8,22 +9,27 @@ encoded together or separately); ``format="appended"`` with ``<AppendedData enco
 compressed sizes...]``. ``header_type`` UInt32 (default) or UInt64; ``byte_order`` Little/BigEndian.
 Multi-piece files are assembled into the whole extent. A non-identity ``Direction`` turns an image
 into a :class:`CurvilinearVolume` (explicit positions).
+
+Sizes are checked before anything is allocated (issue 17): the values every piece's extent (or
+NumberOfPoints / NumberOfCells) declares must fit in the bytes of the file (at least 2 bytes per
+ascii value, 4/3 bytes per base64 byte, 1/1032 byte per zlib-compressed byte), a compressed block
+never inflates past its declared size, and the arrays must fit in memory.
 """
 from __future__ import annotations
 
 import base64
 import binascii
-import lzma
 import math
 import re
 import xml.etree.ElementTree as ET
-import zlib
 from pathlib import Path
 
 import numpy as np
 
+from ..memory import check_memory, format_bytes
 from ..model import CurvilinearVolume, RegularVolume
-from ._common import fail, grid_scalars, read_bytes
+from ._common import (DEFLATE_MAX_RATIO, MIN_TEXT_BYTES, fail, grid_scalars, index_values, inflate, read_bytes,
+                      tokens_to_array)
 
 XML_TYPES = {
     "Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4", "UInt32": "u4",
@@ -33,9 +39,12 @@ _B64_STRIP = re.compile(rb"\s+")
 
 
 class _XMLReader:
+    """The XML tree of a VTK XML file and the decoding of its DataArrays."""
+
     def __init__(self, path: Path, data: bytes):
         self.path = path
-        self.appended = b""
+        self.file_size = len(data)
+        self.appended = memoryview(b"")
         self.appended_b64 = False
         start = data.find(b"<AppendedData")
         if start >= 0:
@@ -49,14 +58,15 @@ class _XMLReader:
             end = data.rfind(b"</AppendedData>")
             if end < under:
                 raise fail(path, "truncated appended data (no </AppendedData>)")
-            self.appended = data[under + 1:end]
             m = re.search(rb'encoding\s*=\s*"([^"]*)"', tag)
             enc = m.group(1).decode("latin-1") if m else "raw"
             if enc not in ("raw", "base64"):
                 raise fail(path, f"unknown AppendedData encoding {enc!r}")
             self.appended_b64 = enc == "base64"
             if self.appended_b64:
-                self.appended = _B64_STRIP.sub(b"", self.appended)
+                self.appended = memoryview(_B64_STRIP.sub(b"", data[under + 1:end]))
+            else:
+                self.appended = memoryview(data)[under + 1:end]
             if data.rfind(b"</VTKFile>") < end:
                 raise fail(path, "truncated: no </VTKFile> after the appended data")
             xml_text = data[:tag_end + 1] + b"</AppendedData></VTKFile>"
@@ -78,22 +88,22 @@ class _XMLReader:
         self.header = np.dtype(self.endian + ("u4" if ht == "UInt32" else "u8"))
         comp = self.root.get("compressor", "")
         if comp in ("", None):
-            self.decompress = None
+            self.codec = None
         elif comp == "vtkZLibDataCompressor":
-            self.decompress = zlib.decompress
+            self.codec = "zlib"
         elif comp == "vtkLZMADataCompressor":
-            self.decompress = lzma.decompress
+            self.codec = "lzma"
         else:
             raise fail(path, f"unsupported compressor {comp!r} (zlib and lzma are supported)")
 
     # ------------------------------------------------------------------ decoding
-    def _b64(self, text: bytes, what: str) -> bytes:
+    def _b64(self, text, what: str) -> bytes:
         try:
             return base64.b64decode(text, validate=True)
         except (binascii.Error, ValueError):
             raise fail(self.path, f"{what}: corrupt base64 data") from None
 
-    def _split_b64(self, text: bytes, header_bytes: int, body_bytes, what: str) -> tuple[bytes, bytes]:
+    def _split_b64(self, text, header_bytes: int, body_bytes, what: str) -> tuple[bytes, bytes]:
         """Decode a header and the payload after it from base64 text that may run on (appended
         data holds the next arrays too). VTK encodes header and payload separately (the header
         padded with '='); a single stream for both is accepted as well. ``body_bytes(head)``
@@ -103,14 +113,16 @@ class _XMLReader:
             raise fail(self.path, f"{what}: truncated base64 header")
         head = self._b64(text[:hc], what)[:header_bytes]
         nbody = body_bytes(head)
-        if header_bytes % 3 == 0 or text[hc - 1:hc] == b"=":  # separate streams
+        if header_bytes % 3 == 0 or bytes(text[hc - 1:hc]) == b"=":  # separate streams
             bc = 4 * math.ceil(nbody / 3)
             if len(text) < hc + bc:
-                raise fail(self.path, f"{what}: truncated base64 data ({nbody} bytes announced)")
+                raise fail(self.path, f"{what}: truncated base64 data (the header declares {nbody:,} "
+                                      f"bytes, {len(text) - hc:,} base64 characters are left)")
             return head, self._b64(text[hc:hc + bc], what)[:nbody]
         tc = 4 * math.ceil((header_bytes + nbody) / 3)
         if len(text) < tc:
-            raise fail(self.path, f"{what}: truncated base64 data ({nbody} bytes announced)")
+            raise fail(self.path, f"{what}: truncated base64 data (the header declares {nbody:,} "
+                                  f"bytes, {len(text) - hc:,} base64 characters are left)")
         allb = self._b64(text[:tc], what)
         return allb[:header_bytes], allb[header_bytes:header_bytes + nbody]
 
@@ -120,70 +132,89 @@ class _XMLReader:
             raise fail(self.path, f"{what}: truncated compression header")
         nb, bs, last = (int(x) for x in np.frombuffer(raw, self.header, 3))
         total = bs * nb if last == 0 else bs * (nb - 1) + last
-        if nb > 2**31 or last > bs or total != need:
+        if nb > self.file_size // hs or last > bs or total != need:
             raise fail(
                 self.path,
-                f"{what}: compression header announces {nb} blocks of {bs} bytes (last {last}), "
-                f"the array needs {need} bytes",
+                f"{what}: the compression header declares {nb:,} blocks of {bs:,} bytes (last "
+                f"{last:,}), the array needs {need:,} bytes",
             )
         return nb, bs, last
 
-    def decode(self, payload: bytes, b64: bool, dtype: np.dtype, count: int, what: str) -> np.ndarray:
+    def decode(self, payload, b64: bool, dtype: np.dtype, count: int, what: str) -> np.ndarray:
+        """``count`` values of ``dtype`` (a read-only array of that type) from a binary payload."""
         hs = self.header.itemsize
         need = count * dtype.itemsize
-        if self.decompress is None:
+        check_memory(self.path, 2 * need, f"{what}: {count:,} values")
+        if self.codec is None:
             def body_bytes(head):
                 if len(head) < hs:
                     raise fail(self.path, f"{what}: truncated data header")
                 nbytes = int(np.frombuffer(head, self.header, 1)[0])
                 if nbytes < need:
-                    raise fail(self.path, f"{what}: header says {nbytes} bytes, the array needs {need}")
+                    raise fail(self.path, f"{what}: the data header declares {nbytes:,} bytes, the "
+                                          f"array needs {need:,}")
                 return nbytes
 
             if b64:
                 head, body = self._split_b64(payload, hs, body_bytes, what)
             else:
-                head = payload[:hs]
+                head = bytes(payload[:hs])
                 body = payload[hs:hs + body_bytes(head)]
             if len(body) < need:
-                raise fail(self.path, f"{what}: truncated: {len(body)} bytes present, the array needs {need}")
+                raise fail(self.path, f"{what}: truncated: {len(body):,} bytes present, the array "
+                                      f"needs {need:,}")
             raw = body[:need]
         else:
-            first = self._b64(payload[: 4 * hs], what) if b64 else payload[: 3 * hs]  # 3 words
+            first = self._b64(payload[: 4 * hs], what) if b64 else bytes(payload[: 3 * hs])  # 3 words
             nb, bs, last = self._blocks_header(first, what, need)
             hbytes = (3 + nb) * hs
 
             def sizes_of(head):
                 if len(head) < hbytes:
-                    raise fail(self.path, f"{what}: truncated compression header")
+                    raise fail(self.path, f"{what}: truncated compression header ({nb:,} blocks declared)")
                 return np.frombuffer(head, self.header, nb, offset=3 * hs).astype(np.int64)
 
             if b64:
                 head, body = self._split_b64(payload, hbytes, lambda h: int(sizes_of(h).sum()), what)
             else:
-                head = payload[:hbytes]
+                head = bytes(payload[:hbytes])
                 body = payload[hbytes:hbytes + int(sizes_of(head).sum())]
             sizes = sizes_of(head)
             if sizes.sum() > len(body):
-                raise fail(self.path, f"{what}: truncated: {int(sizes.sum())} compressed bytes announced, {len(body)} present")
+                raise fail(self.path, f"{what}: truncated: the header declares {int(sizes.sum()):,} "
+                                      f"compressed bytes, {len(body):,} are present")
             chunks, pos = [], 0
             for i, sz in enumerate(sizes):
-                try:
-                    chunk = self.decompress(body[pos:pos + int(sz)])
-                except (zlib.error, lzma.LZMAError, ValueError) as exc:
-                    raise fail(self.path, f"{what}: corrupt compressed block {i} ({exc})") from None
                 want = last if (i == nb - 1 and last) else bs
-                if len(chunk) != want:
-                    raise fail(self.path, f"{what}: block {i} decompressed to {len(chunk)} bytes, expected {want}")
-                chunks.append(chunk)
+                chunks.append(inflate(self.path, body[pos:pos + int(sz)], self.codec, want,
+                                      f"{what}: compressed block {i}"))
                 pos += int(sz)
             raw = b"".join(chunks)
-        need = count * dtype.itemsize
-        if len(raw) < need:
-            raise fail(self.path, f"{what}: has {len(raw) // dtype.itemsize} values, expected {count}")
-        return np.frombuffer(raw, dtype, count).astype(np.float64)
+        return np.frombuffer(raw, dtype, count)
+
+    def min_bytes(self, el: ET.Element, tuples: int) -> float:
+        """The fewest bytes of the file that can hold this DataArray's ``tuples`` tuples."""
+        t = XML_TYPES.get(el.get("type"), "u1")
+        try:
+            nc = max(int(el.get("NumberOfComponents", "1")), 1)
+        except ValueError:
+            nc = 1
+        count = tuples * nc
+        fmt = el.get("format", "ascii")
+        if fmt == "ascii":
+            return count * MIN_TEXT_BYTES - 1
+        nbytes = count * np.dtype(t).itemsize
+        if self.codec == "zlib":
+            nbytes /= DEFLATE_MAX_RATIO
+        elif self.codec == "lzma":
+            nbytes = 0  # no useful bound: the memory check applies
+        if fmt == "binary" or self.appended_b64:
+            nbytes *= 4 / 3
+        return nbytes
 
     def array(self, el: ET.Element, tuples: int, what: str) -> tuple[str, np.ndarray]:
+        """(name, values (tuples, components)) of a DataArray; values keep the array's own type
+        (ascii: float64)."""
         name = el.get("Name", "")
         label = f"{what} {name!r}" if name else what
         t = el.get("type")
@@ -193,17 +224,19 @@ class _XMLReader:
         try:
             nc = int(el.get("NumberOfComponents", "1"))
         except ValueError:
-            raise fail(self.path, f"{label}: bad NumberOfComponents") from None
+            raise fail(self.path, f"{label}: bad NumberOfComponents {el.get('NumberOfComponents')!r}") from None
         if not 1 <= nc <= 64:
             raise fail(self.path, f"{label}: bad NumberOfComponents {nc}")
         count = tuples * nc
         fmt = el.get("format", "ascii")
         if fmt == "ascii":
-            tokens = (el.text or "").encode("latin-1", "replace").split()
+            text = (el.text or "").encode("latin-1", "replace")
+            if count > (len(text) + 1) // MIN_TEXT_BYTES:
+                raise fail(self.path, f"{label}: expected {count:,} ascii values, the element holds "
+                                      f"{len(text):,} characters")
+            tokens = text.split()
             if len(tokens) < count:
-                raise fail(self.path, f"{label}: expected {count} ascii values, found {len(tokens)}")
-            from ._common import tokens_to_array
-
+                raise fail(self.path, f"{label}: expected {count:,} ascii values, found {len(tokens):,}")
             vals = tokens_to_array(self.path, tokens[:count], label)
         elif fmt == "binary":
             text = _B64_STRIP.sub(b"", (el.text or "").encode("latin-1", "replace"))
@@ -214,11 +247,19 @@ class _XMLReader:
             except ValueError:
                 raise fail(self.path, f"{label}: appended DataArray without a valid offset") from None
             if off < 0 or off >= len(self.appended):
-                raise fail(self.path, f"{label}: appended offset {off} outside the appended data ({len(self.appended)} bytes)")
+                raise fail(self.path, f"{label}: appended offset {off:,} outside the appended data "
+                                      f"({len(self.appended):,} bytes)")
             vals = self.decode(self.appended[off:], self.appended_b64, dtype, count, label)
         else:
             raise fail(self.path, f"{label}: unknown DataArray format {fmt!r}")
         return name, vals.reshape(tuples, nc)
+
+    def check_fits(self, arrays, what: str) -> None:
+        """``arrays``: ``[(DataArray element, tuples)]``. Refuse counts the file cannot hold."""
+        need = sum(self.min_bytes(el, n) for el, n in arrays)
+        if need > self.file_size:
+            raise fail(self.path, f"{what}: its arrays need at least {format_bytes(need)}, the file "
+                                  f"holds {format_bytes(self.file_size)} (truncated, or a corrupt count)")
 
 
 def _extent(path, text, what) -> tuple[int, int, int, int, int, int]:
@@ -228,8 +269,9 @@ def _extent(path, text, what) -> tuple[int, int, int, int, int, int]:
         raise fail(path, f"{what} must be six integers, got {text!r}") from None
     if len(e) != 6 or e[1] < e[0] or e[3] < e[2] or e[5] < e[4]:
         raise fail(path, f"{what} must be six integers x0 x1 y0 y1 z0 z1, got {text!r}")
-    if (e[1] - e[0] + 1) * (e[3] - e[2] + 1) * (e[5] - e[4] + 1) > 2**31:
-        raise fail(path, f"{what} {text!r} is too large")
+    n = (e[1] - e[0] + 1) * (e[3] - e[2] + 1) * (e[5] - e[4] + 1)
+    if n > 2**31 - 1:
+        raise fail(path, f"{what} {text!r} declares {n:.3g} points, more than 32-bit indices address (2.1e9)")
     return e  # type: ignore[return-value]
 
 
@@ -265,24 +307,54 @@ def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name:
     if not pieces:
         raise fail(path, "no <Piece> element")
 
-    point_full: dict[str, np.ndarray] = {}
-    cell_full: dict[str, np.ndarray] = {}
-    order_p: list[str] = []
-    order_c: list[str] = []
-    points_full = np.full((nz, ny, nx, 3), np.nan) if kind == "StructuredGrid" else None
-    coords_full = [np.full(n, np.nan) for n in dims] if kind == "RectilinearGrid" else None
-    covered = np.zeros((nz, ny, nx), dtype=bool)
+    # first pass: the extents and the arrays each piece declares, nothing decoded yet
+    plan, declared, data_arrays = [], [], 0
     for pi, piece in enumerate(pieces):
         ext = _extent(path, piece.get("Extent", ds.get("WholeExtent")), f"Piece {pi} Extent")
         if ext[0] < whole[0] or ext[1] > whole[1] or ext[2] < whole[2] or ext[3] > whole[3] or ext[4] < whole[4] or ext[5] > whole[5]:
             raise fail(path, f"Piece {pi} extent {ext} outside WholeExtent {whole}")
         pd = (ext[1] - ext[0] + 1, ext[3] - ext[2] + 1, ext[5] - ext[4] + 1)
+        pnp = pd[0] * pd[1] * pd[2]
+        pnc = max(pd[0] - 1, 1) * max(pd[1] - 1, 1) * max(pd[2] - 1, 1)
+        for sec, count in (("PointData", pnp), ("CellData", pnc)):
+            el = piece.find(sec)
+            arrays = el.findall("DataArray") if el is not None else []
+            declared += [(arr_el, count) for arr_el in arrays]
+            data_arrays += len(arrays)
+        if kind == "StructuredGrid":
+            pts = piece.find("Points/DataArray")
+            if pts is None:
+                raise fail(path, f"Piece {pi}: StructuredGrid without <Points>")
+            declared.append((pts, pnp))
+        elif kind == "RectilinearGrid":
+            co = piece.find("Coordinates")
+            arrs = co.findall("DataArray") if co is not None else []
+            if len(arrs) != 3:
+                raise fail(path, f"Piece {pi}: RectilinearGrid needs 3 coordinate arrays")
+            declared += [(arrs[a], pd[a]) for a in range(3)]
+        plan.append((pi, piece, ext, pd, pnp, pnc))
+    if not data_arrays:
+        raise fail(path, "no point or cell data: nothing to use as the scalar field")
+    rd.check_fits(declared, f"WholeExtent \"{ds.get('WholeExtent')}\" ({nx}x{ny}x{nz} = {npts:,} points)")
+    single = len(plan) == 1 and plan[0][2] == whole  # the common case: used as decoded, no copy
+    if not single:
+        comps = sum(max(int(el.get("NumberOfComponents", "1") or 1), 1) for el, _ in declared
+                    if el.get("NumberOfComponents", "1").isdigit())
+        check_memory(path, npts * (1 + 8 * comps), f"assembling {len(plan)} pieces into {nx}x{ny}x{nz} points")
+
+    point_full: dict[str, np.ndarray] = {}
+    cell_full: dict[str, np.ndarray] = {}
+    order_p: list[str] = []
+    order_c: list[str] = []
+    points_full = None if single or kind != "StructuredGrid" else np.full((nz, ny, nx, 3), np.nan)
+    coords_full = [np.full(n, np.nan) for n in dims] if kind == "RectilinearGrid" else None
+    covered = None if single else np.zeros((nz, ny, nx), dtype=bool)
+    for pi, piece, ext, pd, pnp, pnc in plan:
         sl = (slice(ext[4] - whole[4], ext[5] - whole[4] + 1), slice(ext[2] - whole[2], ext[3] - whole[2] + 1),
               slice(ext[0] - whole[0], ext[1] - whole[0] + 1))
         csl = tuple(slice(s.start, s.start + max(n - 1, 1)) for s, n in zip(sl, pd[::-1]))
-        pnp = pd[0] * pd[1] * pd[2]
-        pnc = max(pd[0] - 1, 1) * max(pd[1] - 1, 1) * max(pd[2] - 1, 1)
-        covered[sl] = True
+        if covered is not None:
+            covered[sl] = True
         for sec, count, full, order, shape, slc in (
             ("PointData", pnp, point_full, order_p, (nz, ny, nx), sl),
             ("CellData", pnc, cell_full, order_c, cdims[::-1], csl),
@@ -293,6 +365,11 @@ def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name:
             for i, arr_el in enumerate(el.findall("DataArray")):
                 nm, vals = rd.array(arr_el, count, f"Piece {pi} {sec} array {i}")
                 nm = nm or f"{sec}{i}"
+                if single:
+                    if nm not in full:
+                        full[nm] = vals.reshape(shape + (vals.shape[1],))
+                        order.append(nm)
+                    continue
                 if nm not in full:
                     full[nm] = np.full(shape + (vals.shape[1],), np.nan)
                     order.append(nm)
@@ -301,22 +378,19 @@ def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name:
                 sub_shape = tuple(s.stop - s.start for s in slc)
                 full[nm][slc] = vals.reshape(sub_shape + (vals.shape[1],))
         if kind == "StructuredGrid":
-            pts = piece.find("Points/DataArray")
-            if pts is None:
-                raise fail(path, f"Piece {pi}: StructuredGrid without <Points>")
-            _, pv = rd.array(pts, pnp, f"Piece {pi} Points")
+            _, pv = rd.array(piece.find("Points/DataArray"), pnp, f"Piece {pi} Points")
             if pv.shape[1] != 3:
                 raise fail(path, f"Piece {pi}: Points need 3 components, got {pv.shape[1]}")
-            points_full[sl] = pv.reshape(pd[2], pd[1], pd[0], 3)
+            if single:
+                points_full = pv.reshape(nz, ny, nx, 3)
+            else:
+                points_full[sl] = pv.reshape(pd[2], pd[1], pd[0], 3)
         elif kind == "RectilinearGrid":
-            co = piece.find("Coordinates")
-            arrs = co.findall("DataArray") if co is not None else []
-            if len(arrs) != 3:
-                raise fail(path, f"Piece {pi}: RectilinearGrid needs 3 coordinate arrays")
+            arrs = piece.find("Coordinates").findall("DataArray")
             for a in range(3):
                 _, cv = rd.array(arrs[a], pd[a], f"Piece {pi} {'XYZ'[a]} coordinates")
                 coords_full[a][ext[2 * a] - whole[2 * a]: ext[2 * a + 1] - whole[2 * a] + 1] = cv[:, 0]
-    if not covered.all():
+    if covered is not None and not covered.all():
         raise fail(path, "the pieces do not cover the WholeExtent")
 
     pa = [(k, point_full[k].reshape(npts, -1)) for k in order_p]
@@ -355,3 +429,91 @@ def read_xml_structured(path, *, field=None, mask_nonfinite: bool = False, name:
     z, y, x = np.meshgrid(coords_full[2], coords_full[1], coords_full[0], indexing="ij")
     pts = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
     return CurvilinearVolume(dims, pts, scalars, name=nm, source=str(path), field_name=fname)
+
+
+def read_xml_unstructured(path) -> dict:
+    """The arrays of a ``.vtu`` file (every piece, points concatenated): ``points`` (n, 3),
+    ``connectivity``, ``offsets`` (end of each cell), ``types`` (VTK cell type ids), and
+    ``point_arrays`` / ``cell_arrays`` as ``[(name, (count, components))]``. Counts are checked
+    against the file's bytes before anything is decoded; :mod:`.vtk` makes the volume."""
+    path = Path(path)
+    rd = _XMLReader(path, read_bytes(path))
+    if rd.root.get("type") != "UnstructuredGrid":
+        raise fail(path, f"VTK XML type {rd.root.get('type')!r} is not an UnstructuredGrid")
+    ds = rd.root.find("UnstructuredGrid")
+    if ds is None:
+        raise fail(path, "no <UnstructuredGrid> element")
+    pieces = ds.findall("Piece")
+    if not pieces:
+        raise fail(path, "no <Piece> element")
+    plan, declared = [], []
+    for pi, piece in enumerate(pieces):
+        counts = []
+        for attr in ("NumberOfPoints", "NumberOfCells"):
+            try:
+                v = int(piece.get(attr, ""))
+            except ValueError:
+                raise fail(path, f"Piece {pi}: {attr} must be an integer, got {piece.get(attr)!r}") from None
+            if v < 0:
+                raise fail(path, f"Piece {pi}: {attr} is negative ({v})")
+            counts.append(v)
+        npts, ncells = counts
+        pts = piece.find("Points/DataArray")
+        if pts is None:
+            raise fail(path, f"Piece {pi}: no <Points> DataArray")
+        cells = {el.get("Name"): el for el in piece.findall("Cells/DataArray")}
+        missing = [k for k in ("connectivity", "offsets", "types") if k not in cells]
+        if missing:
+            raise fail(path, f"Piece {pi}: <Cells> without the {', '.join(missing)} DataArray")
+        if "faces" in cells or "faceoffsets" in cells:
+            raise fail(path, f"Piece {pi}: polyhedron cells (faces / faceoffsets) are not supported")
+        declared += [(pts, npts), (cells["offsets"], ncells), (cells["types"], ncells)]
+        declared += [(el, npts) for el in piece.findall("PointData/DataArray")]
+        declared += [(el, ncells) for el in piece.findall("CellData/DataArray")]
+        plan.append((pi, piece, npts, ncells, pts, cells))
+    total_p = sum(p[2] for p in plan)
+    total_c = sum(p[3] for p in plan)
+    rd.check_fits(declared, f"the pieces declare {total_p:,} points and {total_c:,} cells")
+    points, conns, offsets, types = [], [], [], []
+    point_arrays: dict[str, list] = {}
+    cell_arrays: dict[str, list] = {}
+    base_point, base_conn = 0, 0
+    for pi, piece, npts, ncells, pts, cells in plan:
+        _, p = rd.array(pts, npts, f"Piece {pi} Points")
+        if p.shape[1] != 3:
+            raise fail(path, f"Piece {pi}: Points need 3 components, got {p.shape[1]}")
+        _, off = rd.array(cells["offsets"], ncells, f"Piece {pi} cell offsets")
+        off = index_values(path, off[:, 0], f"Piece {pi} cell offsets")
+        if ncells and (off[0] < 0 or np.any(np.diff(off) < 0)):
+            raise fail(path, f"Piece {pi}: cell offsets must not decrease")
+        nconn = int(off[-1]) if ncells else 0
+        _, conn = rd.array(cells["connectivity"], nconn, f"Piece {pi} connectivity")
+        conn = index_values(path, conn[:, 0], f"Piece {pi} connectivity")
+        if conn.size and (conn.min() < 0 or conn.max() >= npts):
+            raise fail(path, f"Piece {pi}: cell vertex index out of range: indices span [{int(conn.min())}, "
+                             f"{int(conn.max())}] but the piece has {npts:,} points")
+        _, ty = rd.array(cells["types"], ncells, f"Piece {pi} cell types")
+        points.append(p)
+        conns.append(conn + base_point)
+        offsets.append(off + base_conn)
+        types.append(index_values(path, ty[:, 0], f"Piece {pi} cell types"))
+        for sec, count, store in (("PointData", npts, point_arrays), ("CellData", ncells, cell_arrays)):
+            for i, el in enumerate(piece.findall(f"{sec}/DataArray")):
+                nm, vals = rd.array(el, count, f"Piece {pi} {sec} array {i}")
+                store.setdefault(nm or f"{sec}{i}", []).append(vals)
+        base_point += npts
+        base_conn += nconn
+
+    def joined(store, n_pieces):
+        out = []
+        for k, parts in store.items():
+            if len(parts) != n_pieces or len({a.shape[1] for a in parts}) != 1:
+                raise fail(path, f"data array {k!r} is not in every piece with the same components")
+            out.append((k, parts[0] if n_pieces == 1 else np.concatenate(parts)))
+        return out
+
+    return {"points": points[0] if len(points) == 1 else np.concatenate(points),
+            "connectivity": np.concatenate(conns), "offsets": np.concatenate(offsets),
+            "types": np.concatenate(types), "point_arrays": joined(point_arrays, len(plan)),
+            "cell_arrays": joined(cell_arrays, len(plan))}
+
