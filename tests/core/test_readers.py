@@ -1,11 +1,10 @@
 """Volume readers (core.volume.io): real files with their documented counts, synthetic files
 written here with numpy/struct (independent writers) read back exactly, bad input, and a seeded
-fuzz of truncated / byte-corrupted real files (only VolumeError or a valid volume, no hang)."""
+fuzz (test_fuzz.py) of corrupted real files is run in subprocesses."""
 import base64
 import gzip
 import json
 import os
-import signal
 import struct
 import subprocess
 import sys
@@ -397,7 +396,7 @@ def test_vti_corrupt_and_truncated(tmp_path):
     data = f.read_bytes()
     i = data.index(b'encoding="raw">\n_') + 17 + 4 * (3 + 6) + 3  # inside the first compressed block
     f.write_bytes(data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:])
-    with pytest.raises(VolumeError, match="corrupt compressed block|decompressed") as e:
+    with pytest.raises(VolumeError, match="compressed block 0: corrupt compressed data|inflates to") as e:
         load_volume(f)
     assert str(f) in str(e.value)
     f.write_bytes(data[: len(data) // 2])
@@ -627,87 +626,8 @@ def test_cli_info_convert_and_errors(tmp_path):
 
 
 # ============================================================================ fuzz
-class _Timeout(Exception):
-    pass
-
-
-def _alarm(signum, frame):
-    raise _Timeout()
-
-
-def _check_valid(v):
-    if isinstance(v, TetVolume):
-        assert v.n_tets > 0 and v.tets.max() < v.n_vertices and np.all(np.isfinite(v.scalars))
-        assert np.all(signed_volumes(v.positions, v.tets) > 0)
-    else:
-        assert isinstance(v, (RegularVolume, CurvilinearVolume))
-        assert v.scalars.size == int(np.prod(v.dims))
-
-
-FUZZ_FILES = ["spx.vtk", "tetraMesh.vtk", "hexa.vtk", "bluntfinxyz.bin", "bluntfinq.bin", "neghip.nhdr"]
-
-
-@pytest.mark.parametrize("name", FUZZ_FILES + ["v.vti", "v64.vti", "v.off", "sp.vtk", "v.nrrd"])
-def test_fuzz_truncated_and_corrupted(tmp_path, name):
-    rng = np.random.default_rng(sum(map(ord, name)))  # seeded per file
-    # gather the file set (pairs travel together)
-    src = {}
-    for n in ("bluntfinxyz.bin", "bluntfinq.bin", "neghip.nhdr", "neghip_66x66x66_uint8.raw"):
-        src[n] = (DATA / n).read_bytes()
-    if name in FUZZ_FILES:
-        src[name] = (DATA / name).read_bytes()
-    elif name == "v.vti":
-        _vti(tmp_path / name, np.arange(480, dtype=np.float32).reshape(6, 8, 10), fmt="appended", compress=True, block=256)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v64.vti":
-        _vti(tmp_path / name, np.arange(480, dtype=np.float32).reshape(6, 8, 10), fmt="appended", compress=True,
-             block=256, b64_appended=True, header="UInt64")
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v.off":
-        save_volume(load_volume(DATA / "tetraMesh.vtk"), tmp_path / name)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "sp.vtk":
-        _legacy_structured(tmp_path / name, "STRUCTURED_POINTS", (5, 4, 3), np.arange(60, dtype=np.int16), binary=True)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v.nrrd":
-        _nrrd(tmp_path / name, np.arange(60, dtype=np.float32).reshape(3, 4, 5), dtype=">f4", encoding="gzip")
-        src[name] = (tmp_path / name).read_bytes()
-    target = "bluntfinxyz.bin" if name == "bluntfinq.bin" else name
-    original = src[name]
-    cases = []
-    for _ in range(5):
-        cases.append(original[: int(rng.integers(0, len(original)))])
-    for _ in range(7):
-        b = bytearray(original)
-        head = min(len(b), 2048)  # corrupt the header region half of the time: more interesting
-        for _ in range(int(rng.integers(1, 12))):
-            i = int(rng.integers(0, head if rng.random() < 0.5 else len(b)))
-            b[i] = int(rng.integers(0, 256))
-        cases.append(bytes(b))
-    old = signal.signal(signal.SIGALRM, _alarm)
-    try:
-        for k, blob in enumerate(cases):
-            d = tmp_path / f"case{k}"
-            d.mkdir()
-            for n, data in src.items():
-                (d / n).write_bytes(data)
-            (d / name).write_bytes(blob)
-            signal.setitimer(signal.ITIMER_REAL, 20.0)
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    v = load_volume(d / target)
-                    if not (isinstance(v, RegularVolume) and v.dims == (66, 66, 66)):
-                        v = load_tet_volume(d / target)
-                _check_valid(v)
-            except VolumeError as exc:
-                assert str(d) in str(exc), f"error does not name the file: {exc}"
-            except _Timeout:
-                pytest.fail(f"{name} case {k}: reader hung")
-            finally:
-                signal.setitimer(signal.ITIMER_REAL, 0)
-    finally:
-        signal.signal(signal.SIGALRM, old)
+# The seeded fuzz of corrupted files runs in subprocesses with memory and time limits:
+# tests/core/test_fuzz.py (corpus: fuzz_corpus.py, worker: fuzz_worker.py).
 
 
 # ============================================================================ more grid variants
