@@ -7,14 +7,18 @@ data share one copy and a reopened .blend reloads on first use (:func:`entry_for
 
 Each entry holds the volume in the data's coordinates and the normalised copy the renderers use
 (thesis 3.4: centred and scaled into [-1, 1]; ``world = p * scale + center``), so the opacity
-unit distance is in normalised units. A time series on one mesh (every file with the same
-positions and tetrahedra) is a :class:`core.volume.model.TimeSeries` with one scalar array per
-step; otherwise a series of meshes.
+unit distance is in normalised units. A regular grid stays a
+:class:`core.volume.model.RegularVolume` (:meth:`VolumeEntry.grid` for a renderer that draws
+grids); its tetrahedra are built the first time a tetrahedral renderer asks
+(:meth:`VolumeEntry.normalized`) and kept. A time series on one mesh or grid is a
+:class:`core.volume.model.TimeSeries` with one scalar array per step; otherwise a series of
+volumes (``core.volume.io.sequence.load_series`` decides).
 """
 from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,8 +35,10 @@ _CACHE: dict = {}
 class VolumeEntry:
     files: tuple
     options: dict
-    volumes: list  # TetVolume per file (data coordinates); one mesh series keeps only the first
+    volumes: list  # TetVolume / RegularVolume per file (data coordinates); one mesh series keeps the first
     series: object = None  # TimeSeries or None
+    #: One line per warning the readers gave (masked values, trailing bytes, reduced cells, ...)
+    warnings: list = field(default_factory=list)
     _normalized: dict = field(default_factory=dict)
     #: GPU resources a renderer keeps between frames (:func:`.renderers.render`'s session)
     session: dict = field(default_factory=dict)
@@ -56,22 +62,37 @@ class VolumeEntry:
         return self.series.scalar_range if self.series is not None else self.volumes[0].scalar_range
 
     def normalized(self, step: int = 0):
-        """The normalised TetVolume of time step ``step`` (clamped), cached."""
+        """The normalised TetVolume of time step ``step`` (clamped), cached; a grid's tetrahedra
+        are built here, once (the renderers that need them ask)."""
         step = int(np.clip(step, 0, self.n_frames - 1))
         got = self._normalized.get(step)
         if got is not None:
             return got
         if self.series is None:
-            vol = self.volumes[0].normalized()
+            vol = _tets(self.volumes[0]).normalized()
         elif self.series.mesh is not None:
             base = self._normalized.get("mesh")
             if base is None:
-                base = self._normalized["mesh"] = self.series.mesh.normalized()
+                base = self._normalized["mesh"] = _tets(self.series.mesh).normalized()
             vol = base.with_scalars(self.series.scalars[step], self.series.scalar_range)
         else:
-            vol = self.series.frame(step).normalized()
+            vol = _tets(self.series.frame(step)).normalized()
         self._normalized[step] = vol
         return vol
+
+    def grid(self, step: int = 0):
+        """The normalised RegularVolume of time step ``step`` (clamped), or None when the data is
+        not a regular grid (for a renderer that draws grids as they are)."""
+        from ...core.volume.model import RegularVolume
+
+        step = int(np.clip(step, 0, self.n_frames - 1))
+        vol = self.series.frame(step) if self.series is not None else self.volumes[0]
+        return vol.normalized() if isinstance(vol, RegularVolume) else None
+
+
+def _tets(volume):
+    """A TetVolume of ``volume`` (a RegularVolume is split 5 tetrahedra per cell)."""
+    return volume if hasattr(volume, "tets") else volume.to_tets()
 
 
 def resolve(path: str) -> str:
@@ -85,28 +106,19 @@ def cache_key(files, options) -> tuple:
 
 def load(files, options: dict) -> VolumeEntry:
     """Load one file or a numbered sequence (one time step per file) with
-    ``core.volume.io.load_tet_volume``. Raises VolumeError (naming the file), MemoryError."""
-    from ...core.volume.io import load_tet_volume
-    from ...core.volume.model import TimeSeries, VolumeError
+    ``core.volume.io.sequence.load_series`` (grids stay grids). Raises VolumeError (naming the
+    file), MemoryError. The readers' warnings are kept in ``entry.warnings``."""
+    from ...core.volume.io.sequence import load_series
 
     files = tuple(resolve(f) for f in files)
-    if not files:
-        raise VolumeError("no volume file given")
     kwargs = {k: v for k, v in options.items() if v not in (None, "")}
-    volumes = [load_tet_volume(f, **kwargs) for f in files]
-    series = None
-    if len(volumes) > 1:
-        v0 = volumes[0]
-        same_mesh = all(
-            v.positions.shape == v0.positions.shape and v.tets.shape == v0.tets.shape
-            and np.array_equal(v.positions, v0.positions) and np.array_equal(v.tets, v0.tets)
-            for v in volumes[1:])
-        if same_mesh:
-            series = TimeSeries(mesh=v0, scalars=[v.scalars for v in volumes], name=v0.name)
-            volumes = [v0]
-        else:
-            series = TimeSeries(volumes=volumes, name=v0.name)
-    return VolumeEntry(files=files, options=dict(options), volumes=volumes, series=series)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        volumes, series = load_series(files, **kwargs)
+    notes = list(dict.fromkeys(str(w.message) for w in caught))
+    for w in caught:  # still on the console, as before
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return VolumeEntry(files=files, options=dict(options), volumes=volumes, series=series, warnings=notes)
 
 
 def discard(settings) -> None:

@@ -2,22 +2,23 @@
 
 Formats (``core.volume.io``): HAPT .off, legacy VTK .vtk, .vtu, .vti/.vts/.vtr, PLOT3D xyz + q
 (the q file derived from the xyz name unless given), .nrrd/.nhdr, raw (dims, dtype, endianness,
-spacing in the file browser's sidebar), .npz. Grids become tetrahedra (5 per cell).
+spacing in the file browser's sidebar), .npz. Dropping such a file on the 3D View imports it too
+(:class:`VOLSAMPLE_FH_volume`, Blender 4.1+).
 
-The new object's mesh is the volume's boundary surface (outward triangles, vertices in the data's
-coordinates, so the object is placed and scaled like the data); the object keeps the link to the
-data (path + options, :mod:`.properties`) and the loaded volume sits in :mod:`.data_cache`.
-Several selected files, or "Numbered Sequence", make one time-series object whose time step
-follows the scene frame. Everything is computed before anything is written: a failed import
-reports the error and creates nothing.
+The new object's mesh is the volume's boundary surface in the data's coordinates (so the object
+is placed and scaled like the data): outward triangles of a tetrahedral mesh, the 6 quads of a
+regular grid's box (a grid is not tetrahedralized on import: a renderer that needs tetrahedra
+builds them when it first renders). The object keeps the link to the data (path + options,
+:mod:`.properties`) and the loaded volume sits in :mod:`.data_cache`. Several selected files, or
+"Numbered Sequence", make one time-series object whose time step follows the scene frame.
+Everything is computed before anything is written: a failed import reports the error and creates
+nothing; what the readers warned about (reduced quadratic cells, masked values, ...) is reported
+as warnings.
 """
 from __future__ import annotations
 
 import json
 import os
-import re
-
-import numpy as np
 
 import bpy
 from bpy_extras.io_utils import ImportHelper
@@ -27,41 +28,17 @@ from . import data_cache, tf_ramp
 
 RAW_DTYPES = ("uint8", "int8", "uint16", "int16", "uint32", "int32", "float32", "float64")
 ISO_COLOURS = ((1.0, 1.0, 1.0, 1.0), (1.0, 0.6, 0.2, 1.0), (0.3, 0.7, 1.0, 1.0), (0.6, 1.0, 0.4, 1.0))
-_NUMBERED = re.compile(r"^(.*?)(\d+)(\D*)$")
+#: The extensions File > Import lists.
+EXTENSIONS = (".off", ".vtk", ".vtu", ".vti", ".vts", ".vtr", ".xyz", ".bin", ".p3d", ".x", ".g", ".grd",
+              ".q", ".nrrd", ".nhdr", ".raw", ".dat", ".npz")
+#: The extensions a drop on the 3D View imports (not a PLOT3D q file, which is no grid, nor .dat).
+DROP_EXTENSIONS = tuple(e for e in EXTENSIONS if e not in (".q", ".dat"))
 
 
-def numbered_sequence(path: str) -> list[str]:
-    """The numbered files beside ``path`` with the same prefix and suffix (``blob_003.vtk`` ->
-    ``blob_000.vtk, blob_001.vtk, ...``), in numeric order; ``[path]`` if its name has no number."""
-    folder, name = os.path.split(path)
-    m = _NUMBERED.match(name)
-    if not m:
-        return [path]
-    prefix, suffix = m.group(1), m.group(3)
-    pat = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
-    found = []
-    for other in os.listdir(folder or "."):
-        mm = pat.match(other)
-        if mm:
-            found.append((int(mm.group(1)), os.path.join(folder, other)))
-    found.sort()
-    return [p for _, p in found] or [path]
+def _sequence():
+    from ...core.volume.io import sequence
 
-
-def boundary_mesh_arrays(volume):
-    """(vertices (n, 3), triangles (k, 3)) of the boundary surface, unreferenced vertices dropped."""
-    faces = np.asarray(volume.boundary_faces, dtype=np.int64)
-    used, inverse = np.unique(faces.reshape(-1), return_inverse=True)
-    return volume.positions[used], inverse.reshape(-1, 3)
-
-
-def _object_name(files) -> str:
-    stem = os.path.splitext(os.path.basename(files[0]))[0]
-    if len(files) > 1:
-        m = _NUMBERED.match(stem)
-        if m and m.group(1).rstrip("_-. "):
-            stem = m.group(1).rstrip("_-. ")
-    return stem or "Volume"
+    return sequence
 
 
 def _report_exception(op, exc: BaseException, what: str) -> None:
@@ -80,14 +57,28 @@ def load_errors():
     return (VolumeError, ValueError, OSError, MemoryError)
 
 
+def _int32(n: int) -> int:
+    """Blender's IntProperty is 32-bit: a grid of more than 2^31 tetrahedra shows the limit."""
+    return min(int(n), 2**31 - 1)
+
+
+def _store_summary(s, entry) -> None:
+    """Counts, field and scalar range of the loaded data into the object's settings."""
+    first = entry.first
+    s.n_vertices, s.n_tets, s.n_frames = first.n_vertices, _int32(first.n_tets), entry.n_frames
+    s.field_name = first.field_name or ""
+    lo, hi = entry.scalar_range
+    s.scalar_min, s.scalar_max = float(lo), float(hi)
+
+
 def create_volume_object(context, entry, files, options, *, name=None, frame_start=None):
     """Write side of the import: mesh + object + link + settings + TF texture. Returns the object."""
     first = entry.first
-    verts, tris = boundary_mesh_arrays(first)
+    verts, faces = first.boundary_surface()
     from ..bridge import mesh_from_arrays
 
-    name = name or _object_name(files)
-    mesh = mesh_from_arrays(name, verts, tris)
+    name = name or _sequence().series_name(files)
+    mesh = mesh_from_arrays(name, verts, faces)
     obj = bpy.data.objects.new(name, mesh)
     try:
         s = obj.volsample_volume
@@ -96,17 +87,14 @@ def create_volume_object(context, entry, files, options, *, name=None, frame_sta
         s.sequence = json.dumps(list(files)) if len(files) > 1 else ""
         data_cache.discard(s)  # the data under the old options (field), unless shared
         s.load_options = json.dumps(options, sort_keys=True)
-        s.n_vertices, s.n_tets, s.n_frames = first.n_vertices, first.n_tets, entry.n_frames
-        s.field_name = first.field_name or ""
-        lo, hi = entry.scalar_range
-        s.scalar_min, s.scalar_max = float(lo), float(hi)
+        _store_summary(s, entry)
         s.frame_start = context.scene.frame_start if frame_start is None else int(frame_start)
         try:
             s.resolution = preferences().render_resolution
         except (KeyError, AttributeError):
             pass
         for i, slot in enumerate(s.iso_slots()):
-            slot.value = float(lo + (hi - lo) * (i + 1) / (len(ISO_COLOURS) + 1))
+            slot.value = float(s.scalar_min + (s.scalar_max - s.scalar_min) * (i + 1) / (len(ISO_COLOURS) + 1))
             slot.color = ISO_COLOURS[i]
         tf_ramp.ensure_texture(obj, "hapt")
         data_cache.put(s, entry)
@@ -132,10 +120,10 @@ class VOLSAMPLE_OT_volume_import(bpy.types.Operator, ImportHelper):
     bl_label = "Import VolSample Volume"
     bl_options = {"REGISTER", "UNDO", "PRESET"}
 
-    filter_glob: bpy.props.StringProperty(
-        default="*.off;*.vtk;*.vtu;*.vti;*.vts;*.vtr;*.xyz;*.bin;*.p3d;*.x;*.g;*.grd;*.q;"
-                "*.nrrd;*.nhdr;*.raw;*.dat;*.npz",
-        options={"HIDDEN"})
+    # SKIP_SAVE: a path is "set" only when the caller gives one (a drop on the 3D View, a script)
+    filepath: bpy.props.StringProperty(name="File Path", description="The volume file to import",
+                                       subtype="FILE_PATH", options={"HIDDEN", "SKIP_SAVE"})
+    filter_glob: bpy.props.StringProperty(default=";".join("*" + e for e in EXTENSIONS), options={"HIDDEN"})
     files: bpy.props.CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
     directory: bpy.props.StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
 
@@ -184,13 +172,13 @@ class VOLSAMPLE_OT_volume_import(bpy.types.Operator, ImportHelper):
     # ------------------------------------------------------------------ inputs
     def selected_files(self) -> list[str]:
         if self.directory and len(self.files) > 1:
-            names = sorted((f.name for f in self.files if f.name), key=_natural_key)
+            names = sorted((f.name for f in self.files if f.name), key=_sequence().natural_key)
             return [os.path.join(self.directory, n) for n in names]
         path = self.filepath
         if self.directory and len(self.files) == 1 and self.files[0].name:
             path = os.path.join(self.directory, self.files[0].name)
         if self.use_sequence:
-            return numbered_sequence(path)
+            return _sequence().numbered_sequence(path)
         return [path]
 
     def load_options(self, path: str) -> dict:
@@ -225,15 +213,29 @@ class VOLSAMPLE_OT_volume_import(bpy.types.Operator, ImportHelper):
         except Exception as exc:  # create_volume_object removed what it had made
             _report_exception(self, exc, "creating the volume object")
             return {"CANCELLED"}
-        s = obj.volsample_volume
-        steps = f", {s.n_frames} time steps" if s.n_frames > 1 else ""
-        self.report({"INFO"}, f"Imported {obj.name}: {s.n_vertices} vertices, {s.n_tets} "
-                              f"tetrahedra{steps}")
+        for note in entry.warnings[:5]:
+            self.report({"WARNING"}, note)
+        self.report({"INFO"}, import_summary(obj.name, entry))
         return {"FINISHED"}
 
+    def invoke(self, context, event):
+        if self.properties.is_property_set("filepath"):  # a file dropped on the 3D View
+            popup = getattr(ImportHelper, "invoke_popup", None)  # the options, then OK (4.2+)
+            return popup(self, context) if popup is not None else self.execute(context)
+        return ImportHelper.invoke(self, context, event)
 
-def _natural_key(name: str):
-    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
+
+def import_summary(name: str, entry) -> str:
+    """'Imported ct: 120x120x130 grid, 1,872,000 points' / '... 2,896 vertices, 12,936
+    tetrahedra, 3 time steps; 12 tetra10 cells reduced to their corner vertices (...)'."""
+    v = entry.first
+    if hasattr(v, "tets"):
+        what = f"{v.n_vertices:,} vertices, {v.n_tets:,} tetrahedra"
+    else:
+        what = f"{'x'.join(map(str, v.dims))} grid, {v.n_vertices:,} points"
+    steps = f", {entry.n_frames} time steps" if entry.n_frames > 1 else ""
+    note = v.reduction_note() if hasattr(v, "reduction_note") else ""
+    return f"Imported {name}: {what}{steps}" + (f"; {note}" if note else "")
 
 
 class VOLSAMPLE_OT_volume_reload(bpy.types.Operator):
@@ -272,20 +274,17 @@ class VOLSAMPLE_OT_volume_reload(bpy.types.Operator):
             _report_exception(self, exc, f"reloading {os.path.basename(s.filepath)}")
             return {"CANCELLED"}
         first = entry.first
-        if first.n_vertices != s.n_vertices or first.n_tets != s.n_tets:
-            verts, tris = boundary_mesh_arrays(first)
+        if first.n_vertices != s.n_vertices or _int32(first.n_tets) != s.n_tets:
+            verts, faces = first.boundary_surface()
             from ..bridge import mesh_from_arrays
 
             old = obj.data
-            obj.data = mesh_from_arrays(old.name, verts, tris)
+            obj.data = mesh_from_arrays(old.name, verts, faces)
             if old.users == 0:
                 bpy.data.meshes.remove(old)
         data_cache.discard(s)  # the data under the old options (field), unless shared
         s.load_options = json.dumps(options, sort_keys=True)
-        s.n_vertices, s.n_tets, s.n_frames = first.n_vertices, first.n_tets, entry.n_frames
-        s.field_name = first.field_name or ""
-        lo, hi = entry.scalar_range
-        s.scalar_min, s.scalar_max = float(lo), float(hi)
+        _store_summary(s, entry)
         data_cache.put(s, entry)
         self.report({"INFO"}, f"Reloaded {obj.name} (field {s.field_name or 'default'})")
         return {"FINISHED"}
@@ -295,7 +294,29 @@ def menu_import(self, context):
     self.layout.operator(VOLSAMPLE_OT_volume_import.bl_idname, text="VolSample Volume")
 
 
-CLASSES = (VOLSAMPLE_OT_volume_import, VOLSAMPLE_OT_volume_reload)
+def _file_handler_class():
+    """Drag and drop of volume files on the 3D View (``bpy.types.FileHandler``, Blender 4.1+;
+    glTF-Blender-IO does the same for .glb): the drop calls :class:`VOLSAMPLE_OT_volume_import`
+    with the file's path, which imports it without opening the file browser."""
+    if not hasattr(bpy.types, "FileHandler"):
+        return None
+
+    class VOLSAMPLE_FH_volume(bpy.types.FileHandler):
+        bl_idname = "VOLSAMPLE_FH_volume"
+        bl_label = "VolSample Volume"
+        bl_import_operator = VOLSAMPLE_OT_volume_import.bl_idname
+        bl_file_extensions = ";".join(DROP_EXTENSIONS)
+
+        @classmethod
+        def poll_drop(cls, context):
+            return context.area is not None and context.area.type == "VIEW_3D"
+
+    return VOLSAMPLE_FH_volume
+
+
+VOLSAMPLE_FH_volume = _file_handler_class()
+CLASSES = (VOLSAMPLE_OT_volume_import, VOLSAMPLE_OT_volume_reload) + (
+    (VOLSAMPLE_FH_volume,) if VOLSAMPLE_FH_volume is not None else ())
 
 
 def register():

@@ -36,9 +36,6 @@ def _info(args) -> int:
         d.update(tv.info())
         if not isinstance(vol, TetVolume):
             d["grid_dims"] = list(vol.dims)
-        note = tv.reduction_note()
-        if note:
-            print(f"note: {args.path}: {note}", file=sys.stderr)
     print(json.dumps(d))
     return 0
 

@@ -498,7 +498,8 @@ class RegularVolume:
         if len(self.spacing) != 3 or len(self.origin) != 3:
             raise VolumeError(f"{where}spacing and origin need three values each, got "
                               f"{self.spacing}, {self.origin}")
-        check_coordinates(np.array([self.spacing]), "grid spacings", self.source)
+        if not all(np.isfinite(self.spacing)) or max(abs(h) for h in self.spacing) > FLOAT32_MAX:
+            raise VolumeError(f"{where}grid spacings must be finite in float32, got {self.spacing}")
         if min(self.spacing) <= 0:
             raise VolumeError(f"{where}grid spacings must be positive, got {self.spacing}")
         check_coordinates(self._corners64(), "grid corners", self.source)

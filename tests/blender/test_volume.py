@@ -208,6 +208,114 @@ def test_corrupted_file_reports_error_and_creates_nothing(scene, tmp_path):
     assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj, n_mesh)
 
 
+def _write_grid(tmp_path, dims=(9, 7, 5), spacing=(0.5, 1.0, 2.0), origin=(1.0, -2.0, 3.0)):
+    """A detached NRRD of a linear ramp (uint16, x fastest); returns its path."""
+    nx, ny, nz = dims
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    (tmp_path / "ramp.raw").write_bytes((3 * x + 5 * y + 7 * z).astype("<u2").tobytes())
+    f = tmp_path / "ramp.nhdr"
+    f.write_text(f"NRRD0004\ntype: ushort\ndimension: 3\nsizes: {nx} {ny} {nz}\n"
+                 f"space dimension: 3\nspace directions: ({spacing[0]},0,0) (0,{spacing[1]},0) (0,0,{spacing[2]})\n"
+                 f"space origin: ({origin[0]},{origin[1]},{origin[2]})\nendian: little\nencoding: raw\n"
+                 "data file: ramp.raw\n")
+    return f
+
+
+def test_import_grid_stays_a_grid_until_a_tet_renderer_asks(scene, tmp_path):
+    """A regular grid imports as its box (8 corners, 6 outward quads) without tetrahedra; the
+    first render with a tetrahedral renderer builds them once, and the image is the core's."""
+    from bl_ext.user_default.volsample.addon.volume import data_cache
+
+    core = _core()
+    dims, spacing, origin = (9, 7, 5), np.array([0.5, 1.0, 2.0]), np.array([1.0, -2.0, 3.0])
+    obj = _import(_write_grid(tmp_path, dims, tuple(spacing), tuple(origin)))
+    s = obj.volsample_volume
+    assert (s.n_vertices, s.n_tets) == (9 * 7 * 5, 5 * 8 * 6 * 4)
+    assert s.scalar_min == 0 and s.scalar_max == 3 * 8 + 5 * 6 + 7 * 4
+    mesh = obj.data
+    assert len(mesh.vertices) == 8 and len(mesh.polygons) == 6
+    assert all(p.loop_total == 4 for p in mesh.polygons)
+    co = np.array([v.co for v in mesh.vertices])
+    far = origin + spacing * (np.array(dims) - 1)
+    np.testing.assert_allclose(co.min(0), origin, atol=1e-6)
+    np.testing.assert_allclose(co.max(0), far, atol=1e-6)
+    centre = (origin + far) / 2
+    for p in mesh.polygons:  # outward
+        assert np.dot(np.array(p.center) - centre, np.array(p.normal)) > 0
+    entry = data_cache.entry_for(obj)
+    assert isinstance(entry.first, core.volume.model.RegularVolume) and not entry._normalized
+    grid = entry.grid()
+    assert grid.dims == dims and np.abs(grid.bbox).max() == pytest.approx(1.0)
+    s.resolution = SIZE
+    _look_at_camera(scene, centre, (far - origin).max() * np.array([1.3, -1.7, 1.1]), lens=35.0)
+    got = _render(obj)
+    assert got[..., 3].max() > 0.05
+    np.testing.assert_allclose(got, _expected_image(obj), rtol=0, atol=1e-6)
+    tets = entry.normalized(0)
+    assert tets.n_tets == s.n_tets and entry.normalized(0) is tets  # built once, kept
+    _render(obj)
+    assert entry.normalized(0) is tets
+
+
+def _tetra10_vtk(path):
+    """Two tetra10 cells sharing the face (1, 2, 3): 5 corners, 9 distinct edge nodes."""
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    edges_a = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]  # VTK's tetra10 edge order
+    edges_b = [(1, 2), (2, 4), (1, 4), (1, 3), (2, 3), (4, 3)]  # cell (1, 2, 4, 3)
+    mids = {}
+    for a, b in edges_a + edges_b:
+        mids.setdefault(frozenset((a, b)), 5 + len(mids))
+    pts = np.vstack([corners] + [[(corners[a] + corners[b]) / 2] for a, b in
+                                 sorted((tuple(sorted(k)) for k in mids), key=lambda e: mids[frozenset(e)])])
+    cells = [[0, 1, 2, 3] + [mids[frozenset(e)] for e in edges_a], [1, 2, 4, 3] + [mids[frozenset(e)] for e in edges_b]]
+    lines = ["# vtk DataFile Version 4.2", "tetra10", "ASCII", "DATASET UNSTRUCTURED_GRID",
+             f"POINTS {len(pts)} double"] + [" ".join(map(repr, p.tolist())) for p in pts]
+    lines += [f"CELLS 2 {2 * 11}"] + [" ".join(map(str, [10] + c)) for c in cells]
+    lines += ["CELL_TYPES 2", "24", "24", f"POINT_DATA {len(pts)}", "SCALARS s double 1", "LOOKUP_TABLE default"]
+    lines += [repr(float(v)) for v in pts.sum(axis=1)]
+    path.write_text("\n".join(lines) + "\n")
+    return len(mids)
+
+
+def test_quadratic_cells_are_reported(scene, tmp_path, capfd):
+    f = tmp_path / "quad.vtk"
+    n_mid = _tetra10_vtk(f)
+    assert n_mid == 9
+    capfd.readouterr()
+    obj = _import(f)
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert "2 tetra10 cells reduced to their corner vertices (9 nodes dropped" in text
+    assert "Imported quad: 5 vertices, 2 tetrahedra" in text
+    assert obj.volsample_volume.n_vertices == 5
+
+
+def test_drop_on_the_3d_view_imports(scene, tmp_path):
+    """The FileHandler (Blender 4.1+) accepts the volume formats on the 3D View and calls the
+    importer with the dropped path, which imports without a file browser."""
+    fh = getattr(bpy.types, "VOLSAMPLE_FH_volume", None)
+    assert fh is not None and issubclass(fh, bpy.types.FileHandler)
+    assert fh.bl_import_operator == "volsample.volume_import"
+    exts = set(fh.bl_file_extensions.split(";"))
+    assert {".vtu", ".nrrd", ".nhdr", ".vti", ".vtk", ".off", ".bin", ".xyz", ".raw"} <= exts
+    assert ".q" not in exts  # a PLOT3D solution file is not a grid
+    areas = [(w, a) for w in bpy.context.window_manager.windows for a in w.screen.areas]
+    view3d = next(((w, a) for w, a in areas if a.type == "VIEW_3D"), None)
+    other = next(((w, a) for w, a in areas if a.type != "VIEW_3D"), None)
+    if view3d is None:
+        pytest.skip("no 3D viewport in this session")
+    with bpy.context.temp_override(window=view3d[0], area=view3d[1]):
+        assert fh.poll_drop(bpy.context)
+        before = set(bpy.data.objects)
+        result = bpy.ops.volsample.volume_import("INVOKE_DEFAULT", filepath=str(_data("tetraMesh.vtk")))
+    assert result == {"FINISHED"}
+    new = set(bpy.data.objects) - before
+    assert len(new) == 1 and new.pop().volsample_volume.n_tets == 160
+    if other is not None:
+        with bpy.context.temp_override(window=other[0], area=other[1]):
+            assert not fh.poll_drop(bpy.context)
+
+
 # ---------------------------------------------------------------------- render preview
 def test_render_preview_equals_core(spx):
     got = _render(spx)
@@ -497,7 +605,7 @@ def test_out_of_memory_is_reported_and_creates_nothing(scene, monkeypatch):
     def too_big(*a, **k):
         raise MemoryError()
 
-    monkeypatch.setattr(core.volume.io, "load_tet_volume", too_big)
+    monkeypatch.setattr(core.volume.io, "load_volume", too_big)
     n = len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.textures)
     with pytest.raises(RuntimeError, match="Out of memory"):
         bpy.ops.volsample.volume_import(filepath=str(_data("spx.vtk")))

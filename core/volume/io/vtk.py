@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..memory import TET_BYTES, check_memory
-from ..model import TetVolume, VolumeError, check_coordinates, reduction_note
+from ..model import TetVolume, check_coordinates, reduction_note
 from ..tetrahedralize import CELL_SIZES, LINEARISED, TETS_PER_CELL, split_cells
 from ._common import choose_field, fail, read_bytes, to_scalar
 
