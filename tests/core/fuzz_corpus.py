@@ -480,13 +480,16 @@ def write_corpus(folder: Path, *, seed: int = SEED, bombs: bool = True) -> list[
 
 
 # ---------------------------------------------------------------------------- running
-def run_cases(cases, command, *, env=None, workers=2, batch=20, case_seconds=20.0, log=None) -> dict:
+def run_cases(cases, command, *, env=None, workers=2, batch=20, case_seconds=20.0, log=None,
+              exits=None, startup_seconds=120.0) -> dict:
     """Run ``cases`` through worker processes (``command``, reading JSON lines on stdin, printing
     ``{"start": id}`` then a result with ``outcome`` per case), ``batch`` cases per process and
     ``workers`` processes at a time. A worker that dies mid-case gives that case the outcome
     ``hang`` (killed by its alarm or by the watchdog), ``blowup`` (killed by SIGKILL: the kernel's
     out-of-memory killer) or ``crash`` (any other death: a native abort, a segfault); the rest of
-    its batch runs in a new worker. Returns ``{id: result}``."""
+    its batch runs in a new worker. ``env``: a dict, or a function giving each process its own.
+    ``exits``: a list that gets ``{"returncode", "alive"}`` per process (``alive``: it printed
+    ``{"alive": true}`` after its last case). Returns ``{id: result}``."""
     import signal
     import subprocess
     import threading
@@ -500,26 +503,34 @@ def run_cases(cases, command, *, env=None, workers=2, batch=20, case_seconds=20.
         while todo:
             text = "".join(json.dumps(c) + "\n" for c in todo)
             proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+                                    stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                                    env=env() if callable(env) else env)
             try:
-                out, err = proc.communicate(text, timeout=case_seconds * len(todo) + 120)
+                out, err = proc.communicate(text, timeout=case_seconds * len(todo) + startup_seconds)
                 watchdog = False
             except subprocess.TimeoutExpired:
                 proc.kill()
                 out, err = proc.communicate()
                 watchdog = True
-            current, done = None, {}
+            current, done, alive = None, {}, False
             for line in out.splitlines():
                 try:
                     d = json.loads(line)
                 except ValueError:
                     continue
-                if "start" in d:
+                if not isinstance(d, dict):
+                    continue
+                if d.get("alive"):
+                    alive = True
+                elif "start" in d:
                     current = d["start"]
                 elif "outcome" in d:
                     done[d["id"]] = d
                     current = None
             rc = proc.returncode
+            if exits is not None:
+                with lock:
+                    exits.append({"returncode": rc, "alive": alive})
             if current is None and not watchdog and rc != 0 and len(done) < len(todo):
                 current = next(c["id"] for c in todo if c["id"] not in done)  # died before starting
             if current is not None:

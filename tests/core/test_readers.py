@@ -216,6 +216,15 @@ def test_vtu_wedge_pyramid_tetra10(tmp_path):
     assert np.all(signed_volumes(v.positions, v.tets) > 0)
     assert np.isclose(signed_volumes(v.positions, v.tets).sum() / 6, 1 + 1 / 3 + 1 / 6)
     assert v.face_adjacency.shape == (9, 4)
+    # the reduction is said: in the volume, a warning, and the CLI's info (JSON and a note)
+    assert v.reduced_cells == {"tetra10": 1} and v.dropped_nodes == 6
+    with pytest.warns(UserWarning, match=r"1 tetra10 cells reduced to their corner vertices \(6 nodes dropped"):
+        load_volume(f)
+    r = _cli("info", f)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["reduced_cells"] == {"tetra10": 1} and d["dropped_nodes"] == 6
+    assert "tetra10" in r.stderr and "6 nodes dropped" in r.stderr
 
 
 def test_vtu_write_roundtrip(tmp_path):
