@@ -9,8 +9,9 @@ shells at 1200 HU and air at -1000 HU around it) and written as a detached NRRD 
 ``.raw``, the way CT volumes are commonly shipped). Each measurement runs in its own process:
 
 * ``info``: the command a user types, wall clock of the whole process (interpreter start and
-  imports included), peak RSS of the process, and the same process's peak RSS when it only
-  imports the modules (``import_only``), so ``rss_over_imports`` is what reading costs;
+  imports included; ``import_only_wall_s`` is a process that only imports), ``in_process_s`` the
+  command itself, the peak RSS over the RSS after the imports (``rss_over_imports``) and the peak
+  of Python and numpy allocations during the command (``tracemalloc``, ``traced_peak``);
 * ``import``: background Blender (the ``bpy`` module) with the extension installed from its zip as
   a user would; wall clock of ``bpy.ops.volsample.volume_import`` and the peak-RSS increase it
   causes (after a warm-up import of a tiny grid, so module loading is not counted);
@@ -76,22 +77,26 @@ def _run(code: str, *args, env=None) -> dict:
 
 
 _INFO = r"""
-import json, resource, sys, time
+import json, resource, sys, time, tracemalloc
 mode = sys.argv[1]
 from core.volume.__main__ import main
 import core.volume.io, core.volume.io.nrrd, core.volume.model, core.volume.tetrahedralize
 rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+traced = 0
 t = time.perf_counter()
 if mode == "info":
     import contextlib, io
+    tracemalloc.start()
     with contextlib.redirect_stdout(io.StringIO()) as buf:
         rc = main(["info", sys.argv[2]])
+    traced = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
     info = json.loads(buf.getvalue())
 else:
     rc, info = 0, {}
 dt = time.perf_counter() - t
 print(json.dumps({"rc": rc, "in_process_s": dt, "peak_rss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  "rss_after_imports_kb": rss0, "info": info}))
+                  "rss_after_imports_kb": rss0, "traced_peak_bytes": traced, "info": info}))
 """
 
 _VTK = r"""
@@ -151,11 +156,13 @@ def main(argv=None):
         base = _run(_INFO, "imports")
         runs = [_run(_INFO, "info", ct) for _ in range(args.runs)]
         rss = statistics.median(r["peak_rss_kb"] for r in runs) * 1024
-        over = rss - base["peak_rss_kb"] * 1024
+        over = statistics.median((r["peak_rss_kb"] - r["rss_after_imports_kb"]) * 1024 for r in runs)
+        traced = statistics.median(r["traced_peak_bytes"] for r in runs)
         out["info"] = {"wall_s": statistics.median(r["wall_s"] for r in runs),
                        "in_process_s": statistics.median(r["in_process_s"] for r in runs),
                        "import_only_wall_s": base["wall_s"], "peak_rss_bytes": int(rss),
                        "rss_over_imports_bytes": int(over), "over_voxel_bytes": round(over / voxel_bytes, 2),
+                       "traced_peak_bytes": int(traced), "traced_over_voxel_bytes": round(traced / voxel_bytes, 2),
                        "summary": {k: runs[0]["info"].get(k) for k in ("kind", "vertices", "cells", "tetrahedra", "boundary_faces")}}
         try:
             import vtk  # noqa: F401

@@ -50,7 +50,13 @@ def _convert(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: Subcommands of this module; any other (or ``--help``) also loads the render commands.
+OWN_COMMANDS = ("info", "convert")
+
+
+def build_parser(render_commands: bool = True) -> argparse.ArgumentParser:
+    """The parser; ``render_commands=False`` leaves out ``cli_render``'s commands (and the renderer
+    modules they import), which ``info`` and ``convert`` do not need."""
     parser = argparse.ArgumentParser(prog="python -m core.volume", description="VolSample volume tools")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -62,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("output", metavar="OUT", help="output file (.off, .npz, .vtu, .vtk)")
     p.set_defaults(func=_convert)
     # render / compare live in cli_render.py (the renderer engineers' module), when present
-    if importlib.util.find_spec(f"{__package__}.cli_render") is not None:
+    if render_commands and importlib.util.find_spec(f"{__package__}.cli_render") is not None:
         try:
             from . import cli_render
         except ImportError as exc:
@@ -73,8 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(join_option_values(sys.argv[1:] if argv is None else argv))
+    argv = join_option_values(sys.argv[1:] if argv is None else argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    own = first in OWN_COMMANDS and not any(a in ("-h", "--help") for a in argv[:argv.index(first)])
+    args = build_parser(render_commands=not own).parse_args(argv)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")

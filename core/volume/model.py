@@ -54,18 +54,20 @@ def check_coordinates(values, what: str, source: str | None) -> None:
     """Refuse NaN, infinite and beyond-float32 coordinates (and extents); warn above
     :data:`FLOAT32_SUSPICIOUS`. ``values`` is any array of coordinates, spacings or corners."""
     where = _where(source)
-    a = np.asarray(values, dtype=np.float64)
+    a = np.asarray(values)
     a = a.reshape(-1, a.shape[-1]) if a.ndim > 1 else a.reshape(-1, 1)
     if a.size == 0:
         return
-    finite = np.isfinite(a)
-    if not finite.all():
+    lo = a.min(axis=0).astype(np.float64)  # NaN and infinities show in the extremes
+    hi = a.max(axis=0).astype(np.float64)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        finite = np.isfinite(a)
         raise VolumeError(f"{where}{int(np.count_nonzero(~finite.all(axis=1)))} {what} are NaN or infinite")
-    big = float(np.abs(a).max())
+    big = float(max(np.abs(lo).max(), np.abs(hi).max()))
     if big > FLOAT32_MAX:
         raise VolumeError(f"{where}{what} reach {big:.3g}, beyond float32's range ({FLOAT32_MAX:.3g}) "
                           "in which the volume is rendered")
-    extent = float((a.max(axis=0) - a.min(axis=0)).max())
+    extent = float((hi - lo).max())
     if extent > FLOAT32_MAX:
         raise VolumeError(f"{where}{what} span {extent:.3g}, beyond float32's range ({FLOAT32_MAX:.3g})")
     if big > FLOAT32_SUSPICIOUS:
@@ -79,9 +81,13 @@ def float32_scalars(values, source: str | None, *, mask_nonfinite: bool = False)
     others (a warning); magnitudes above :data:`FLOAT32_SUSPICIOUS` give a warning."""
     where = _where(source)
     a = np.asarray(values)
+    if a.dtype == bool:
+        a = a.astype(np.uint8)
     if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
         raise VolumeError(f"{where}scalars must be real numbers, got {a.dtype}")
-    if np.issubdtype(a.dtype, np.floating):
+    # min and max carry NaN and infinities: the whole-array masks are made only when they are bad
+    lo, hi = (float(a.min()), float(a.max())) if a.size else (0.0, 0.0)
+    if np.issubdtype(a.dtype, np.floating) and not (-FLOAT32_MAX <= lo and hi <= FLOAT32_MAX):
         with np.errstate(invalid="ignore"):
             bad = ~np.isfinite(a) | (np.abs(a) > FLOAT32_MAX)
         if bad.any():
@@ -93,9 +99,10 @@ def float32_scalars(values, source: str | None, *, mask_nonfinite: bool = False)
             warnings.warn(f"{where}{n_bad} non-finite scalars masked to the minimum", stacklevel=3)
             a = a.copy()
             a[bad] = a[~bad].min()
+            lo, hi = float(a.min()), float(a.max())
     out = np.asarray(a, dtype=np.float32).reshape(-1)
     if out.size:
-        big = float(max(abs(float(out.min())), abs(float(out.max()))))
+        big = max(abs(lo), abs(hi))
         if big > FLOAT32_SUSPICIOUS:
             warnings.warn(f"{where}scalar values reach {big:.3g}: suspicious (a corrupt value or a fill "
                           "value?); the transfer function spans the whole range", stacklevel=3)

@@ -417,6 +417,53 @@ def test_vti_corrupt_and_truncated(tmp_path):
         load_volume(f)
 
 
+def test_sizes_are_checked_before_allocating(tmp_path, monkeypatch):
+    """Every count a header declares is checked against the bytes the file can hold, a
+    compressed block never inflates past its declared size, and the memory is checked first;
+    the errors give the numbers (issue 17)."""
+    import core.volume.memory as memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 200_000_000)
+    vals = np.arange(64, dtype=np.float32).reshape(4, 4, 4)
+    f = tmp_path / "v.vti"
+    _vti(f, vals, fmt="appended", compress=True, block=256)
+    good = f.read_bytes()
+    f.write_bytes(good.replace(b'Extent="0 3 0 3 0 3"', b'Extent="0 1289 0 1289 0 1289"'))
+    with pytest.raises(VolumeError, match=r'v\.vti: WholeExtent "0 1289 0 1289 0 1289" \(1290x1290x1290 = '
+                                          r"2,146,689,000 points\): its arrays need at least 8\.3 MB, the file holds"):
+        load_volume(f)
+    f.write_bytes(good.replace(b'WholeExtent="0 3 0 3 0 3"', b'WholeExtent="0 1289 0 1289 0 1289"', 1))
+    with pytest.raises(VolumeError, match=r"assembling 1 pieces into 1290x1290x1290 points needs 19\.3 GB, more "
+                                          r"than the 200\.0 MB of memory available"):
+        load_volume(f)
+    # one block declared 256 bytes whose zlib stream inflates to 1 MB
+    at = good.index(b'encoding="raw">\n_') + len(b'encoding="raw">\n_')
+    bomb = zlib.compress(b"\0" * (1 << 20))
+    f.write_bytes(good[:at] + struct.pack("<IIII", 1, 256, 0, len(bomb)) + bomb + b"\n</AppendedData>\n</VTKFile>\n")
+    with pytest.raises(VolumeError, match="compressed block 0: the compressed data inflates to more than the 256 bytes"):
+        load_volume(f)
+    # an attached gzip NRRD whose sizes line declares 1024x1024x512 shorts
+    n = tmp_path / "big.nrrd"
+    _nrrd(n, np.zeros((4, 4, 4)), encoding="gzip")
+    n.write_bytes(n.read_bytes().replace(b"sizes: 4 4 4", b"sizes: 1024 1024 512"))
+    with pytest.raises(VolumeError, match=r"big\.nrrd: a 1024x1024x512 grid of short needs 3\.8 GB, more than the "
+                                          r"200\.0 MB of memory available"):
+        load_volume(n)
+    monkeypatch.setattr(memory, "available_memory", lambda: 20_000_000_000)
+    with pytest.raises(VolumeError, match=r"the header declares 1\.1 GB of data, but \d+ compressed bytes inflate "
+                                          r"to at most"):
+        load_volume(n)
+    # a legacy VTK count larger than the file
+    t = tmp_path / "t.vtk"
+    t.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 99999999 float\n0 0 0\n")
+    with pytest.raises(VolumeError, match=r"the header declares a POINTS count of 99,999,999, more than the \d+ "
+                                          r"bytes of the file can hold"):
+        load_volume(t)
+    t.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 30 float\n0 0 0\n")
+    with pytest.raises(VolumeError, match=r"the header declares 90 POINTS values, the file can hold at most 3 values"):
+        load_volume(t)
+
+
 # ============================================================================ NRRD
 def _nrrd(path, values, *, dtype="<i2", encoding="raw", extra="", detached=False):
     nz, ny, nx = values.shape
@@ -574,6 +621,23 @@ def test_plot3d_multigrid_iblank_float64(tmp_path, markers):
         load_volume(f, grid=5)
 
 
+def test_plot3d_swapped_dims_are_refused_not_rendered_for_minutes(tmp_path):
+    """The blunt fin's 40x32x32 header read as 32x40x32 (same point count): the grid folds over
+    itself, so its cells overlap; it used to make ``render`` walk the reference rays for minutes.
+    Now info and render refuse it at load with the reason."""
+    xyz, q = (DATA / "bluntfinxyz.bin").read_bytes(), (DATA / "bluntfinq.bin").read_bytes()
+    dims = np.frombuffer(xyz, ">i4", 3)
+    swapped = dims[[1, 0, 2]].astype(">i4").tobytes()
+    (tmp_path / "swxyz.bin").write_bytes(swapped + xyz[12:])
+    (tmp_path / "swq.bin").write_bytes(swapped + q[12:])
+    with pytest.raises(VolumeError, match=r"swxyz\.bin: the 32x40x32 grid folds over itself: .* tetrahedra "
+                                          r"are oriented against the others"):
+        quiet(load_tet_volume, tmp_path / "swxyz.bin")
+    for cmd in (("info",), ("render", "--size", "32", "--out", tmp_path / "o.png")):
+        r = _cli(cmd[0], tmp_path / "swxyz.bin", *cmd[1:])
+        assert r.returncode == 2 and "folds over itself" in r.stderr and not (tmp_path / "o.png").exists()
+
+
 def test_plot3d_errors(tmp_path):
     dims = (4, 3, 5)
     p, q = _grid(dims, 9)
@@ -632,6 +696,17 @@ def test_cli_info_convert_and_errors(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and "missing.vtk" in r.stderr
     r = _cli("info", DATA / "neghip_66x66x66_uint8.raw", "--dims", "66,66,65")
     assert r.returncode == 2 and "does not match" in r.stderr
+    # option values a reader refuses: one line naming the file, not argparse's usage text
+    for dims, why in (("-66,66,66", "dims must be positive, got -66,66,66"), ("66,66", "dims must be three numbers"),
+                      ("1,1,287496", "a grid of 1x1x287496 points has no cells")):
+        r = _cli("info", DATA / "neghip_66x66x66_uint8.raw", "--dims", dims)
+        assert r.returncode == 2 and r.stderr.startswith(f"error: {DATA / 'neghip_66x66x66_uint8.raw'}: "), r.stderr
+        assert why in r.stderr and "usage" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    # a grid's info does not tetrahedralize it: the counts are computed
+    r = _cli("info", DATA / "neghip.nhdr")
+    d = json.loads(r.stdout)
+    assert d["kind"] == "regular" and d["tetrahedra"] == 5 * 65 ** 3 and d["boundary_faces"] == 6
+    assert d["cells"] == 65 ** 3 and d["grid_dims"] == [66, 66, 66]
 
 
 # ============================================================================ fuzz
