@@ -21,17 +21,14 @@ checks Blender still works (a new mesh object) and prints ``{"alive": true}``.
 from __future__ import annotations
 
 import json
-import math
 import os
-import resource
-import signal
 import sys
 from pathlib import Path
 
 import bpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
-from fuzz_worker import BARE, _vm_bytes  # noqa: E402
+from fuzz_worker import BARE, serve  # noqa: E402
 
 MODULE = "bl_ext.user_default.volsample"
 COLLECTIONS = ("objects", "meshes", "textures", "images", "materials")
@@ -108,23 +105,7 @@ def main() -> int:
                                                        enable_on_install=True)
         if res != {"FINISHED"}:
             raise SystemExit(f"could not install {zip_path}: {res}")
-    budget = int(os.environ.get("FUZZ_MEMORY_BYTES", str(1 << 30)))
-    per_case = float(os.environ.get("FUZZ_CASE_SECONDS", "30"))
-    vm = _vm_bytes()
-    if vm:
-        _, hard = resource.getrlimit(resource.RLIMIT_AS)
-        resource.setrlimit(resource.RLIMIT_AS, (vm + budget if hard == resource.RLIM_INFINITY
-                                                else min(vm + budget, hard), hard))
-    signal.signal(signal.SIGALRM, signal.SIG_DFL)
-    for line in sys.stdin:
-        if not line.strip():
-            continue
-        case = json.loads(line)
-        print(json.dumps({"start": case["id"]}), flush=True)
-        signal.alarm(max(1, math.ceil(per_case)))
-        result = run_case(case)
-        signal.alarm(0)
-        print(json.dumps(result), flush=True)
+    serve(run_case, memory_default=1 << 30, seconds_default=30)
     # Blender is alive: it still makes and frees an object
     mesh = bpy.data.meshes.new("alive")
     obj = bpy.data.objects.new("alive", mesh)

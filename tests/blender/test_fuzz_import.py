@@ -6,9 +6,7 @@ with nothing left in the .blend; no crash, hang, blow-up or traceback, and Blend
 after the last case of every worker."""
 from __future__ import annotations
 
-import collections
 import itertools
-import json
 import os
 import sys
 from pathlib import Path
@@ -52,21 +50,9 @@ def test_corrupted_files_through_file_import(extension_zip, tmp_path):
     results = fuzz_corpus.run_cases(cases, [sys.executable, str(WORKER), str(extension_zip)], env=env,
                                     workers=2, batch=90, case_seconds=CASE_SECONDS, exits=exits)
     assert set(results) == {c["id"] for c in cases}
-    counts = collections.Counter(r["outcome"] for r in results.values())
-    by_id = {c["id"]: c for c in cases}
-    bad = [f"{by_id[k]['source']} / {by_id[k]['mutation']}: {r['outcome']}: {r.get('message', '')[:300]}"
-           for k, r in sorted(results.items()) if r["outcome"] in BAD]
-    summary = {"cases": len(cases), "outcomes": dict(counts), "workers": exits, "bad": bad}
     scratch = Path(os.environ.get("VOLSAMPLE_TEST_SCRATCH", tmp_path))
-    scratch.mkdir(parents=True, exist_ok=True)
-    (scratch / "fuzz_import.json").write_text(json.dumps(summary, indent=1))
-    print(json.dumps({k: v for k, v in summary.items() if k != "bad"}))
+    counts, bad = fuzz_corpus.summarize(cases, results, BAD, scratch / "fuzz_import.json")
     assert not bad, "\n".join(bad)
     assert exits and all(e["alive"] and e["returncode"] == 0 for e in exits), exits
-    for c in cases:
-        r = results[c["id"]]
-        if c["mutation"] == "unchanged":
-            assert r["outcome"] == "imported", (c["source"], r)
-        if c["mutation"].startswith("bomb") or any(k in c["mutation"] for k in ("1290 1290", "1289", "1290^3")):
-            assert r["outcome"] == "reported", (c["source"], c["mutation"], r)
+    assert not fuzz_corpus.unexpected(cases, results, unchanged="imported", refused="reported")
     assert counts["imported"] >= 40 and counts["reported"] >= 250

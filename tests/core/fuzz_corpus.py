@@ -558,3 +558,37 @@ def run_cases(cases, command, *, env=None, workers=2, batch=20, case_seconds=20.
     with ThreadPoolExecutor(max_workers=workers) as pool:
         list(pool.map(run, chunks))
     return results
+
+
+# ---------------------------------------------------------------------------- checking
+#: Mutations every reader must refuse through a size check (the issue's blow-ups).
+SIZE_REFUSALS = ("bomb", "1290 1290", "1289", "1290^3")
+
+
+def summarize(cases, results, bad_outcomes, path) -> tuple:
+    """``(outcome counts, [one line per bad case])``; the summary is written to ``path`` (JSON)
+    and its counts printed."""
+    import collections
+
+    counts = collections.Counter(r["outcome"] for r in results.values())
+    by_id = {c["id"]: c for c in cases}
+    bad = [f"{by_id[k]['source']} / {by_id[k]['mutation']}: {r['outcome']}: {r.get('message', '')[:300]}"
+           for k, r in sorted(results.items()) if r["outcome"] in bad_outcomes]
+    summary = {"cases": len(cases), "outcomes": dict(counts), "bad": bad}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(summary, indent=1))
+    print(json.dumps({"cases": len(cases), "outcomes": dict(counts)}))
+    return counts, bad
+
+
+def unexpected(cases, results, *, unchanged: str, refused: str) -> list:
+    """Cases whose outcome is not the one their mutation calls for: every unchanged source gives
+    ``unchanged``, every size-check mutation (:data:`SIZE_REFUSALS`) gives ``refused``."""
+    out = []
+    for c in cases:
+        r = results[c["id"]]
+        want = unchanged if c["mutation"] == "unchanged" else (
+            refused if any(k in c["mutation"] for k in SIZE_REFUSALS) else None)
+        if want is not None and r["outcome"] != want:
+            out.append((c["source"], c["mutation"], r))
+    return out

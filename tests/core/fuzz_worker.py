@@ -145,9 +145,13 @@ def run_case(case: dict) -> dict:
     return out
 
 
-def main() -> int:
-    budget = int(os.environ.get("FUZZ_MEMORY_BYTES", str(768 << 20)))
-    per_case = float(os.environ.get("FUZZ_CASE_SECONDS", "20"))
+def serve(run, *, memory_default: int, seconds_default: float) -> None:
+    """The worker loop (also the Blender worker's): limit the address space to what the process
+    holds now plus ``FUZZ_MEMORY_BYTES``, then for each JSON case on stdin print ``{"start": id}``,
+    run it under an alarm of ``FUZZ_CASE_SECONDS`` (default action: the process dies with SIGALRM),
+    print its result."""
+    budget = int(os.environ.get("FUZZ_MEMORY_BYTES", str(memory_default)))
+    per_case = float(os.environ.get("FUZZ_CASE_SECONDS", str(seconds_default)))
     vm = _vm_bytes()
     if vm:
         soft, hard = resource.getrlimit(resource.RLIMIT_AS)
@@ -160,9 +164,13 @@ def main() -> int:
         case = json.loads(line)
         print(json.dumps({"start": case["id"]}), flush=True)
         signal.alarm(max(1, math.ceil(per_case)))
-        result = run_case(case)
+        result = run(case)
         signal.alarm(0)
         print(json.dumps(result), flush=True)
+
+
+def main() -> int:
+    serve(run_case, memory_default=768 << 20, seconds_default=20)
     return 0
 
 

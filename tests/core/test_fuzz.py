@@ -11,7 +11,6 @@ blow-up (MemoryError), no unclear error. The counts are written to the test scra
 from __future__ import annotations
 
 import collections
-import json
 import os
 import sys
 from pathlib import Path
@@ -59,24 +58,11 @@ def test_readers_survive_the_corpus(corpus):
     results = fuzz_corpus.run_cases(cases, [sys.executable, str(WORKER)], env=env, workers=2,
                                     batch=20, case_seconds=CASE_SECONDS)
     assert set(results) == {c["id"] for c in cases}
-    counts = collections.Counter(r["outcome"] for r in results.values())
-    by_id = {c["id"]: c for c in cases}
-    bad = [f"{by_id[k]['source']} / {by_id[k]['mutation']}: {r['outcome']}: {r.get('message', '')[:300]}"
-           for k, r in sorted(results.items()) if r["outcome"] in BAD]
-    summary = {"cases": len(cases), "outcomes": dict(counts), "bad": bad,
-               "slowest_s": max(r.get("seconds", 0) for r in results.values())}
     scratch = Path(os.environ.get("VOLSAMPLE_TEST_SCRATCH", folder))
-    scratch.mkdir(parents=True, exist_ok=True)
-    (scratch / "fuzz_readers.json").write_text(json.dumps(summary, indent=1))
-    print(json.dumps({k: v for k, v in summary.items() if k != "bad"}))
+    counts, bad = fuzz_corpus.summarize(cases, results, BAD, scratch / "fuzz_readers.json")
     assert not bad, "\n".join(bad)
     # the unchanged sources load, the bombs and the 1290^3 headers are refused by a size check
-    for c in cases:
-        r = results[c["id"]]
-        if c["mutation"] == "unchanged":
-            assert r["outcome"] == "loaded", (c["source"], r)
-        if c["mutation"].startswith("bomb") or any(k in c["mutation"] for k in ("1290 1290", "1289", "1290^3")):
-            assert r["outcome"] == "error", (c["source"], c["mutation"], r)
+    assert not fuzz_corpus.unexpected(cases, results, unchanged="loaded", refused="error")
     assert counts["loaded"] >= 40 and counts["error"] >= 250
 
 
