@@ -4,7 +4,7 @@ Sources: every sample file as it is (legacy VTK unstructured grids, the PLOT3D x
 detached NRRD header and its raw data, the raw file with its dimensions given as options) and the
 same data written here in the other formats the readers take (HAPT .off, .vtu with appended
 zlib-compressed and inline base64 data, .vti appended / base64 / ascii, attached NRRD gzip and
-raw, legacy STRUCTURED_POINTS, STRUCTURED_GRID and binary UNSTRUCTURED_GRID). The writers here
+raw, legacy STRUCTURED_POINTS, STRUCTURED_GRID and binary UNSTRUCTURED_GRID, .npz). The writers here
 use numpy, struct, zlib and base64 only, never the readers under test.
 
 Mutations of each source, all from one seeded generator (the same corpus on every run):
@@ -178,6 +178,17 @@ def write_legacy_unstructured_binary(positions, tets, scalars) -> bytes:
     return out + scalars.astype(">f4").tobytes() + b"\n"
 
 
+def write_npz(positions, tets, scalars) -> bytes:
+    """An uncompressed ``.npz`` with the arrays ``save_volume`` writes (numpy's own writer)."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, positions=positions.astype(np.float32), tets=tets.astype(np.int32),
+             scalars=scalars.astype(np.float32), scalar_range=np.array([scalars.min(), scalars.max()]),
+             field_name=np.array("scalars"), name=np.array("spx"))
+    return buf.getvalue()
+
+
 # ---------------------------------------------------------------------------- sources
 def _legacy_ascii_arrays(text: bytes):
     """Points, cells (with their sizes), types and the first point scalars of a legacy ASCII
@@ -242,6 +253,7 @@ def sources() -> list[Source]:
         "neghip_sp.vtk": (write_legacy_structured_points(small), 180, False, ""),
         "bluntfin_sg.vtk": (write_legacy_structured_grid(bf_dims, bf_pts, q[sub].ravel()), 120, False, ""),
         "spx_binary.vtk": (write_legacy_unstructured_binary(spx_pts, spx_tets, spx_s), 100, False, ""),
+        "spx.npz": (write_npz(spx_pts, spx_tets, spx_s), 400, False, ""),
     }
     for name, (blob, header, text, kind) in gen.items():
         out.append(Source(name, {name: blob}, name, name, header=header, text=text, binary_kind=kind))
@@ -277,6 +289,11 @@ def _header_spans(src: Source, blob: bytes):
         return spans
     if name.endswith(".off"):
         return _numbers(blob, 0, blob.find(b"\n"))
+    if name.endswith(".npz"):  # the shapes in the .npy headers of an uncompressed archive
+        spans = []
+        for m in re.finditer(rb"'shape': \(([^)]*)\)", blob):
+            spans += _numbers(blob, m.start(1), m.end(1))
+        return spans
     return _numbers(blob, 0, min(src.header, len(blob)))
 
 

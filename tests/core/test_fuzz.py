@@ -44,7 +44,7 @@ def test_corpus_is_seeded_and_covers_every_format(corpus, tmp_path):
                  "neghip.raw"):
         assert name in sources  # every file in sample_data/
     exts = {Path(s).suffix for s in sources}
-    assert {".vtk", ".bin", ".nhdr", ".raw", ".off", ".vtu", ".vti", ".nrrd"} <= exts
+    assert {".vtk", ".bin", ".nhdr", ".raw", ".off", ".vtu", ".vti", ".nrrd", ".npz"} <= exts
     kinds = collections.Counter(c["mutation"].split(":")[0].split(" ")[0] for c in cases)
     assert kinds["truncated"] >= 3 * len(sources) and kinds["bytes"] >= 5 * len(sources)
     assert kinds["header"] >= 5 * len(sources) and kinds["bomb"] == 3 and kinds["option"] >= 5

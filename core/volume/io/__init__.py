@@ -7,10 +7,13 @@
   5 tetrahedra per cell, :func:`..tetrahedralize.grid_to_tets`).
 * :func:`save_volume` -- ``.off`` (HAPT), ``.npz``, ``.vtu`` / ``.vtk`` (unstructured tetrahedra).
 
-Formats: HAPT ``.off``; legacy VTK ``.vtk`` (UNSTRUCTURED_GRID via meshio; STRUCTURED_POINTS /
-STRUCTURED_GRID / RECTILINEAR_GRID by our own parser); XML ``.vtu`` (meshio), ``.vti`` /
-``.vts`` / ``.vtr`` (our own parser); PLOT3D xyz + q; NRRD ``.nrrd`` / ``.nhdr``; raw (caller
-gives dims, dtype, endianness, spacing); ``.npz`` as written by :func:`save_volume`.
+Formats: HAPT ``.off``; legacy VTK ``.vtk`` (UNSTRUCTURED_GRID, STRUCTURED_POINTS,
+STRUCTURED_GRID, RECTILINEAR_GRID); XML ``.vtu`` / ``.vti`` / ``.vts`` / ``.vtr``; PLOT3D xyz + q;
+NRRD ``.nrrd`` / ``.nhdr``; raw (caller gives dims, dtype, endianness, spacing); ``.npz`` as
+written by :func:`save_volume`. All parsed here (meshio only writes): every count a header
+declares is checked against the bytes the file can hold and against the memory available before
+anything is allocated; what is valid, refused or warned about: ``docs/volume_readers.md``.
+Time series from numbered files: :mod:`.sequence`.
 
 Options (keyword arguments, all optional): ``field`` (array name or index; PLOT3D: 0-4 or
 density, momentum-x/y/z, energy), ``q`` (PLOT3D q file), ``grid`` (PLOT3D grid index),
@@ -150,10 +153,39 @@ def as_tet_volume(vol, source: str | None = None) -> TetVolume:
 
 
 # ---------------------------------------------------------------------------- npz / save
+def _check_npz_sizes(path: Path) -> None:
+    """Each array's header (shape and type) against the bytes its zip member holds and the
+    memory available, before numpy allocates it."""
+    from numpy.lib import format as npy
+
+    from ..memory import check_memory, format_bytes
+
+    total = 0
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with zf.open(info) as fh:
+                try:
+                    version = npy.read_magic(fh)
+                    read_header = {(1, 0): npy.read_array_header_1_0, (2, 0): npy.read_array_header_2_0}[version]
+                    shape, _, dtype = read_header(fh)
+                except Exception:  # numpy parses the header as a Python literal: any error means corrupt
+                    raise fail(path, f"{info.filename}: corrupt .npy header (not the shape and type "
+                                     "numpy writes)") from None
+            need = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+            if need > info.file_size:
+                raise fail(path, f"{info.filename}: its header declares shape {shape} of {dtype} "
+                                 f"({format_bytes(need)}), the archive holds {format_bytes(info.file_size)}")
+            total += need
+    check_memory(path, total, f"its arrays ({format_bytes(total)})")
+
+
 def read_npz(path) -> TetVolume:
     """A TetVolume saved by :func:`save_volume` as ``.npz``."""
     path = Path(path)
     try:
+        _check_npz_sizes(path)
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in ("positions", "tets", "scalars") if k not in z.files]
             if missing:
@@ -166,8 +198,9 @@ def read_npz(path) -> TetVolume:
         raise
     except FileNotFoundError:
         raise fail(path, "no such file") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-        raise fail(path, f"not a valid .npz volume ({type(exc).__name__}: {exc})") from None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, KeyError,
+            NotImplementedError, TypeError) as exc:
+        raise fail(path, f"not a valid .npz volume: {str(exc) or type(exc).__name__}") from None
     if rng is not None and len(rng) != 2:
         raise fail(path, "scalar_range must have two values")
     return TetVolume.from_arrays(pos, tets, s, name=nm, source=str(path), field_name=fname or None,

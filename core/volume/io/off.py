@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import TetVolume
-from ._common import fail, read_bytes
+from ._common import MIN_TEXT_BYTES, check_declared, fail, read_bytes
 
 _COMMENT = re.compile(rb"#[^\n]*")
 
@@ -36,8 +36,8 @@ def read_off(path, *, mask_nonfinite: bool = False, name: str | None = None) -> 
         raise fail(path, f"bad counts nV={nv} nT={nt} (both must be positive)")
     body = head[2] if len(head) > 2 else b""
     expected = 4 * nv + 4 * nt
-    if expected > len(body) // 2 + 2:  # each value takes at least 2 bytes (digit + separator)
-        raise fail(path, f"truncated: header announces {nv} vertices and {nt} tetrahedra, file is too short")
+    check_declared(path, expected, f"values ({nv:,} vertices and {nt:,} tetrahedra, 4 numbers each)",
+                   (len(body) + 1) // MIN_TEXT_BYTES)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         values = np.fromstring(body, dtype=np.float64, sep=" ")
