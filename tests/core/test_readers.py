@@ -1,11 +1,10 @@
 """Volume readers (core.volume.io): real files with their documented counts, synthetic files
 written here with numpy/struct (independent writers) read back exactly, bad input, and a seeded
-fuzz of truncated / byte-corrupted real files (only VolumeError or a valid volume, no hang)."""
+fuzz (test_fuzz.py) of corrupted real files is run in subprocesses."""
 import base64
 import gzip
 import json
 import os
-import signal
 import struct
 import subprocess
 import sys
@@ -217,6 +216,15 @@ def test_vtu_wedge_pyramid_tetra10(tmp_path):
     assert np.all(signed_volumes(v.positions, v.tets) > 0)
     assert np.isclose(signed_volumes(v.positions, v.tets).sum() / 6, 1 + 1 / 3 + 1 / 6)
     assert v.face_adjacency.shape == (9, 4)
+    # the reduction is said: in the volume, a warning, and the CLI's info (JSON and a note)
+    assert v.reduced_cells == {"tetra10": 1} and v.dropped_nodes == 6
+    with pytest.warns(UserWarning, match=r"1 tetra10 cells reduced to their corner vertices \(6 nodes dropped"):
+        load_volume(f)
+    r = _cli("info", f)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["reduced_cells"] == {"tetra10": 1} and d["dropped_nodes"] == 6
+    assert "tetra10" in r.stderr and "6 nodes dropped" in r.stderr
 
 
 def test_vtu_write_roundtrip(tmp_path):
@@ -397,7 +405,7 @@ def test_vti_corrupt_and_truncated(tmp_path):
     data = f.read_bytes()
     i = data.index(b'encoding="raw">\n_') + 17 + 4 * (3 + 6) + 3  # inside the first compressed block
     f.write_bytes(data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:])
-    with pytest.raises(VolumeError, match="corrupt compressed block|decompressed") as e:
+    with pytest.raises(VolumeError, match="compressed block 0: corrupt compressed data|inflates to") as e:
         load_volume(f)
     assert str(f) in str(e.value)
     f.write_bytes(data[: len(data) // 2])
@@ -407,6 +415,53 @@ def test_vti_corrupt_and_truncated(tmp_path):
     f.write_text(f.read_text().replace('Name="v"', 'Name="v" NumberOfComponents="2"'))
     with pytest.raises(VolumeError, match="truncated|expected"):
         load_volume(f)
+
+
+def test_sizes_are_checked_before_allocating(tmp_path, monkeypatch):
+    """Every count a header declares is checked against the bytes the file can hold, a
+    compressed block never inflates past its declared size, and the memory is checked first;
+    the errors give the numbers (issue 17)."""
+    import core.volume.memory as memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 200_000_000)
+    vals = np.arange(64, dtype=np.float32).reshape(4, 4, 4)
+    f = tmp_path / "v.vti"
+    _vti(f, vals, fmt="appended", compress=True, block=256)
+    good = f.read_bytes()
+    f.write_bytes(good.replace(b'Extent="0 3 0 3 0 3"', b'Extent="0 1289 0 1289 0 1289"'))
+    with pytest.raises(VolumeError, match=r'v\.vti: WholeExtent "0 1289 0 1289 0 1289" \(1290x1290x1290 = '
+                                          r"2,146,689,000 points\): its arrays need at least 8\.3 MB, the file holds"):
+        load_volume(f)
+    f.write_bytes(good.replace(b'WholeExtent="0 3 0 3 0 3"', b'WholeExtent="0 1289 0 1289 0 1289"', 1))
+    with pytest.raises(VolumeError, match=r"assembling 1 pieces into 1290x1290x1290 points needs 19\.3 GB, more "
+                                          r"than the 200\.0 MB of memory available"):
+        load_volume(f)
+    # one block declared 256 bytes whose zlib stream inflates to 1 MB
+    at = good.index(b'encoding="raw">\n_') + len(b'encoding="raw">\n_')
+    bomb = zlib.compress(b"\0" * (1 << 20))
+    f.write_bytes(good[:at] + struct.pack("<IIII", 1, 256, 0, len(bomb)) + bomb + b"\n</AppendedData>\n</VTKFile>\n")
+    with pytest.raises(VolumeError, match="compressed block 0: the compressed data inflates to more than the 256 bytes"):
+        load_volume(f)
+    # an attached gzip NRRD whose sizes line declares 1024x1024x512 shorts
+    n = tmp_path / "big.nrrd"
+    _nrrd(n, np.zeros((4, 4, 4)), encoding="gzip")
+    n.write_bytes(n.read_bytes().replace(b"sizes: 4 4 4", b"sizes: 1024 1024 512"))
+    with pytest.raises(VolumeError, match=r"big\.nrrd: a 1024x1024x512 grid of short needs 3\.8 GB, more than the "
+                                          r"200\.0 MB of memory available"):
+        load_volume(n)
+    monkeypatch.setattr(memory, "available_memory", lambda: 20_000_000_000)
+    with pytest.raises(VolumeError, match=r"the header declares 1\.1 GB of data, but \d+ compressed bytes inflate "
+                                          r"to at most"):
+        load_volume(n)
+    # a legacy VTK count larger than the file
+    t = tmp_path / "t.vtk"
+    t.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 99999999 float\n0 0 0\n")
+    with pytest.raises(VolumeError, match=r"the header declares a POINTS count of 99,999,999, more than the \d+ "
+                                          r"bytes of the file can hold"):
+        load_volume(t)
+    t.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 30 float\n0 0 0\n")
+    with pytest.raises(VolumeError, match=r"the header declares 90 POINTS values, the file can hold at most 3 values"):
+        load_volume(t)
 
 
 # ============================================================================ NRRD
@@ -566,6 +621,23 @@ def test_plot3d_multigrid_iblank_float64(tmp_path, markers):
         load_volume(f, grid=5)
 
 
+def test_plot3d_swapped_dims_are_refused_not_rendered_for_minutes(tmp_path):
+    """The blunt fin's 40x32x32 header read as 32x40x32 (same point count): the grid folds over
+    itself, so its cells overlap; it used to make ``render`` walk the reference rays for minutes.
+    Now info and render refuse it at load with the reason."""
+    xyz, q = (DATA / "bluntfinxyz.bin").read_bytes(), (DATA / "bluntfinq.bin").read_bytes()
+    dims = np.frombuffer(xyz, ">i4", 3)
+    swapped = dims[[1, 0, 2]].astype(">i4").tobytes()
+    (tmp_path / "swxyz.bin").write_bytes(swapped + xyz[12:])
+    (tmp_path / "swq.bin").write_bytes(swapped + q[12:])
+    with pytest.raises(VolumeError, match=r"swxyz\.bin: the 32x40x32 grid folds over itself: .* tetrahedra "
+                                          r"are oriented against the others"):
+        quiet(load_tet_volume, tmp_path / "swxyz.bin")
+    for cmd in (("info",), ("render", "--size", "32", "--out", tmp_path / "o.png")):
+        r = _cli(cmd[0], tmp_path / "swxyz.bin", *cmd[1:])
+        assert r.returncode == 2 and "folds over itself" in r.stderr and not (tmp_path / "o.png").exists()
+
+
 def test_plot3d_errors(tmp_path):
     dims = (4, 3, 5)
     p, q = _grid(dims, 9)
@@ -624,90 +696,22 @@ def test_cli_info_convert_and_errors(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and "missing.vtk" in r.stderr
     r = _cli("info", DATA / "neghip_66x66x66_uint8.raw", "--dims", "66,66,65")
     assert r.returncode == 2 and "does not match" in r.stderr
+    # option values a reader refuses: one line naming the file, not argparse's usage text
+    for dims, why in (("-66,66,66", "dims must be positive, got -66,66,66"), ("66,66", "dims must be three numbers"),
+                      ("1,1,287496", "a grid of 1x1x287496 points has no cells")):
+        r = _cli("info", DATA / "neghip_66x66x66_uint8.raw", "--dims", dims)
+        assert r.returncode == 2 and r.stderr.startswith(f"error: {DATA / 'neghip_66x66x66_uint8.raw'}: "), r.stderr
+        assert why in r.stderr and "usage" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    # a grid's info does not tetrahedralize it: the counts are computed
+    r = _cli("info", DATA / "neghip.nhdr")
+    d = json.loads(r.stdout)
+    assert d["kind"] == "regular" and d["tetrahedra"] == 5 * 65 ** 3 and d["boundary_faces"] == 6
+    assert d["cells"] == 65 ** 3 and d["grid_dims"] == [66, 66, 66]
 
 
 # ============================================================================ fuzz
-class _Timeout(Exception):
-    pass
-
-
-def _alarm(signum, frame):
-    raise _Timeout()
-
-
-def _check_valid(v):
-    if isinstance(v, TetVolume):
-        assert v.n_tets > 0 and v.tets.max() < v.n_vertices and np.all(np.isfinite(v.scalars))
-        assert np.all(signed_volumes(v.positions, v.tets) > 0)
-    else:
-        assert isinstance(v, (RegularVolume, CurvilinearVolume))
-        assert v.scalars.size == int(np.prod(v.dims))
-
-
-FUZZ_FILES = ["spx.vtk", "tetraMesh.vtk", "hexa.vtk", "bluntfinxyz.bin", "bluntfinq.bin", "neghip.nhdr"]
-
-
-@pytest.mark.parametrize("name", FUZZ_FILES + ["v.vti", "v64.vti", "v.off", "sp.vtk", "v.nrrd"])
-def test_fuzz_truncated_and_corrupted(tmp_path, name):
-    rng = np.random.default_rng(sum(map(ord, name)))  # seeded per file
-    # gather the file set (pairs travel together)
-    src = {}
-    for n in ("bluntfinxyz.bin", "bluntfinq.bin", "neghip.nhdr", "neghip_66x66x66_uint8.raw"):
-        src[n] = (DATA / n).read_bytes()
-    if name in FUZZ_FILES:
-        src[name] = (DATA / name).read_bytes()
-    elif name == "v.vti":
-        _vti(tmp_path / name, np.arange(480, dtype=np.float32).reshape(6, 8, 10), fmt="appended", compress=True, block=256)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v64.vti":
-        _vti(tmp_path / name, np.arange(480, dtype=np.float32).reshape(6, 8, 10), fmt="appended", compress=True,
-             block=256, b64_appended=True, header="UInt64")
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v.off":
-        save_volume(load_volume(DATA / "tetraMesh.vtk"), tmp_path / name)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "sp.vtk":
-        _legacy_structured(tmp_path / name, "STRUCTURED_POINTS", (5, 4, 3), np.arange(60, dtype=np.int16), binary=True)
-        src[name] = (tmp_path / name).read_bytes()
-    elif name == "v.nrrd":
-        _nrrd(tmp_path / name, np.arange(60, dtype=np.float32).reshape(3, 4, 5), dtype=">f4", encoding="gzip")
-        src[name] = (tmp_path / name).read_bytes()
-    target = "bluntfinxyz.bin" if name == "bluntfinq.bin" else name
-    original = src[name]
-    cases = []
-    for _ in range(5):
-        cases.append(original[: int(rng.integers(0, len(original)))])
-    for _ in range(7):
-        b = bytearray(original)
-        head = min(len(b), 2048)  # corrupt the header region half of the time: more interesting
-        for _ in range(int(rng.integers(1, 12))):
-            i = int(rng.integers(0, head if rng.random() < 0.5 else len(b)))
-            b[i] = int(rng.integers(0, 256))
-        cases.append(bytes(b))
-    old = signal.signal(signal.SIGALRM, _alarm)
-    try:
-        for k, blob in enumerate(cases):
-            d = tmp_path / f"case{k}"
-            d.mkdir()
-            for n, data in src.items():
-                (d / n).write_bytes(data)
-            (d / name).write_bytes(blob)
-            signal.setitimer(signal.ITIMER_REAL, 20.0)
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    v = load_volume(d / target)
-                    if not (isinstance(v, RegularVolume) and v.dims == (66, 66, 66)):
-                        v = load_tet_volume(d / target)
-                _check_valid(v)
-            except VolumeError as exc:
-                assert str(d) in str(exc), f"error does not name the file: {exc}"
-            except _Timeout:
-                pytest.fail(f"{name} case {k}: reader hung")
-            finally:
-                signal.setitimer(signal.ITIMER_REAL, 0)
-    finally:
-        signal.signal(signal.SIGALRM, old)
+# The seeded fuzz of corrupted files runs in subprocesses with memory and time limits:
+# tests/core/test_fuzz.py (corpus: fuzz_corpus.py, worker: fuzz_worker.py).
 
 
 # ============================================================================ more grid variants
