@@ -1,16 +1,32 @@
-"""HAPT's part of ``python -m core.volume render --algorithm hapt`` (thesis 3.4).
+"""The GPU renderers' part of ``python -m core.volume render --algorithm NAME`` (thesis 5).
 
-Flags: ``--mode dvr|iso|dvr+iso``, ``--iso V:R,G,B,A`` (repeatable, V in data units, up to 4),
-``--integration psi|average``, ``--sort centroid|exact``, ``--fetch attributes|ssbo``,
-``--budget-mb``, ``--frames N --rotate DEG`` (N frames, azimuth += DEG each; the image written is
-the first frame). The JSON line gets: frames, sort_ms, draw_ms, frame_ms (medians over the
-frames after a warm-up render), mtets_per_s, gl_renderer, gpu_bytes, cells_drawn.
+One module for the whole ``core.render`` package: the renderers know nothing of the command
+line; this module imports them (never the reverse) and registers, through
+:func:`register_cli` (called by ``core.volume.cli_render``):
+
+* ``hapt`` (thesis 3.4): ``--mode dvr|iso|dvr+iso``, ``--integration psi|average``,
+  ``--sort centroid|exact``, ``--fetch attributes|ssbo``, ``--budget-mb``;
+* ``pt``, ``ptint``, ``iptint`` (thesis 3.3, appendices C, D): ``--sort centroid|exact`` or
+  ``--slices N`` (the bucket sort), and for IPTINT ``--mode iso`` (iso-surfaces alone, else
+  DVR + ISO), ``--lighting KA,KD,KS,SHININESS``, ``--light-dir X,Y,Z``.
+
+Shared flags: ``--iso V:R,G,B,A`` (repeatable, V in data units, up to 4), ``--frames N --rotate
+DEG`` (N frames, azimuth += DEG each, after one warm-up render; the image written is the first
+frame). The JSON line gets the medians over the frames of the renderer's stage timings
+(``frame_ms`` included), ``mtets_per_s``, ``cells_drawn``, ``gpu_bytes`` and ``gl_renderer``.
 """
 from __future__ import annotations
 
+import argparse
+import dataclasses
+
 import numpy as np
 
+from ..gpu import gl_info
+from ..volume.camera import Camera
 from ..volume.model import VolumeError
+from . import hapt, ptint
+from .errors import RenderError
 
 
 def parse_iso_arg(text: str):
@@ -27,55 +43,119 @@ def parse_iso_arg(text: str):
         raise VolumeError(f"--iso expects V:R,G,B[,A] (numbers), got {text!r}") from None
 
 
+def _csv_floats(n, what):
+    def parse(text):
+        try:
+            vals = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            vals = ()
+        if len(vals) != n:
+            raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, got {text!r}")
+        return vals
+
+    return parse
+
+
 def add_arguments(parser) -> None:
-    g = parser.add_argument_group("hapt options")
-    g.add_argument("--mode", choices=("dvr", "iso", "dvr+iso"), default="dvr")
+    """The GPU renderers' flags of ``render`` (see the module docstring)."""
+    g = parser.add_argument_group("GPU renderer options (hapt, pt, ptint, iptint)")
+    g.add_argument("--mode", choices=hapt.MODES, default="dvr",
+                   help="hapt, iptint: volume, iso-surfaces or both (iptint: iso = surfaces alone)")
     g.add_argument("--iso", action="append", default=[], metavar="V:R,G,B,A",
                    help="iso-value (data units) and colour; up to 4")
-    g.add_argument("--integration", choices=("psi", "average"), default="psi")
-    g.add_argument("--sort", choices=("centroid", "exact"), default="centroid")
-    g.add_argument("--fetch", choices=("attributes", "ssbo"), default="attributes")
-    g.add_argument("--budget-mb", type=float, default=256.0, help="GPU streaming budget (MiB)")
+    g.add_argument("--sort", choices=("centroid", "exact"), default="centroid",
+                   help="visibility order: centroid depths or MPVONC (exact)")
     g.add_argument("--frames", type=int, default=1)
     g.add_argument("--rotate", type=float, default=0.0, help="azimuth step per frame (degrees)")
+    h = parser.add_argument_group("hapt options")
+    h.add_argument("--integration", choices=hapt.INTEGRATIONS, default="psi")
+    h.add_argument("--fetch", choices=hapt.FETCHES, default="attributes")
+    h.add_argument("--budget-mb", type=float, default=256.0, help="GPU streaming budget (MiB)")
+    p = parser.add_argument_group("pt / ptint / iptint options")
+    p.add_argument("--slices", type=int, default=0, metavar="N",
+                   help="bucket sort into N depth slices instead of --sort (thesis 3.3)")
+    p.add_argument("--lighting", type=_csv_floats(4, "--lighting"), default=None,
+                   metavar="KA,KD,KS,SHININESS", help="iptint: Phong coefficients (default 0.25,0.75,0.3,32)")
+    p.add_argument("--light-dir", type=_csv_floats(3, "--light-dir"), default=None, metavar="X,Y,Z",
+                   help="iptint: world direction towards a directional light (default: head light)")
 
 
-def run(volume, camera, tf, args):
-    """The registered renderer: returns ``(first image, extra JSON fields)``."""
-    from ..gpu import gl_info
-    from ..volume.camera import Camera
-    from .hapt import HaptError, HaptRenderer, image_reserve
-
-    iso = [parse_iso_arg(s) for s in getattr(args, "iso", [])]
-    frames = max(1, int(getattr(args, "frames", 1)))
-    try:
-        r = HaptRenderer(volume, fetch=args.fetch, budget_bytes=int(args.budget_mb * (1 << 20)),
-                         max_image_pixels=image_reserve(camera))
-    except HaptError as exc:
-        raise VolumeError(f"{volume.source or volume.name}: {exc}") from exc
-    kw = dict(mode=args.mode, iso=iso, integration=args.integration, sort=args.sort)
+def run_frames(volume, camera, tf, args, renderer, render_kw: dict, stage_keys: tuple,
+               report=None) -> tuple:
+    """Render ``args.frames`` views with one renderer (``renderer.render(camera, tf, **kw)``):
+    one warm-up render (shader compilation, first upload) when there are several frames, then
+    the first frame at ``camera`` and the others orbiting by ``args.rotate`` degrees. Releases
+    the renderer. Returns ``(first image, JSON fields)`` with the medians of ``stage_keys`` and
+    what ``report(renderer)`` gives once the frames are drawn."""
+    where = volume.source or volume.name
+    frames = max(1, int(getattr(args, "frames", 1) or 1))
     try:
         if frames > 1:
-            r.render(camera, tf, **kw)  # warm-up: shader compilation and first upload
-        images, timings = [], []
+            renderer.render(camera, tf, **render_kw)
+        first, timings = None, []
         for k in range(frames):
             cam = camera if k == 0 else Camera.orbit(
                 args.azimuth + k * args.rotate, args.elevation, fov=args.perspective, size=args.size)
-            img, t = r.render(cam, tf, **kw)
-            if k == 0:
-                images.append(img)
+            img, t = renderer.render(cam, tf, **render_kw)
+            first = img if k == 0 else first
             timings.append(t)
-    except HaptError as exc:
-        raise VolumeError(f"{volume.source or volume.name}: {exc}") from exc
+        extra = report(renderer) if report is not None else {}
+    except RenderError as exc:
+        raise VolumeError(f"{where}: {exc}") from exc
     finally:
-        r.release()
-    med = {k: round(float(np.median([t[k] for t in timings])), 2) for k in ("sort_ms", "draw_ms", "frame_ms")}
-    extra = {"frames": frames, **med,
-             "mtets_per_s": round(volume.n_tets / med["frame_ms"] / 1e3, 3),
-             "cells_drawn": timings[0]["cells_drawn"], "gpu_bytes": timings[0]["gpu_bytes"],
-             "gl_renderer": gl_info()["gl_renderer"]}
-    return images[0], extra
+        renderer.release()
+    med = {k: round(float(np.median([t[k] for t in timings])), 2) for k in stage_keys}
+    return first, {"frames": frames, **med,
+                   "mtets_per_s": round(volume.n_tets / med["frame_ms"] / 1e3, 3),
+                   "cells_drawn": timings[0]["cells_drawn"], "gpu_bytes": timings[0]["gpu_bytes"],
+                   "gl_renderer": gl_info()["gl_renderer"], **extra}
+
+
+def _new(volume, make):
+    try:
+        return make()
+    except RenderError as exc:
+        raise VolumeError(f"{volume.source or volume.name}: {exc}") from exc
+
+
+def run_hapt(volume, camera, tf, args):
+    """``render --algorithm hapt``: returns ``(first image, extra JSON fields)``."""
+    iso = [parse_iso_arg(s) for s in args.iso]
+    r = _new(volume, lambda: hapt.HaptRenderer(
+        volume, fetch=args.fetch, budget_bytes=int(args.budget_mb * (1 << 20)),
+        max_image_pixels=hapt.image_reserve(camera)))
+    kw = dict(mode=args.mode, iso=iso, integration=args.integration, sort=args.sort)
+    return run_frames(volume, camera, tf, args, r, kw, ("sort_ms", "draw_ms", "frame_ms"))
+
+
+def _ptint_runner(variant):
+    def run(volume, camera, tf, args):
+        """``render --algorithm pt|ptint|iptint``: returns ``(first image, extra JSON fields)``."""
+        iso = [parse_iso_arg(s) for s in args.iso]
+        if variant == "iptint" and not iso:
+            raise VolumeError("--algorithm iptint needs at least one --iso V:R,G,B,A")
+        if variant != "iptint" and iso:
+            raise VolumeError(f"--iso needs --algorithm iptint, not {variant}")
+        if variant != "iptint" and args.mode != "dvr":
+            raise VolumeError(f"--mode {args.mode} needs --algorithm iptint, not {variant}")
+        slices = int(args.slices or 0)
+        sort = "slices" if slices > 0 else args.sort
+        light = ptint.Light.coerce(args.lighting or ptint.Light())
+        if args.light_dir is not None:
+            light = dataclasses.replace(light, direction=tuple(args.light_dir))
+        kw = dict(variant=variant, iso=iso, iso_units="data", iso_only=(args.mode == "iso"), sort=sort,
+                  slices=slices or ptint.DEFAULT_SLICES, light=light)
+        r = _new(volume, lambda: ptint.PtintRenderer(volume))
+        keys = ("step1_ms", "readback_ms", "sort_ms", "arrays_ms", "draw_ms", "frame_ms")
+        first, extra = run_frames(volume, camera, tf, args, r, kw, keys,
+                                  lambda r: {"gpu_bytes_per_tet": round(r.bytes_per_tet(), 1)})
+        return first, {"sort": sort, **extra}
+
+    return run
 
 
 def register_cli(register_renderer) -> None:
-    register_renderer("hapt", run, add_arguments)
+    """Hook called by ``core.volume.cli_render``: ``render --algorithm hapt|pt|ptint|iptint``."""
+    register_renderer("hapt", run_hapt, add_arguments)
+    for variant in ptint.VARIANTS:
+        register_renderer(variant, _ptint_runner(variant))

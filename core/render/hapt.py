@@ -56,44 +56,19 @@ from ..volume.model import TetVolume
 from .classification import glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
                      sized_target, transfer_table)
+from .errors import RenderError
+from .iso import MAX_ISO, parse_iso
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 SORTS = ("centroid", "exact")
 FETCHES = ("attributes", "ssbo")
-MAX_ISO = 4
 #: ambient, diffuse, specular, shininess of the head light on iso-surfaces
 DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
 
 
-class HaptError(ValueError):
-    """Bad renderer arguments (mode, iso-values, budget...)."""
-
-
-def parse_iso(iso, scalar_range) -> tuple[np.ndarray, np.ndarray]:
-    """Iso-values in DATA units with RGBA colours -> (normalised values sorted ascending (K,),
-    colours (K, 4)). ``iso``: sequence of ``(value, (r, g, b, a))`` or ``value`` (white, opaque)."""
-    items = []
-    for it in iso:
-        if np.isscalar(it):
-            value, rgba = float(it), (1.0, 1.0, 1.0, 1.0)
-        else:
-            value, rgba = it
-            value = float(value)
-        rgba = tuple(float(x) for x in rgba)
-        if len(rgba) == 3:
-            rgba = rgba + (1.0,)
-        if len(rgba) != 4 or min(rgba) < 0 or max(rgba) > 1:
-            raise HaptError(f"iso colour must be RGB(A) in [0, 1], got {rgba}")
-        items.append((value, rgba))
-    if len(items) > MAX_ISO:
-        raise HaptError(f"at most {MAX_ISO} iso-values, got {len(items)}")
-    lo, hi = scalar_range
-    span = hi - lo if hi > lo else 1.0
-    vals = np.array([(v - lo) / span for v, _ in items], dtype=np.float64)
-    cols = np.array([c for _, c in items], dtype=np.float64).reshape(-1, 4)
-    order = np.argsort(vals, kind="stable")
-    return vals[order], cols[order]
+class HaptError(RenderError):
+    """Bad HAPT arguments (mode, iso-values, budget...)."""
 
 
 def _sort(volume: TetVolume, camera, sort: str) -> np.ndarray:
@@ -333,7 +308,7 @@ class HaptRenderer:
             raise HaptError(f"mode must be one of {MODES}, got {mode!r}")
         if integration not in INTEGRATIONS:
             raise HaptError(f"integration must be one of {INTEGRATIONS}, got {integration!r}")
-        iso_values, iso_colours = parse_iso(iso, self.volume.scalar_range)
+        iso_values, iso_colours = parse_iso(iso, self.volume.scalar_range, HaptError)
         if mode != "dvr" and len(iso_values) == 0:
             raise HaptError(f"mode {mode!r} needs at least one iso-value")
         if mode == "dvr":
@@ -493,9 +468,3 @@ def render_time_series(series, camera, tf, **kw):
             timings.append(t)
     return images, timings
 
-
-def register_cli(register_renderer) -> None:
-    """Hook called by ``core.volume.cli_render`` (``render --algorithm hapt``)."""
-    from .cli import register_cli as _register
-
-    _register(register_renderer)

@@ -45,12 +45,13 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, gl_info, load_program
+from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
                      sized_target, transfer_table, transparent_tets)
-from .hapt import HaptError, parse_iso
+from .errors import RenderError
+from .iso import parse_iso
 
 VARIANTS = ("pt", "ptint", "iptint")
 SORTS = ("centroid", "slices", "exact")
@@ -62,7 +63,7 @@ RESTART = 0xFFFFFFFF
 DEFAULT_SLICES = 256
 
 
-class PtintError(HaptError):
+class PtintError(RenderError):
     """Bad PTINT/IPTINT arguments (variant, iso-values, sort, light...)."""
 
 
@@ -434,12 +435,7 @@ class PtintRenderer:
         if iso_units not in ("normalized", "data"):
             raise PtintError(f"iso_units must be 'normalized' or 'data', got {iso_units!r}")
         rng = self.volume.scalar_range if iso_units == "data" else (0.0, 1.0)
-        try:
-            iso_values, iso_colours = parse_iso(iso, rng)
-        except PtintError:
-            raise
-        except HaptError as exc:
-            raise PtintError(str(exc)) from None
+        iso_values, iso_colours = parse_iso(iso, rng, PtintError)
         if variant == "iptint" and len(iso_values) == 0:
             raise PtintError("variant 'iptint' needs at least one iso-value")
         if variant != "iptint" and len(iso_values):
@@ -585,107 +581,3 @@ def render_ptint(volume, camera, tf, *, variant: str = "ptint", iso=(), iso_unit
     finally:
         r.release()
 
-
-# ---------------------------------------------------------------------------- command line
-def _csv_floats(n, what):
-    def parse(text):
-        import argparse
-
-        try:
-            vals = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            vals = ()
-        if len(vals) != n:
-            raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, got {text!r}")
-        return vals
-
-    return parse
-
-
-def add_arguments(parser) -> None:
-    """PTINT/IPTINT flags of ``render``. Flags HAPT already defines (``--iso`` V:R,G,B,A in data
-    units, ``--mode``, ``--sort``, ``--frames``, ``--rotate``) are shared, not redefined. With
-    ``--algorithm iptint``: ``--mode iso`` = iso-surfaces alone, otherwise DVR + ISO; ``--sort``
-    centroid (default) or exact (MPVONC); ``--slices N`` = the bucket sort."""
-    import argparse
-
-    g = parser.add_argument_group("pt / ptint / iptint options")
-
-    def add(*names, **kw):
-        try:
-            g.add_argument(*names, **kw)
-        except argparse.ArgumentError:  # already defined by another renderer (HAPT): shared
-            pass
-
-    add("--iso", action="append", default=[], metavar="V:R,G,B,A",
-        help="iso-value (data units) and colour; up to 4")
-    add("--mode", choices=("dvr", "iso", "dvr+iso"), default="dvr")
-    add("--sort", choices=("centroid", "exact"), default="centroid")
-    add("--frames", type=int, default=1)
-    add("--rotate", type=float, default=0.0, help="azimuth step per frame (degrees)")
-    add("--slices", type=int, default=0, metavar="N",
-        help="pt/ptint/iptint: bucket sort into N depth slices instead of --sort (thesis 3.3)")
-    add("--lighting", type=_csv_floats(4, "--lighting"), default=None, metavar="KA,KD,KS,SHININESS",
-        help="iptint: Phong coefficients (default 0.25,0.75,0.3,32)")
-    add("--light-dir", type=_csv_floats(3, "--light-dir"), default=None, metavar="X,Y,Z",
-        help="iptint: world direction towards a directional light (default: head light)")
-
-
-def _cli_runner(variant):
-    def run(volume, camera, tf, args):
-        """``render --algorithm pt|ptint|iptint``: returns ``(first image, extra JSON fields)``."""
-        from ..volume.camera import Camera
-        from ..volume.model import VolumeError
-        from .cli import parse_iso_arg
-
-        iso = [parse_iso_arg(s) for s in getattr(args, "iso", None) or []]
-        mode = getattr(args, "mode", "dvr")
-        if variant == "iptint" and not iso:
-            raise VolumeError("--algorithm iptint needs at least one --iso V:R,G,B,A")
-        if variant != "iptint" and iso:
-            raise VolumeError(f"--iso needs --algorithm iptint, not {variant}")
-        if variant != "iptint" and mode != "dvr":
-            raise VolumeError(f"--mode {mode} needs --algorithm iptint, not {variant}")
-        slices = int(getattr(args, "slices", 0) or 0)
-        sort = "slices" if slices > 0 else getattr(args, "sort", "centroid")
-        light = Light.coerce(getattr(args, "lighting", None) or Light())
-        if getattr(args, "light_dir", None) is not None:
-            light = dataclasses.replace(light, direction=tuple(args.light_dir))
-        kw = dict(variant=variant, iso=iso, iso_units="data", iso_only=(mode == "iso"), sort=sort,
-                  slices=slices or DEFAULT_SLICES, light=light)
-        frames = max(1, int(getattr(args, "frames", 1) or 1))
-        where = volume.source or volume.name
-        try:
-            r = PtintRenderer(volume)
-        except HaptError as exc:
-            raise VolumeError(f"{where}: {exc}") from exc
-        try:
-            if frames > 1:
-                r.render(camera, tf, **kw)  # warm-up: shader compilation
-            first, timings = None, []
-            for k in range(frames):
-                cam = camera if k == 0 else Camera.orbit(
-                    args.azimuth + k * args.rotate, args.elevation, fov=args.perspective, size=args.size)
-                img, t = r.render(cam, tf, **kw)
-                first = img if k == 0 else first
-                timings.append(t)
-            per_tet = r.bytes_per_tet()
-        except HaptError as exc:
-            raise VolumeError(f"{where}: {exc}") from exc
-        finally:
-            r.release()
-        keys = ("step1_ms", "readback_ms", "sort_ms", "arrays_ms", "draw_ms", "frame_ms")
-        med = {k: round(float(np.median([t[k] for t in timings])), 2) for k in keys}
-        extra = {"frames": frames, "sort": sort, **med,
-                 "mtets_per_s": round(volume.n_tets / med["frame_ms"] / 1e3, 3),
-                 "cells_drawn": timings[0]["cells_drawn"], "gpu_bytes": timings[0]["gpu_bytes"],
-                 "gpu_bytes_per_tet": round(per_tet, 1), "gl_renderer": gl_info()["gl_renderer"]}
-        return first, extra
-
-    return run
-
-
-def register_cli(register_renderer) -> None:
-    """Hook called by ``core.volume.cli_render``: ``render --algorithm pt|ptint|iptint``."""
-    for i, variant in enumerate(VARIANTS):
-        register_renderer(variant, _cli_runner(variant), add_arguments if i == 0 else None)
