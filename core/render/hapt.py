@@ -51,6 +51,7 @@ import time
 
 import numpy as np
 
+from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import glsl_table
@@ -117,6 +118,11 @@ def centroid_order_fast(centroids: np.ndarray, camera) -> np.ndarray:
     return depth_order(key)
 
 
+#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
+GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets"),
+               "ssbo": requires(430, "geometry_shaders", "float_targets", "storage_buffers")}
+
+
 class HaptRenderer:
     """GPU resources of HAPT for one volume: programs, the streaming buffer, TF/psi textures.
 
@@ -146,6 +152,10 @@ class HaptRenderer:
         if volume.n_tets == 0:
             raise HaptError(f"{volume.source or volume.name}: the volume has no tetrahedra")
         self.ctx = ctx or get_context()
+        try:
+            check_context(GL_REQUIRES[fetch], self.ctx)
+        except GLRequirementError as exc:
+            raise HaptError(f"HAPT fetch={fetch!r} {exc}") from None
         self.volume = volume
         self.fetch = fetch
         self.budget_bytes = int(budget_bytes)
@@ -235,8 +245,8 @@ class HaptRenderer:
         defines = {"TTT_TABLE": glsl_table(), **self.extra_defines}
         if mode == "iso":  # the smallest max_vertices for this many iso-values (it costs speed)
             defines["ISO_MAX_VERTICES"] = 4 * max(1, int(n_iso))
-        if self.fetch == "ssbo":
-            defines["FETCH_SSBO"] = 1
+        if self.fetch == "ssbo":  # storage buffers: the stages compile as #version 430
+            defines.update(FETCH_SSBO=1, GLSL_VERSION=GL_REQUIRES["ssbo"].version)
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
         if mode == "dvr+iso" and not null:

@@ -46,6 +46,7 @@ import time
 import numpy as np
 
 from ..gpu import RenderTarget, get_context, load_program
+from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import TetVolume
 from .classification import fan_triangles, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
@@ -186,6 +187,10 @@ def _padded(a: np.ndarray, rows: int, width: int) -> np.ndarray:
     return out
 
 
+#: GL needed by PT, PTINT and IPTINT (core.gpu.requirements): runs on macOS's 4.1 core profile
+GL_REQUIRES = requires(410, "float_targets", "integer_textures")
+
+
 class PtintRenderer:
     """GPU resources of PTINT / IPTINT for one volume (textures, targets, vertex/index buffers).
 
@@ -197,6 +202,10 @@ class PtintRenderer:
         if volume.n_tets == 0:
             raise PtintError(f"{volume.source or volume.name}: the volume has no tetrahedra")
         self.ctx = ctx or get_context()
+        try:
+            check_context(GL_REQUIRES, self.ctx)
+        except GLRequirementError as exc:
+            raise PtintError(f"PTINT {exc}") from None
         max_tex = int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384))
         self.volume = volume
         self.n_vertices = int(volume.n_vertices)
