@@ -1,105 +1,113 @@
-"""No import cycles inside ``core/`` (issue 15), counting imports inside functions too.
+"""No import cycles inside ``core/`` (DEVELOPERS.md: layers import downward only).
 
-The graph: every ``import`` / ``from ... import`` anywhere in a module of ``core`` (module level or
-inside a function) that names another module of ``core`` (``from .io import load_volume`` names
-``core.volume.io``; ``from . import cli_render`` names ``core.volume.cli_render``). A package's
-``__init__`` running before its submodules is not an edge. Cycles are the strongly connected
-components of more than one module.
+Every ``import`` / ``from ... import`` of a core module, at module level or hidden inside a
+function, is an edge of the module graph; the graph must be acyclic. A package's ``__init__``
+counts as a module of its own, and ``from . import x`` names the submodule ``x`` when one
+exists. The graph is read from the source with :mod:`ast`, so nothing is imported.
 """
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-
-#: Cycles known and owned elsewhere (issue 15 names them); remove an entry when it is fixed --
-#: the test fails on a listed cycle that no longer exists, so the list cannot go stale.
-KNOWN = {frozenset({"core.render.cli", "core.render.hapt"})}
+CORE = Path(__file__).resolve().parents[2] / "core"
 
 
-def _modules() -> dict:
-    mods = {}
-    for p in (ROOT / "core").rglob("*.py"):
-        parts = list(p.relative_to(ROOT).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        mods[".".join(parts)] = p
-    return mods
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(CORE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
 
 
-def import_graph() -> dict:
-    mods = _modules()
-    graph = {m: set() for m in mods}
-    for mod, path in mods.items():
-        package = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in CORE.rglob("*.py")}
+
+
+def _resolve(current: str, is_package: bool, level: int, module: str | None) -> str:
+    base = current.split(".") if is_package else current.split(".")[:-1]
+    if level > 1:
+        base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``{module: {core modules it imports}}`` for every module of core/."""
+    modules = _modules()
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        is_package = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
             targets = []
-            if isinstance(node, ast.Import):
-                targets = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                base = package[:len(package) - node.level + 1] if node.level else []
-                target = ".".join(base + (node.module.split(".") if node.module else []))
-                targets = [f"{target}.{a.name}" if f"{target}.{a.name}" in mods else target for a in node.names]
-            graph[mod].update(t for t in targets if t in mods and t != mod)
+            if isinstance(node, ast.ImportFrom):
+                if node.level == 0:
+                    if not (node.module or "").startswith("core"):
+                        continue
+                    base = node.module
+                else:
+                    base = _resolve(name, is_package, node.level, node.module)
+                targets.append(base)
+                targets += [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in modules]
+            elif isinstance(node, ast.Import):
+                targets += [a.name for a in node.names if a.name.startswith("core")]
+            for t in targets:
+                if t in modules and t != name:
+                    graph[name].add(t)
     return graph
 
 
-def cycles(graph) -> list:
-    """Strongly connected components with more than one module (Tarjan, iterative)."""
-    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
-    for start in graph:
-        if start in index:
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan, iterative)."""
+    index, low, on_stack, stack, out = {}, {}, set(), [], []
+    counter = 0
+    for root in sorted(graph):
+        if root in index:
             continue
-        work = [(start, iter(sorted(graph[start])))]
-        index[start] = low[start] = counter[0]
-        counter[0] += 1
-        stack.append(start)
-        on.add(start)
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
         while work:
-            v, it = work[-1]
-            w = next(it, None)
-            if w is not None:
-                if w not in index:
-                    index[w] = low[w] = counter[0]
-                    counter[0] += 1
-                    stack.append(w)
-                    on.add(w)
-                    work.append((w, iter(sorted(graph[w]))))
-                elif w in on:
-                    low[v] = min(low[v], index[w])
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = counter
+                    counter += 1
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
                 continue
             work.pop()
             if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[v])
-            if low[v] == index[v]:
-                comp = set()
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
                 while True:
-                    w = stack.pop()
-                    on.discard(w)
-                    comp.add(w)
-                    if w == v:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
                         break
-                if len(comp) > 1:
-                    out.append(frozenset(comp))
+                if len(component) > 1:
+                    out.append(sorted(component))
     return out
 
 
-def test_detector_finds_a_planted_cycle():
-    g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": set()}
-    assert cycles(g) == [frozenset({"a", "b", "c"})]
+def test_the_graph_sees_function_level_imports():
+    graph = import_graph()
+    assert "core.volume.model" in graph["core.volume.io.off"]  # module level
+    assert "core.volume.reference" in graph["core.volume.cli_render"]  # inside a function
 
 
-def test_function_level_imports_are_edges():
-    g = import_graph()
-    assert "core.volume.io.off" in g["core.volume.io"]  # load_volume imports its readers inside
-    assert "core.volume.cli_render" in g["core.volume.__main__"]  # build_parser imports it inside
+def test_cycles_are_found():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_no_import_cycles_in_core():
-    found = set(cycles(import_graph()))
-    new = found - KNOWN
-    assert not new, f"import cycles in core/: {[sorted(c) for c in new]}"
-    gone = KNOWN - found
-    assert not gone, f"fixed, remove from KNOWN: {[sorted(c) for c in gone]}"
-    assert not any(m.startswith("core.volume") for c in found for m in c)
+def test_core_has_no_import_cycles():
+    found = cycles(import_graph())
+    assert not found, "import cycles in core/: " + "; ".join(" <-> ".join(c) for c in found)
