@@ -11,21 +11,22 @@ still need a mesh without NaNs, repeated vertices, degenerate faces or unreferen
 * ``source_vertex[i]`` is the first caller vertex welded into cleaned vertex ``i``.
 
 Holes and non-manifold edges are kept (counted in ``report``): the descriptor handles them.
+Files are read by ``mesh_files.load_mesh`` (re-exported here).
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MeshError", "CleanMesh", "clean_mesh", "load_mesh", "MESH_EXTENSIONS"]
+from .mesh_files import MESH_EXTENSIONS, MeshError, load_mesh
 
-MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".off")
+__all__ = ["MeshError", "CleanMesh", "clean_mesh", "load_mesh", "local_frame", "MESH_EXTENSIONS",
+           "SCALE_RANGE"]
 
-
-class MeshError(ValueError):
-    """Bad mesh input: the message names the source and the problem."""
+#: Mesh sizes (bounding-box diagonals) the dual space accepts: its heightmaps are float32 in the
+#: mesh's units, and heights down to 1e-6 of the size must stay normal float32 numbers.
+SCALE_RANGE = (2.0 ** -110, 2.0 ** 110)
 
 
 @dataclass
@@ -41,6 +42,29 @@ class CleanMesh:
     @property
     def n_input(self) -> int:
         return int(self.vertex_map.shape[0])
+
+
+def local_frame(points, name="mesh"):
+    """(origin (3,), scale) of the local coordinates ``(points - origin) / scale`` in which the
+    SAMPLE stages compute: origin the bounding-box centre, scale the power of two nearest the
+    bounding-box diagonal (dividing by it is exact in floating point, so only the translation
+    rounds).  A mesh 1e8 from the origin or 1e-30 / 1e30 across then has coordinates of order 1,
+    where float32 (Embree, stored heights) and the absolute tolerances of the stages hold.
+    Raises ``MeshError`` for an empty, non-finite or out-of-range (``SCALE_RANGE``) extent."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        raise MeshError(f"{name}: no vertices")
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    origin = lo / 2.0 + hi / 2.0  # halves first: no overflow near the float64 limit
+    half = (hi / 2.0 - lo / 2.0)
+    diag = 2.0 * float(np.linalg.norm(half)) if np.all(np.isfinite(half)) else np.inf
+    if not np.isfinite(diag) or not np.all(np.isfinite(origin)):
+        raise MeshError(f"{name}: the mesh's extent is not finite")
+    if not SCALE_RANGE[0] <= diag <= SCALE_RANGE[1]:
+        raise MeshError(f"{name}: the mesh is {diag:.3g} units across; SAMPLE supports sizes from "
+                        f"{SCALE_RANGE[0]:.2g} to {SCALE_RANGE[1]:.2g} (float32 heightmaps): "
+                        "rescale the mesh")
+    return origin, float(2.0 ** np.round(np.log2(diag)))
 
 
 def _validate(vertices, faces, name):
@@ -168,30 +192,3 @@ def clean_mesh(vertices, faces, weld_tolerance: float = 1e-7, name: str = "mesh"
     report["faces"] = int(len(faces_out))
     return CleanMesh(vertices_out, faces_out.astype(np.int64), vertex_map.astype(np.int64),
                      source_vertex.astype(np.int64), report)
-
-
-def load_mesh(path):
-    """Read a triangle mesh (.obj, .ply, .stl, .off) with trimesh; returns (vertices, faces).
-
-    Uses ``trimesh.load(path, force='mesh', process=False)`` so the vertex order is the file's.
-    Raises ``MeshError`` naming the file on any problem.
-    """
-    path = os.fspath(path)
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in MESH_EXTENSIONS:
-        raise MeshError(f"{path}: unsupported mesh format {ext!r} (expected one of "
-                        f"{', '.join(MESH_EXTENSIONS)})")
-    if not os.path.isfile(path):
-        raise MeshError(f"{path}: no such file")
-    import trimesh
-
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many exception types for bad files
-        raise MeshError(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})") from None
-    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
-    if len(vertices) == 0 or len(faces) == 0:
-        raise MeshError(f"{path}: no triangles in file ({len(vertices)} vertices, "
-                        f"{len(faces)} faces)")
-    return vertices, faces
