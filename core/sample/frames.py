@@ -8,20 +8,40 @@ propagation a starting alignment (thesis 4.1, "Propagating Mesh Processing").
 * normal ``w``: angle-weighted average of the incident unit face normals (Thurmer & Wuthrich;
   area-weighted as an option; fallback where they cancel: the normal of the largest incident
   face);
-* ``tangent_u``: a principal direction, projected onto the tangent plane: by default from
-  pymeshlab's quadric fitting, optionally the maximal-curvature direction of a least-squares shape
-  operator over each one ring (``method="shape_operator"``); where it is undefined
-  (flat or umbilic regions, degenerate fits, nearly parallel to the normal, or pymeshlab
-  unavailable/failed) a stable fallback: the world axis least aligned with the normal, projected
-  onto the tangent plane;
+* ``tangent_u``: the maximal-curvature direction of a least-squares shape operator over each one
+  ring (``shape_operator_directions``), projected onto the tangent plane; where it is undefined
+  (flat or umbilic regions, degenerate fits, nearly parallel to the normal) a stable fallback:
+  the world axis least aligned with the normal, projected onto the tangent plane;
 * ``tangent_v = w x u`` so that (u, v, w) is right-handed (u x v = w).
+
+Why not pymeshlab's quadric fitting (``compute_curvature_principal_directions_per_vertex``, the
+default until issue 11): it aborts the whole process with "double free or corruption" -- no
+exception, Blender dies with the user's work -- on open jittered sheets, folds and meshes scaled to
+1e-30 or 1e30, and measured against the shape operator (``bench/sample_frames.py``, each case in
+its own process, pymeshlab 2025.7) it is never better:
+* exact principal directions (Monge patch z = f(x, y) on regular, stretched and jittered
+  triangulations; a cylinder on a regular and a jittered one): angle to the maximal-|k|
+  direction median 0.4-0.5 degrees (p90 1.0-1.5) for the shape operator, 44-47 degrees (p90 ~90)
+  for pymeshlab, which also misses the nearest principal direction by 33-37 degrees at the 90th
+  percentile (1.7-12 degrees median) and 34 degrees on the jittered cylinder;
+* planted copies (tests/core/sample_synthetic.py, seeds 1-2, every copy centre queried; the
+  re-triangulated propagation test, seeds 0-9, 30 copies mapped): query precision and recall
+  1.0 with both; propagation mapping error median 0.028 eps, largest 0.086 eps with both;
+* real meshes: bumpy-cube, every bump's 5 nearest regions on the other bumps with both;
+  cycloidal gear lobes (tests/core/test_real_meshes.py's metric) precision p10 / median
+  0.27 / 0.89 and lobe recall 0.42 / 0.69 with the shape operator, 0.30 / 0.90 and 0.44 / 0.71
+  with pymeshlab -- whose quadric fitting fails on the gear and left all 21,384 vertices with the
+  fallback axis frame, i.e. that row compares the shape operator with world-axis frames;
+* time: 0.3 s (bumpy-cube, 20K vertices) and 0.9 s (armadillo, 43K) vs 1.2 s and 1.6 s.
+So the shape operator is the only estimate; pymeshlab stays in ``bench/sample_frames.py`` as the
+peer of that measurement, run in child processes.
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NORMAL_WEIGHTINGS", "vertex_normals", "principal_directions",
-           "shape_operator_directions", "vertex_frames", "fallback_tangent"]
+__all__ = ["NORMAL_WEIGHTINGS", "vertex_normals", "shape_operator_directions", "vertex_frames",
+           "fallback_tangent"]
 
 
 NORMAL_WEIGHTINGS = ("angle", "area")
@@ -94,32 +114,6 @@ def fallback_tangent(normals) -> np.ndarray:
     axis[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
     t = axis - np.sum(axis * n, axis=1, keepdims=True) * n
     return t / np.linalg.norm(t, axis=1, keepdims=True)
-
-
-def principal_directions(vertices, faces):
-    """First principal curvature direction per vertex by pymeshlab quadric fitting, (N, 3).
-
-    Returns None when pymeshlab is unavailable or fails (the caller falls back).  ``autoclean``
-    is off so pymeshlab keeps the vertex order and count.
-    """
-    try:
-        import pymeshlab  # lazily: inside Blender, bpy must be imported first (DEVELOPERS.md)
-    except ImportError:
-        return None
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int32)
-    try:
-        ms = pymeshlab.MeshSet()
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f))
-        ms.compute_curvature_principal_directions_per_vertex(method="Quadric Fitting",
-                                                             autoclean=False)
-        d1 = np.asarray(ms.current_mesh().vertex_curvature_principal_dir1_matrix(),
-                        dtype=np.float64)
-    except Exception:
-        return None
-    if d1.shape != v.shape:
-        return None
-    return d1
 
 
 def shape_operator_directions(vertices, faces, normals, smoothing: int = 1):
@@ -195,17 +189,13 @@ def shape_operator_directions(vertices, faces, normals, smoothing: int = 1):
     return out
 
 
-def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "pymeshlab",
+def vertex_frames(vertices, faces, min_projection: float = 0.1, method="shape_operator",
                   normal_weighting: str = "angle"):
     """Local frames: (normals, tangent_u, tangent_v, curvature_used), each (N, 3) / (N,) bool.
 
-    ``method``: "pymeshlab" (default, ``principal_directions``: pymeshlab's quadric fitting) or
-    "shape_operator" (``shape_operator_directions``).  Measured: pymeshlab 2025.7's quadric fitting
-    returns directions that depend on the triangulation's aspect ratio (on a regular cylinder
-    25 to 90 degrees off the true principal directions); the shape operator finds them exactly
-    there.  The descriptor does not depend on the choice (Zernike magnitudes); the default stays
-    pymeshlab's because the propagation tests were tuned with it.
-
+    ``method``: "shape_operator" (``shape_operator_directions``, the only built-in estimate, see
+    the module docstring) or a callable ``(vertices, faces, normals) -> (N, 3)`` first principal
+    directions (None or zero rows where undefined), e.g. a peer estimate in a benchmark.
     ``normal_weighting``: "angle" (default) or "area", see ``vertex_normals``.
 
     ``curvature_used[i]`` is False where the fallback tangent was taken (principal direction
@@ -214,10 +204,11 @@ def vertex_frames(vertices, faces, min_projection: float = 0.1, method: str = "p
     normals = vertex_normals(vertices, faces, weighting=normal_weighting)
     if method == "shape_operator":
         d1 = shape_operator_directions(vertices, faces, normals)
-    elif method == "pymeshlab":
-        d1 = principal_directions(vertices, faces)
+    elif callable(method):
+        d1 = method(vertices, faces, normals)
     else:
-        raise ValueError(f"vertex_frames: unknown method {method!r}")
+        raise ValueError(f"vertex_frames: unknown method {method!r} (use 'shape_operator' or a "
+                         "callable)")
     tangent_u = fallback_tangent(normals)
     used = np.zeros(len(normals), dtype=bool)
     if d1 is not None:

@@ -19,6 +19,19 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes")
 
 
+def _bumpy_sphere():
+    """A generated stand-in for ../shared's bumpy.off (tests run with nothing beside the repo):
+    an icosphere (2,562 vertices, 5,120 faces) with 12 radial bumps at the icosahedron corners."""
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=4)
+    v = np.asarray(s.vertices, np.float64)
+    corners = trimesh.creation.icosahedron().vertices
+    corners = corners / np.linalg.norm(corners, axis=1, keepdims=True)
+    bump = np.exp(-np.linalg.norm(v[:, None] - corners[None], axis=2) ** 2 / 0.02).sum(axis=1)
+    return v * (1 + 0.1 * bump)[:, None], np.asarray(s.faces, np.int64)
+
+
 @pytest.fixture(scope="module")
 def planted():
     surface = planted_surface(copies=6, distractors=6, seed=1)
@@ -111,7 +124,7 @@ def test_clean_mesh_planted_defects():
 
 
 def test_messy_mesh_builds_and_maps_back():
-    v, f = load_mesh(os.path.join(MESHES, "bumpy.off"))
+    v, f = _bumpy_sphere()
     rng = np.random.default_rng(0)
     n = len(v)
     dup = rng.choice(n, 50, replace=False)
@@ -160,15 +173,20 @@ def test_progress_and_cancel(planted):
 def test_cli_build(tmp_path):
     out = tmp_path / "bumpy.npz"
     env = dict(os.environ, PYTHONPATH=ROOT)
+    v, f = _bumpy_sphere()
+    mesh_file = tmp_path / "bumpy.off"
+    mesh_file.write_text(f"OFF\n{len(v)} {len(f)} 0\n"
+                         + "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in v)
+                         + "".join(f"3 {a} {b} {c}\n" for a, b, c in f))
     run = subprocess.run([sys.executable, "-m", "core.sample", "build",
-                          os.path.join(MESHES, "bumpy.off"), "--out", str(out)],
+                          str(mesh_file), "--out", str(out)],
                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     line = json.loads(run.stdout.strip().splitlines()[-1])
-    assert line["vertices"] == 1250 and line["faces"] == 2496
+    assert line["vertices"] == 2562 and line["faces"] == 5120
     for key in ("heightmap_s", "zernike_s", "region_s", "total_s", "peak_memory_mb"):
         assert line[key] >= 0
-    assert DualSpace.load(out).descriptors.shape == (1250, 25)
+    assert DualSpace.load(out).descriptors.shape == (2562, 25)
     bad = tmp_path / "broken.obj"
     bad.write_text("v 0 0 0\nf 1 2 3\n")
     for mesh in (str(bad), str(tmp_path / "missing.ply"), str(tmp_path / "x.xyz")):
@@ -246,8 +264,7 @@ def test_frames_on_cylinder_and_plane():
     # maximal curvature: around the circumference (u perpendicular to the axis)
     assert np.all(np.abs(u[inner, 2]) < 0.01)
     assert used[inner].all()
-    # pymeshlab's quadric fitting (the default) gives valid right-handed tangent frames; its
-    # directions are not the principal ones here (measured 25 degrees off the axis)
+    # the default method gives valid right-handed tangent frames
     n2, u2, w2, _ = vertex_frames(v, f)
     assert np.allclose(np.cross(u2, w2), n2, atol=1e-9)
     assert np.allclose(np.einsum("ij,ij->i", u2, n2), 0, atol=1e-9)
