@@ -30,7 +30,7 @@ import numpy as np
 
 from .frames import NORMAL_WEIGHTINGS, vertex_frames
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
-from .mesh import clean_mesh
+from .mesh import clean_mesh, local_frame
 from .region import region_descriptors
 from .zernike import magnitudes as zernike_magnitudes, zernike_basis
 
@@ -42,6 +42,35 @@ DEFAULT_GRID = 16
 DEFAULT_ORDER = 8
 DEFAULT_THRESHOLD_FRACTION = 0.2
 FORMAT_VERSION = 1
+#: Largest heightmap grid and Zernike order accepted (the add-on offers 64 and 16): a 64 x 64
+#: float32 heightmap is 16 KiB per vertex; equation 4.2's alternating sums lose digits in float64
+#: beyond order ~24.
+MAX_GRID = 64
+MAX_ORDER = 24
+
+
+def _validated(name, radius, grid, order, threads):
+    """Checked build parameters (radius, grid, order, threads); ValueError naming the parameter."""
+    try:
+        radius = float(radius)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: radius must be a number, got {radius!r}") from None
+    if not 0 < radius < 1:  # also rejects NaN
+        raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
+                         f"got {radius}")
+    out = []
+    for label, value, lo, hi in (("grid", grid, 2, MAX_GRID), ("order", order, 0, MAX_ORDER),
+                                 ("threads", threads, 1, 256)):
+        if isinstance(value, (float, np.floating)) and not float(value).is_integer():
+            raise ValueError(f"{name}: {label} must be an integer, got {value!r}")
+        try:
+            value = int(value)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"{name}: {label} must be an integer, got {value!r}") from None
+        if not lo <= value <= hi:
+            raise ValueError(f"{name}: {label} must be in [{lo}, {hi}], got {value}")
+        out.append(value)
+    return (radius, *out)
 
 
 def orient_frames(tangent_u, tangent_v, heightmaps):
@@ -82,6 +111,26 @@ def mesh_hash(vertices, faces) -> str:
     h.update(v.tobytes())
     h.update(f.tobytes())
     return h.hexdigest()
+
+
+def _check_arrays(path, a, grid):
+    """Shapes and index ranges of a loaded space agree (a damaged file fails here, one line)."""
+    n = len(a["vertices"])
+    rows = {"vertices": (n, 3), "normals": (n, 3), "tangent_u": (n, 3), "tangent_v": (n, 3),
+            "source_vertex": (n,), "heightmaps": (n, grid, grid)}
+    bad = [k for k, shape in rows.items() if a[k].shape != shape]
+    k = a["descriptors"].shape[1:] if a["descriptors"].ndim == 2 else None
+    if k is None or a["descriptors"].shape[0] != n or a["magnitudes"].shape != a["descriptors"].shape:
+        bad.append("descriptors")
+    f, vm = a["faces"], a["vertex_map"]
+    if f.ndim != 2 or f.shape[1:] != (3,) or (f.size and (f.min() < 0 or f.max() >= n)):
+        bad.append("faces")
+    if vm.ndim != 1 or (vm.size and (vm.min() < -1 or vm.max() >= n)):
+        bad.append("vertex_map")
+    if not bad and not np.all(np.isfinite(a["descriptors"])):
+        bad.append("descriptors (non-finite)")
+    if bad:
+        raise ValueError(f"{path}: corrupt dual space file (inconsistent {', '.join(bad)})")
 
 
 _ARRAYS = ("vertices", "faces", "vertex_map", "source_vertex", "normals", "tangent_u",
@@ -130,12 +179,7 @@ class DualSpace:
         the vertex normals of the frames, "angle" (default) or "area" (``frames.vertex_normals``;
         recorded in ``report``).
         """
-        if not 0 < float(radius) < 1:
-            raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
-                             f"got {radius}")
-        if int(grid) < 2 or int(order) < 0:
-            raise ValueError(f"{name}: need grid >= 2 and order >= 0, got {grid}, {order}")
-        grid, order = int(grid), int(order)
+        radius, grid, order, threads = _validated(name, radius, grid, order, threads)
         if normal_weighting not in NORMAL_WEIGHTINGS:
             raise ValueError(f"{name}: unknown normal_weighting {normal_weighting!r} "
                              f"(use one of {', '.join(NORMAL_WEIGHTINGS)})")
@@ -153,18 +197,21 @@ class DualSpace:
         report(0.0, "clean")
         digest = mesh_hash(vertices, faces)
         mesh = clean_mesh(vertices, faces, name=name)
+        # every stage computes in local coordinates (mesh.local_frame: bbox centre, power-of-two
+        # scale), results with units are mapped back below
+        origin, scale = local_frame(mesh.vertices, name=name)
+        local = (mesh.vertices - origin) / scale
         mark()
         report(0.02, "frames")
-        normals, tu, tv, used = vertex_frames(mesh.vertices, mesh.faces,
+        normals, tu, tv, used = vertex_frames(local, mesh.faces,
                                               normal_weighting=normal_weighting)
         mark()
-        diag = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
-        eps = float(radius) * diag
+        eps_local = float(radius) * float(np.linalg.norm(local.max(axis=0) - local.min(axis=0)))
         report(0.08, "heightmaps")
-        scene = EmbreeIntersector(mesh.vertices, mesh.faces)
-        hm = compute_heightmaps(mesh.vertices, mesh.faces, mesh.vertices, normals, tu, tv, eps,
+        scene = EmbreeIntersector(local, mesh.faces)
+        hm = compute_heightmaps(local, mesh.faces, local, normals, tu, tv, eps_local,
                                 grid=grid, intersector=scene, threads=threads,
-                                side=surface_side(mesh.vertices, mesh.faces, normals),
+                                side=surface_side(local, mesh.faces, normals),
                                 progress=lambda f: (progress is None
                                                     or progress(0.08 + 0.8 * f, "heightmaps")
                                                     is not False))
@@ -173,10 +220,12 @@ class DualSpace:
         tu, tv, hm = orient_frames(tu, tv, hm)
         mark()
         report(0.88, "zernike")
-        mags = zernike_magnitudes(hm, zernike_basis(grid, order), scale=eps)
+        mags = zernike_magnitudes(hm, zernike_basis(grid, order), scale=eps_local)
         mark()
         report(0.9, "region")
-        desc = region_descriptors(mesh.vertices, mags, sigma=eps / 2.0, cutoff=2.0)
+        desc = region_descriptors(local, mags, sigma=eps_local / 2.0, cutoff=2.0)
+        eps = eps_local * scale
+        hm *= np.float32(scale)  # heights in the mesh's units (exact: a power of two)
         mark()
         report(1.0, "done")
         info = dict(mesh.report)
@@ -263,18 +312,24 @@ class DualSpace:
             raise FileNotFoundError(f"{path}: no such dual space file") from None
         except Exception as exc:
             raise ValueError(f"{path}: not a dual space .npz ({exc})") from None
-        with data:
-            missing = [k for k in _ARRAYS + ("params", "mesh_hash") if k not in data.files]
-            if missing:
-                raise ValueError(f"{path}: not a dual space file (missing {', '.join(missing)})")
-            eps, radius, grid, order, version = data["params"].tolist()
-            if int(version) != FORMAT_VERSION:
-                raise ValueError(f"{path}: dual space format {int(version)} is not supported "
-                                 f"(expected {FORMAT_VERSION})")
-            arrays = {k: data[k] for k in _ARRAYS}
-            stored = str(data["mesh_hash"])
-            timings = ast.literal_eval(str(data["timings"])) if "timings" in data.files else {}
-            info = ast.literal_eval(str(data["report"])) if "report" in data.files else {}
+        try:
+            with data:
+                missing = [k for k in _ARRAYS + ("params", "mesh_hash") if k not in data.files]
+                if missing:
+                    raise ValueError(f"{path}: not a dual space file (missing {', '.join(missing)})")
+                eps, radius, grid, order, version = data["params"].tolist()
+                if int(version) != FORMAT_VERSION:
+                    raise ValueError(f"{path}: dual space format {int(version)} is not supported "
+                                     f"(expected {FORMAT_VERSION})")
+                arrays = {k: data[k] for k in _ARRAYS}
+                stored = str(data["mesh_hash"])
+                timings = ast.literal_eval(str(data["timings"])) if "timings" in data.files else {}
+                info = ast.literal_eval(str(data["report"])) if "report" in data.files else {}
+            _check_arrays(path, arrays, int(grid))
+        except Exception as exc:  # a damaged zip member, a truncated array, a bad header
+            if isinstance(exc, ValueError) and str(exc).startswith(path):
+                raise
+            raise ValueError(f"{path}: corrupt dual space file ({type(exc).__name__}: {exc})") from None
         if (vertices is None) != (faces is None):
             raise ValueError(f"{path}: give both vertices and faces to check the mesh, or neither")
         if vertices is not None:

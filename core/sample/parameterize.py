@@ -19,6 +19,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .exemplar import ExemplarRegion, exemplar_region
+from .propagate import plan_propagation, propagate_attribute
+
 __all__ = ["ParameterizationError", "boundary_loops", "mean_value_weights", "harmonic_solve",
            "mean_value_parameterization", "xatlas_parameterization", "exemplar_parameterization",
            "propagate_parameterization"]
@@ -179,7 +182,9 @@ def xatlas_parameterization(vertices, faces):
     ok = np.isfinite(uv[:, 0])
     if ok.any():
         lo, hi = uv[ok].min(axis=0), uv[ok].max(axis=0)
-        scale = max(float(np.max(hi - lo)), 1e-12)
+        scale = float(np.max(hi - lo))
+        if not scale > 0:
+            raise ParameterizationError("xatlas returned a degenerate chart (all UVs equal)")
         uv[ok] = (uv[ok] - (lo + hi) / 2) * (2.0 / scale)
     return uv, int(np.sum(counts > 1))
 
@@ -190,14 +195,13 @@ def exemplar_parameterization(space, exemplar, method="mvc"):
     method "mvc": Floater mean value coordinates onto the unit disc; "xatlas": the alternative.
     The patch is the exemplar's faces; vertices of the region that no face uses stay NaN.
     """
-    from .propagate import ExemplarRegion, exemplar_region
-
     if not isinstance(exemplar, ExemplarRegion):
         exemplar = exemplar_region(space, exemplar)
     V = np.asarray(space.vertices, dtype=np.float64)
     local = -np.ones(V.shape[0], dtype=np.int64)
     local[exemplar.vertices] = np.arange(exemplar.vertices.shape[0])
-    pv = V[exemplar.vertices]
+    # local coordinates (centre at 0, unit the region radius): xatlas works in float32
+    pv = (V[exemplar.vertices] - V[exemplar.centre]) / float(exemplar.radius)
     pf = local[exemplar.faces]
     if method == "mvc":
         uv_local = mean_value_parameterization(pv, pf)
@@ -218,8 +222,6 @@ def propagate_parameterization(space, exemplar, targets, method="mvc", plan=None
     assigned, not blended (a UV has no value to blend with).  Texture coordinates in [0, 1] are
     (uv + 1) / 2.
     """
-    from .propagate import plan_propagation, propagate_attribute
-
     uv, exemplar = exemplar_parameterization(space, exemplar if plan is None else plan.exemplar, method)
     if plan is None:
         plan = plan_propagation(space, exemplar, targets, **plan_options)

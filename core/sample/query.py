@@ -133,7 +133,8 @@ def non_overlapping_centres(positions, order, region_radius, exclude=(), limit=N
     ex = np.atleast_1d(np.asarray(exclude, dtype=np.int64))
     for block in range(0, ex.shape[0], 256):
         e = positions[ex[block:block + 256]]
-        d2 = (np.einsum("ij,ij->i", pts, pts)[:, None] - 2.0 * pts @ e.T
+        q, e = pts - e[0], e - e[0]  # about a local origin: keeps its digits far from the origin
+        d2 = (np.einsum("ij,ij->i", q, q)[:, None] - 2.0 * q @ e.T
               + np.einsum("ij,ij->i", e, e)[None, :])
         alive &= np.all(d2 >= r2 * (1 - 1e-12), axis=1) if e.shape[0] else True
     live = np.flatnonzero(alive)
