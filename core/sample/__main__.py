@@ -1,15 +1,21 @@
 """``python -m core.sample build MESH --out SPACE.npz`` (thesis 4.1: build the dual space).
 
 Prints one JSON line (vertices, faces, heightmap_s, zernike_s, region_s, total_s,
-peak_memory_mb).  Errors: one line naming the file on stderr, exit status 2.  The ``query`` and
-``propagate`` subcommands come from ``core.sample.cli_edit.register(subparsers)`` when present.
+peak_memory_mb).  Errors: one line naming the file (or the parameter) on stderr, exit status 2;
+parameters and the output folder are checked before the mesh is read.  An unexpected exception
+is still one line (exit status 3; ``VOLSAMPLE_DEBUG=1`` prints the traceback).  The ``query`` and
+``propagate`` subcommands come from ``core.sample.cli_edit.register(subparsers)``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import sys
+import traceback
+
+from . import cli_edit
 
 
 def _peak_memory_mb() -> float:
@@ -17,9 +23,15 @@ def _peak_memory_mb() -> float:
 
 
 def _build(args) -> int:
-    from .dual_space import DualSpace
+    from .dual_space import DualSpace, _validated
     from .mesh import MeshError, load_mesh
 
+    try:
+        _validated(args.mesh, args.radius, args.grid, args.order, args.threads)
+        cli_edit.check_output(args.out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         vertices, faces = load_mesh(args.mesh)
         space = DualSpace.build(vertices, faces, radius=args.radius, grid=args.grid,
@@ -55,14 +67,16 @@ def main(argv=None) -> int:
     build.add_argument("--order", type=int, default=8, help="Zernike order")
     build.add_argument("--threads", type=int, default=2, help="ray-casting threads")
     build.set_defaults(func=_build)
-    import importlib.util
-
-    if importlib.util.find_spec(f"{__package__}.cli_edit") is not None:
-        from . import cli_edit
-
-        cli_edit.register(sub)
+    cli_edit.register(sub)
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except Exception as exc:  # never a traceback for the user: one line, naming the input
+        if os.environ.get("VOLSAMPLE_DEBUG"):
+            traceback.print_exc()
+        print(f"error: {args.mesh}: unexpected {type(exc).__name__} in {args.command}: {exc}",
+              file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-__all__ = ["register", "write_obj"]
+__all__ = ["register", "write_obj", "check_output", "check_arguments"]
 
 
 def register(subparsers) -> None:
@@ -54,6 +54,46 @@ def register(subparsers) -> None:
             p.set_defaults(func=_query)
 
 
+def check_output(path) -> None:
+    """ValueError unless ``path`` can be written: its folder exists and is writable, and it is
+    not a folder (checked before any work)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: is a folder, not an output file")
+    if not os.path.isdir(folder):
+        raise ValueError(f"{path}: the output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{path}: the output folder {folder} is not writable")
+
+
+def _finite(value, flag, low=None, high=None, low_open=False):
+    if value is None:
+        return
+    ok = np.isfinite(value) and (low is None or (value > low if low_open else value >= low)) and (
+        high is None or value <= high)
+    if not ok:
+        lo = "" if low is None else ("(" if low_open else "[") + f"{low:g}"
+        hi = "" if high is None else f"{high:g}]"
+        where = f" in {lo or '(-inf'}, {hi or 'inf)'}" if (low is not None or high is not None) else ""
+        raise ValueError(f"{flag} must be a finite number{where}, got {value}")
+
+
+def check_arguments(args) -> None:
+    """The query/propagate parameters, checked before any file is read (ValueError naming the
+    parameter)."""
+    _finite(args.threshold, "--threshold", 0.0)
+    if args.k is not None and args.k < 1:
+        raise ValueError(f"--k must be at least 1, got {args.k}")
+    _finite(args.region_radius, "--region-radius", 0.0, 1.0, low_open=True)
+    if getattr(args, "apply", None) is not None:
+        _finite(args.crater_radius, "--crater-radius", 0.0, 1.0, low_open=True)
+        _finite(args.depth, "--depth")
+        if args.apply == "edit" and not args.edited:
+            raise ValueError("--apply edit needs --edited EDITED_MESH")
+        check_output(args.out)
+
+
 def _fail(msg, path=None) -> int:
     """One line on stderr, naming the file when the message does not already."""
     text = str(msg)
@@ -77,8 +117,6 @@ def _load(args):
         raise ValueError(f"{args.mesh}: vertex {args.vertex} is not used by any face")
     diag = float(np.linalg.norm(space.vertices.max(axis=0) - space.vertices.min(axis=0)))
     radius = space.eps if args.region_radius is None else float(args.region_radius) * diag
-    if not radius > 0:
-        raise ValueError(f"--region-radius must be positive, got {args.region_radius}")
     return vertices, faces, space, cleaned, radius
 
 
@@ -99,6 +137,7 @@ def _query(args) -> int:
     from .mesh import MeshError
 
     try:
+        check_arguments(args)
         t0 = time.perf_counter()
         _, _, space, cleaned, radius = _load(args)
         t1 = time.perf_counter()
@@ -113,11 +152,13 @@ def _query(args) -> int:
 
 def write_obj(path, vertices, faces, uv=None) -> None:
     """Write an OBJ: v lines, vt lines for the vertices with finite UVs (texture coordinates), and
-    faces with v/vt where all three corners have UVs, plain v elsewhere."""
+    faces with v/vt where all three corners have UVs, plain v elsewhere.  Positions are written
+    with 17 significant digits (they read back exactly: a mesh 1e8 from the origin keeps its
+    millimetres)."""
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
     lines = ["# VolSample SAMPLE propagation"]
-    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in V]
+    lines += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
     if uv is None:
         lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
     else:
@@ -142,10 +183,9 @@ def _propagate(args) -> int:
     from .propagate import PropagationError, exemplar_region
 
     try:
+        check_arguments(args)
         vertices, faces, space, cleaned, radius = _load(args)
         if args.apply == "edit":
-            if not args.edited:
-                raise ValueError("--apply edit needs --edited EDITED_MESH")
             ev, ef = load_mesh(args.edited)
             if ev.shape != vertices.shape or not np.array_equal(ef, faces):
                 raise ValueError(f"{args.edited}: the edited mesh must have the topology of {args.mesh} "
