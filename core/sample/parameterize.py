@@ -11,7 +11,9 @@ linear system is solved with scipy's spsolve (both coordinates at once).  The we
 positive, so the map of a disc-topology patch with a convex boundary image is a bijection (Floater
 2003, no flipped triangles), and on a planar mesh mean value coordinates reproduce linear functions.
 
-xatlas is offered as the alternative (``xatlas_parameterization``).
+xatlas is offered as the alternative (``xatlas_parameterization``).  The exemplar may also bring
+its own UVs (the artist's UV map, thesis 4.2: "any standard procedure"): ``exemplar_uvs_from_corners``
+turns per-corner UVs into per-vertex ones where the exemplar has no seam.
 """
 from __future__ import annotations
 
@@ -22,13 +24,58 @@ import scipy.sparse.linalg as spla
 from .exemplar import ExemplarRegion, exemplar_region
 from .propagate import plan_propagation, propagate_attribute
 
-__all__ = ["ParameterizationError", "boundary_loops", "mean_value_weights", "harmonic_solve",
+__all__ = ["ParameterizationError", "exemplar_uvs_from_corners", "boundary_loops", "mean_value_weights", "harmonic_solve",
            "mean_value_parameterization", "xatlas_parameterization", "exemplar_parameterization",
            "propagate_parameterization"]
 
 
 class ParameterizationError(ValueError):
     """The patch cannot be parameterized (no boundary, non-manifold boundary, degenerate)."""
+
+
+def exemplar_uvs_from_corners(n_vertices, exemplar, corner_vertices, corner_uvs,
+                              tolerance=1e-6, min_valid=0.9):
+    """Per-vertex UVs (n_vertices, 2) of the exemplar region from per-corner UVs (a UV map), NaN
+    outside the region, or None when they cannot serve as one UV per vertex:
+
+    * no corner of the region has a UV;
+    * a seam inside the region: a vertex whose corners carry UVs further apart than
+      ``tolerance`` (in either coordinate);
+    * a region triangle with a vertex without UV, or fewer than ``min_valid`` of the region's
+      triangles with a non-zero UV area (a collapsed or unset layout).
+
+    ``corner_vertices`` (L,): the (cleaned) vertex of each corner, -1 for corners of dropped
+    vertices; ``corner_uvs`` (L, 2).
+    """
+    cv = np.asarray(corner_vertices, dtype=np.int64).ravel()
+    uvl = np.asarray(corner_uvs, dtype=np.float64).reshape(-1, 2)
+    if cv.shape[0] != uvl.shape[0]:
+        raise ParameterizationError(f"{cv.shape[0]} corner vertices but {uvl.shape[0]} corner UVs")
+    inside = np.zeros(int(n_vertices), dtype=bool)
+    inside[exemplar.vertices] = True
+    keep = (cv >= 0) & np.all(np.isfinite(uvl), axis=1)
+    keep[keep] = inside[cv[keep]]
+    cv, uvl = cv[keep], uvl[keep]
+    if cv.shape[0] == 0:
+        return None
+    lo = np.full((int(n_vertices), 2), np.inf)
+    hi = np.full((int(n_vertices), 2), -np.inf)
+    np.minimum.at(lo, cv, uvl)
+    np.maximum.at(hi, cv, uvl)
+    used = np.isfinite(lo[:, 0])
+    if np.any(hi[used] - lo[used] > tolerance):
+        return None  # a seam inside the exemplar: one UV per vertex is not defined
+    per_vertex = np.full((int(n_vertices), 2), np.nan)
+    per_vertex[used] = lo[used]
+    tri = per_vertex[exemplar.faces]
+    if not np.all(np.isfinite(tri)):
+        return None
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    scale = max(float(np.ptp(tri.reshape(-1, 2), axis=0).max()), np.finfo(float).tiny)
+    if np.count_nonzero(area > 1e-12 * scale * scale) < min_valid * len(area):
+        return None
+    return per_vertex
 
 
 def boundary_loops(faces, n_vertices=None) -> list:

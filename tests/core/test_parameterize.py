@@ -93,3 +93,46 @@ def test_propagated_uvs_on_exact_copies_match_exemplar(scene):
     covered[ex.vertices] = True
     covered[plan.vertices] = True
     assert np.all(np.isnan(uv[~covered]))
+
+
+def test_exemplar_uvs_from_corners_seams_and_degenerate_layouts():
+    """Per-corner UVs of a planar disc (corner = one entry per face corner, as a UV map stores
+    them): without a seam they become the per-vertex UVs written; a seam (one vertex given two
+    UVs), a corner without UV or a collapsed layout give None (the operator then parameterizes)."""
+    from types import SimpleNamespace
+
+    from core.sample.parameterize import exemplar_uvs_from_corners
+
+    V, F = planar_disc(n=200)
+    n = len(V)
+    exemplar = SimpleNamespace(vertices=np.arange(n), faces=F)
+    truth = V[:, :2] * [0.5, 0.25] + [0.5, 0.5]  # any injective per-vertex layout
+    corners = F.ravel()
+    uv = truth[corners]
+    got = exemplar_uvs_from_corners(n, exemplar, corners, uv)
+    np.testing.assert_array_equal(got, truth)
+    # a vertex outside the region gets NaN, and corners of dropped vertices (-1) are ignored
+    part = SimpleNamespace(vertices=np.unique(F[:50]), faces=F[:50])
+    got = exemplar_uvs_from_corners(n, part, np.where(np.arange(len(corners)) % 7 == 0, -1,
+                                                      corners), uv)
+    outside = np.setdiff1d(np.arange(n), part.vertices)
+    assert got is not None and np.all(np.isnan(got[outside]))
+    # a seam: one corner of vertex F[0, 0] moved far away in UV
+    seam = uv.copy()
+    seam[0] += 0.3
+    assert exemplar_uvs_from_corners(n, exemplar, corners, seam) is None
+    # within the tolerance it is not a seam
+    seam = uv.copy()
+    seam[0] += 1e-8
+    assert exemplar_uvs_from_corners(n, exemplar, corners, seam) is not None
+    # a corner without UV (NaN) leaves a region triangle without UV at one vertex only if that
+    # vertex has no other corner: drop all corners of one vertex
+    missing = uv.copy()
+    missing[corners == F[0, 0]] = np.nan
+    assert exemplar_uvs_from_corners(n, exemplar, corners, missing) is None
+    # a collapsed layout (every UV the same, as a fresh unwrapped map can be) is not usable
+    assert exemplar_uvs_from_corners(n, exemplar, corners, np.zeros_like(uv)) is None
+    # no UV at all for the region
+    assert exemplar_uvs_from_corners(n, exemplar, np.full(len(corners), -1), uv) is None
+    with pytest.raises(ParameterizationError):
+        exemplar_uvs_from_corners(n, exemplar, corners, uv[:-1])
