@@ -68,26 +68,50 @@ def mesh_from_arrays(name: str, vertices, faces) -> bpy.types.Mesh:
 
 # ---------------------------------------------------------------------- selection
 def vertex_selection(mesh: bpy.types.Mesh) -> np.ndarray:
-    """(N,) bool selection of vertices (object mode data; flush edit mode first)."""
-    sel = np.empty(len(mesh.vertices), dtype=bool)
-    mesh.vertices.foreach_get("select", sel)
+    """(N,) bool selection of vertices (object mode data; flush edit mode first); read from the
+    ``.select_vert`` attribute (none selected when the mesh has none, or one of another type)."""
+    sel = np.zeros(len(mesh.vertices), dtype=bool)
+    attr = mesh.attributes.get(".select_vert")
+    if attr is not None and attr.data_type == "BOOLEAN" and attr.domain == "POINT":
+        attr.data.foreach_get("value", sel)
     return sel
 
 
+#: Blender's selection attributes (4.x/5.x): name and domain.
+SELECTION_ATTRIBUTES = ((".select_vert", "POINT"), (".select_edge", "EDGE"), (".select_poly", "FACE"))
+
+
+def _write_boolean_attribute(mesh: bpy.types.Mesh, name: str, domain: str, flags) -> None:
+    """Write ``flags`` into the BOOLEAN attribute ``name`` on ``domain``, replacing an attribute
+    of that name with another type or domain.  (bpy 5.0's ``Mesh.from_pydata`` leaves
+    ``.select_edge`` as an INT32_2D attribute, on which ``edges.foreach_set("select", ...)``
+    writes booleans into the wrong storage and segfaults Blender.)"""
+    attr = mesh.attributes.get(name)
+    if attr is not None and (attr.data_type != "BOOLEAN" or attr.domain != domain):
+        mesh.attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = mesh.attributes.new(name, "BOOLEAN", domain)
+    attr.data.foreach_set("value", np.ascontiguousarray(flags, dtype=bool))
+
+
 def set_vertex_selection(mesh: bpy.types.Mesh, selected) -> None:
-    """Select exactly the given vertices, and the edges/faces whose vertices are all selected."""
+    """Select exactly the given vertices, and the edges/faces whose vertices are all selected.
+
+    Written through the selection attributes (``SELECTION_ATTRIBUTES``), which is how Blender
+    stores selection for every mesh, whatever made it (from_pydata, primitives, importers)."""
     sel = np.ascontiguousarray(selected, dtype=bool)
     if sel.shape != (len(mesh.vertices),):
         raise ValueError(f"expected {len(mesh.vertices)} selection flags, got {sel.shape}")
-    mesh.vertices.foreach_set("select", sel)
     ev = np.empty(len(mesh.edges) * 2, dtype=np.int32)
     mesh.edges.foreach_get("vertices", ev)
     lv = mesh_loop_vertices(mesh)
     starts = np.empty(len(mesh.polygons), dtype=np.int32)
     mesh.polygons.foreach_get("loop_start", starts)
     face_sel = np.logical_and.reduceat(sel[lv], starts) if len(starts) else np.zeros(0, bool)
-    mesh.edges.foreach_set("select", sel[ev.reshape(-1, 2)].all(axis=1))
-    mesh.polygons.foreach_set("select", face_sel)
+    edge_sel = sel[ev.reshape(-1, 2)].all(axis=1)
+    for (name, domain), flags in zip(SELECTION_ATTRIBUTES, (sel, edge_sel, face_sel)):
+        _write_boolean_attribute(mesh, name, domain, flags)
     mesh.update()
 
 

@@ -1,4 +1,4 @@
-"""Add-on preferences: default render resolution and where caches live."""
+"""Add-on preferences: default render resolution, where caches live and where similarity spaces go."""
 from __future__ import annotations
 
 import os
@@ -18,9 +18,18 @@ class VOLSAMPLE_AddonPreferences(bpy.types.AddonPreferences):
     )
     cache_directory: bpy.props.StringProperty(
         name="Cache Directory",
-        description="Folder for cached data (similarity spaces, converted volumes). "
+        description="Folder for cached data (similarity spaces in the cache folder). "
                     "Empty: the extension's own user folder",
         default="", subtype="DIR_PATH",
+    )
+    similarity_storage: bpy.props.EnumProperty(
+        name="Similarity Spaces",
+        description="Where Build Similarity Space keeps the dual space of a mesh on disk",
+        items=[("CACHE", "Cache Folder", "In the cache directory, found again by the mesh's "
+                "geometry from any .blend on this computer; written right after the build"),
+               ("SIDECAR", "Beside the .blend", "In a <file>.volsample folder next to the .blend, "
+                "travelling with the project folder; written when the .blend is saved")],
+        default="CACHE",
     )
 
     def draw(self, context):
@@ -28,16 +37,19 @@ class VOLSAMPLE_AddonPreferences(bpy.types.AddonPreferences):
         layout.use_property_split = True
         layout.prop(self, "render_resolution")
         layout.prop(self, "cache_directory")
-        layout.label(text=f"In use: {cache_directory()}", icon="FILE_FOLDER")
+        layout.label(text=f"In use: {cache_directory(create=False)}", icon="FILE_FOLDER")
+        layout.prop(self, "similarity_storage")
 
 
-def cache_directory() -> str:
-    """The cache folder in use (created if missing)."""
+def cache_directory(create: bool = True) -> str:
+    """The cache folder in use: the preference, or the extension's user folder ``cache`` when it is
+    empty.  Created when ``create`` (drawing the preferences does not create it)."""
     prefs = bpy.context.preferences.addons[EXTENSION_PACKAGE].preferences
     path = bpy.path.abspath(prefs.cache_directory) if prefs.cache_directory else ""
     if not path:
-        path = bpy.utils.extension_path_user(EXTENSION_PACKAGE, path="cache", create=True)
-    os.makedirs(path, exist_ok=True)
+        path = bpy.utils.extension_path_user(EXTENSION_PACKAGE, path="cache", create=create)
+    elif create:
+        os.makedirs(path, exist_ok=True)
     return path
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from ..utils import ModuleList
 
 #: Sub-modules in registration order (cache first: the operators use its object properties).
-SUBMODULES = ("cache", "build_op", "operators", "panels", "menus")
+SUBMODULES = ("cache", "build_op", "query_ops", "uv_op", "edit_ops", "attribute_op", "panels",
+              "menus")
 _MODULES = ModuleList(__name__, SUBMODULES)
 
 

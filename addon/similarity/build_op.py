@@ -6,6 +6,12 @@ timer polls the job, updates the window-manager progress bar and the status text
 the callback return False so the build raises ``BuildCancelled``.  Nothing is stored until the job
 has finished successfully (so a cancelled or failed build leaves no partial state), and the thread
 never touches bpy: the inputs are copied before it starts, the result is stored from the timer.
+
+Undo: the operator is one undo step (``UNDO``): what it changes in the .blend is the object's
+``volsample_similarity`` properties, so Ctrl+Z returns the object to its previous space record (the
+spaces themselves stay in the memory cache and on disk, keyed by mesh hash and settings).  Redo
+from the Adjust Last Operation panel runs the synchronous ``execute``; a space already built for
+this geometry and these settings (in memory or on disk) is reused instead of being rebuilt.
 """
 from __future__ import annotations
 
@@ -91,15 +97,25 @@ def _status_text(context, text):
             pass
 
 
+def _built_message(obj, space, seconds, reused=False) -> str:
+    how = "reused (already built)" if reused else f"in {seconds:.1f} s"
+    return (f"Similarity space of {obj.name!r}: {len(space.vertices)} vertices {how} (region "
+            f"{100 * space.radius:.2g}% of the diagonal, grid {space.grid}, order {space.order})")
+
+
 def finish(obj, job, report) -> set:
     """Store a finished job's result on ``obj`` (the only place a build writes), report, and
-    return the operator result.  ``report(type_set, message)`` is the operator's report."""
+    return the operator result.  ``report(type_set, message)`` is the operator's report.  A space
+    that could not be written to disk is still built and usable (kept in memory): FINISHED, with
+    the reason as a warning."""
     if job.state == "done":
-        cache.store(obj, job.space, job.seconds)
-        space = job.space
-        report({"INFO"}, f"Similarity space of {obj.name!r}: {len(space.vertices)} vertices in "
-                         f"{job.seconds:.1f} s (region {100 * space.radius:.2g}% of the diagonal, "
-                         f"grid {space.grid}, order {space.order})")
+        problem = cache.store(obj, job.space, job.seconds)
+        message = _built_message(obj, job.space, job.seconds)
+        if problem:
+            report({"WARNING"}, f"{message}; not saved to disk: {problem} (kept in memory for "
+                                "this session)")
+        else:
+            report({"INFO"}, message)
         return {"FINISHED"}
     if job.state == "cancelled":
         report({"WARNING"}, "Similarity space build cancelled; nothing was changed")
@@ -114,7 +130,7 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
 
     bl_idname = "volsample.similarity_build"
     bl_label = "Build Similarity Space"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
 
     radius_percent: bpy.props.FloatProperty(
         name="Region Size", description="Heightmap disc radius, in percent of the bounding-box "
@@ -144,9 +160,25 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
         return BuildJob(state.vertices, state.triangles, self.radius_percent / 100.0, self.grid,
                         self.order, name=obj.name)
 
+    def _reuse(self, context) -> bool:
+        """Record an existing space of this geometry and these settings (memory or disk) instead
+        of rebuilding it (redo, undo then redo, a second object with the same mesh)."""
+        obj = context.active_object
+        state = cache.MeshState(obj)
+        space = cache.find(state.hash, self.radius_percent / 100.0, self.grid, self.order)
+        if space is None:
+            return False
+        problem = cache.store(obj, space, obj.volsample_similarity.build_seconds)
+        message = _built_message(obj, space, 0.0, reused=True)
+        self.report({"WARNING"} if problem else {"INFO"},
+                    message + (f"; not saved to disk: {problem}" if problem else ""))
+        return True
+
     def execute(self, context):
         """Synchronous build (scripts, background mode, redo)."""
         try:
+            if self._reuse(context):
+                return {"FINISHED"}
             job = self._make_job(context)
         except ValueError as exc:
             self.report({"ERROR"}, str(exc))
@@ -158,6 +190,8 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
         if context.window is None or context.window_manager is None:
             return self.execute(context)
         try:
+            if self._reuse(context):
+                return {"FINISHED"}
             self._job = self._make_job(context).start(threaded=True)
         except ValueError as exc:
             self.report({"ERROR"}, str(exc))

@@ -3,14 +3,29 @@
 Where the space lives:
 
 * in memory: a small LRU keyed by the mesh hash (``core.sample.dual_space.mesh_hash`` of the base
-  mesh's vertex positions and loop triangles), so a renamed object, an undo that restores the
-  geometry or a second object sharing the mesh all find it again;
-* on disk: a sidecar ``.npz`` (``DualSpace.save``) in the folder ``<blend name>.volsample/`` next to
-  the .blend, written by a ``save_pre`` handler when the file is saved; the object's
-  ``volsample_similarity`` properties (saved with the .blend) hold the hash, the parameters and the
-  sidecar path relative to the .blend, so reopening the file finds it.  (A sidecar, not packed data:
-  the heightmaps alone are 1 KiB per vertex, 100 MiB for a 100K-vertex mesh, too much for a text
-  datablock or an ID property.)
+  mesh's vertex positions and loop triangles) and the build settings, so a renamed object, an
+  undo that restores the geometry or a second object sharing the mesh all find it again; it is
+  released when the add-on is unregistered;
+* on disk (``DualSpace.save``), where the add-on preference "Similarity Spaces" says:
+  - "Cache Folder" (default): ``<cache directory>/similarity/<hash>_<settings>.npz``, the cache
+    directory being the preference "Cache Directory" or, when empty, the extension's user folder
+    (``bpy.utils.extension_path_user(package, path="cache")``).  Written right after Build
+    Similarity Space (saved or unsaved .blend) and on every save; found again by the mesh hash
+    and settings alone (content-addressed), so any .blend on this machine with that geometry
+    finds it;
+  - "Beside the .blend": ``<blend name>.volsample/<object>_<hash>_<settings>.npz`` next to the
+    .blend (travels with the project folder).  Written right after the build when the .blend has
+    a path, else when it is first saved, and on every save (Save As writes it beside the new
+    file).
+  The object's ``volsample_similarity`` properties (saved with the .blend) hold the hash, the
+  settings and the file's path (relative to the .blend beside it, absolute in the cache folder).
+  A space updated after the add-on's own edits (``common.refresh_space``) is kept in memory and
+  written on the next save.  (A file, not packed data: the heightmaps alone are 1 KiB per vertex,
+  100 MiB for a 100K-vertex mesh, too much for a text datablock or an ID property.)
+* A folder that cannot be written (read-only, a file where the folder should be): the space stays
+  in memory for the session, ``store`` returns the reason (Build Similarity Space reports it as a
+  warning and succeeds), a save prints one console line per new reason and the Similarity panel
+  shows it (``storage_error``); nothing raises into Blender.
 
 Stale detection: the object remembers the hash it was built for; when the current base mesh hashes
 differently the space is stale (it is never used for a changed mesh: ``DualSpace.load`` checks the
@@ -21,30 +36,46 @@ from __future__ import annotations
 import os
 from collections import OrderedDict
 
-
 import bpy
 from bpy.app.handlers import persistent
 
 from .. import bridge
-from ..utils import register_classes, unregister_classes
+from ..preferences import cache_directory
+from ..utils import preferences as addon_preferences, register_classes, unregister_classes
 
 #: Dual spaces kept in memory (each can be ~100 MiB for a 100K-vertex mesh).
 MEMORY_LIMIT = 4
 _memory: "OrderedDict[str, object]" = OrderedDict()
 
 
-class VOLSAMPLE_PG_similarity(bpy.types.PropertyGroup):
-    """What the .blend remembers about an object's dual space (the arrays live in the sidecar)."""
+class StorageError(Exception):
+    """A dual space could not be written: the message names the folder and the reason."""
 
-    mesh_hash: bpy.props.StringProperty(name="Mesh Hash", default="")
-    sidecar: bpy.props.StringProperty(name="Sidecar", default="", description="The dual space file, relative to the .blend")
-    radius: bpy.props.FloatProperty(name="Region Size", default=0.025)
-    grid: bpy.props.IntProperty(name="Grid", default=16)
-    order: bpy.props.IntProperty(name="Order", default=8)
-    n_vertices: bpy.props.IntProperty(name="Vertices", default=0)
-    build_seconds: bpy.props.FloatProperty(name="Build Time", default=0.0)
+
+class VOLSAMPLE_PG_similarity(bpy.types.PropertyGroup):
+    """What the .blend remembers about an object's dual space (the arrays live in a file)."""
+
+    mesh_hash: bpy.props.StringProperty(
+        name="Mesh Hash", default="",
+        description="Hash of the base mesh (positions and triangles) the space was built for")
+    sidecar: bpy.props.StringProperty(
+        name="Space File", default="",
+        description="The dual space file (relative to the .blend beside it, absolute in the "
+                    "cache folder)")
+    radius: bpy.props.FloatProperty(name="Region Size", default=0.025,
+                                    description="Heightmap radius, fraction of the diagonal")
+    grid: bpy.props.IntProperty(name="Grid", default=16, description="Heightmap cells per side")
+    order: bpy.props.IntProperty(name="Order", default=8, description="Highest Zernike order")
+    n_vertices: bpy.props.IntProperty(name="Vertices", default=0,
+                                      description="Vertices of the mesh the space was built for")
+    build_seconds: bpy.props.FloatProperty(name="Build Time", default=0.0,
+                                           description="Seconds the build took")
     # last hash check, for the panel (drawing must not hash a 100K-vertex mesh on every redraw)
-    checked_hash: bpy.props.StringProperty(name="Checked Hash", default="", options={"SKIP_SAVE"})
+    checked_hash: bpy.props.StringProperty(name="Checked Hash", default="", options={"SKIP_SAVE"},
+                                           description="Hash of the mesh at the last check")
+    storage_error: bpy.props.StringProperty(
+        name="Storage Error", default="", options={"SKIP_SAVE"},
+        description="Why the space could not be written to disk (kept in memory)")
 
 
 # ---------------------------------------------------------------------- the base mesh
@@ -97,15 +128,52 @@ def _remember(space) -> None:
 
 
 def sidecar_path(obj) -> str:
-    """Absolute path of the object's sidecar file ('' if none recorded)."""
+    """Absolute path of the object's recorded space file ('' if none recorded)."""
     rel = obj.volsample_similarity.sidecar
     return bpy.path.abspath(rel) if rel else ""
 
 
+def _settings(radius, grid, order) -> str:
+    return f"r{float(radius):.6g}_g{int(grid)}_o{int(order)}"
+
+
+def storage_mode() -> str:
+    """"CACHE" or "SIDECAR" (the add-on preference "Similarity Spaces")."""
+    return addon_preferences().similarity_storage
+
+
+def _cache_file(digest, radius, grid, order) -> str:
+    folder = os.path.join(cache_directory(create=False), "similarity")
+    return os.path.join(folder, f"{digest[:24]}_{_settings(radius, grid, order)}.npz")
+
+
+def _props_cache_file(props) -> str:
+    return _cache_file(props.mesh_hash, props.radius, props.grid, props.order)
+
+
+def sidecar_folder(blend_path: str) -> str:
+    stem = os.path.splitext(os.path.basename(blend_path))[0]
+    return os.path.join(os.path.dirname(os.path.abspath(blend_path)), stem + ".volsample")
+
+
+def _sidecar_file(obj, blend_path) -> str:
+    props = obj.volsample_similarity
+    settings = _settings(props.radius, props.grid, props.order)
+    name = f"{bpy.path.clean_name(obj.name)}_{props.mesh_hash[:16]}_{settings}.npz"
+    return os.path.join(sidecar_folder(blend_path), name)
+
+
+def _load_checked(path, key):
+    from ...core.sample.dual_space import DualSpace
+
+    space = DualSpace.load(path)
+    return space if _key_of(space) == key else None
+
+
 def lookup(obj, digest: str):
     """The dual space built for the mesh with hash ``digest`` with the object's recorded build
-    settings: memory first, then the object's sidecar (validated against the hash and the
-    settings).  None if there is none for this geometry."""
+    settings: memory first, then the object's recorded file, then the cache folder (each
+    validated against the hash and the settings).  None if there is none for this geometry."""
     props = obj.volsample_similarity
     key = _props_key(props, digest)
     space = _memory.get(key)
@@ -114,20 +182,93 @@ def lookup(obj, digest: str):
         return space
     if props.mesh_hash != digest:
         return None
-    path = sidecar_path(obj)
-    if not path or not os.path.isfile(path):
+    for path in (sidecar_path(obj), _props_cache_file(props)):
+        if path and os.path.isfile(path):
+            space = _load_checked(path, key)
+            if space is not None:
+                _remember(space)
+                return space
+    return None
+
+
+def find(digest: str, radius: float, grid: int, order: int):
+    """A space already built for this geometry and these settings, in memory or in the cache
+    folder (unreadable files count as none), or None (Build Similarity Space then builds)."""
+    key = space_key(digest, radius, grid, order)
+    space = _memory.get(key)
+    if space is not None:
+        return space
+    path = _cache_file(digest, radius, grid, order)
+    if os.path.isfile(path):
+        try:
+            space = _load_checked(path, key)
+        except ValueError:
+            return None
+        if space is not None:
+            _remember(space)
+        return space
+    return None
+
+
+def _write(space, path, overwrite=False) -> str:
+    """Write ``space`` to ``path`` (through a temporary file; unless it is there and not
+    ``overwrite``); StorageError naming the folder and the reason."""
+    if os.path.isfile(path) and not overwrite:
+        return path
+    folder = os.path.dirname(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        tmp = path + ".tmp"
+        space.save(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        if isinstance(exc, (FileExistsError, NotADirectoryError)) or os.path.isfile(folder):
+            reason = "a file is in the way of the folder"
+        raise StorageError(f"cannot write the similarity space to {folder}: {reason}") from None
+    return path
+
+
+def write_space(obj, blend_path: str | None = None, overwrite: bool = False) -> str | None:
+    """Write the object's space where the preference says (module docstring); record and return
+    its path, or None when there is nothing to write yet (beside an unsaved .blend, or no space
+    in memory or on disk).  Raises ``StorageError`` when the folder cannot be written."""
+    props = obj.volsample_similarity
+    blend_path = blend_path if blend_path is not None else bpy.data.filepath
+    key = _props_key(props)
+    space = _memory.get(key)
+    mode = storage_mode()
+    if mode == "SIDECAR" and not blend_path:
         return None
-    from ...core.sample.dual_space import DualSpace
+    target = _props_cache_file(props) if mode == "CACHE" else _sidecar_file(obj, blend_path)
+    if space is None:  # not in memory: copy the recorded file if it is not where it belongs
+        old = sidecar_path(obj)
+        if not old or not os.path.isfile(old):
+            return None
+        if os.path.abspath(old) == os.path.abspath(target) or os.path.isfile(target):
+            space = None
+        else:
+            try:
+                space = _load_checked(old, key)
+            except ValueError as exc:  # a damaged old file: nothing to copy
+                raise StorageError(str(exc)) from None
+            if space is None:
+                return None
+    if space is not None:
+        _write(space, target, overwrite=overwrite)
+    if mode == "SIDECAR":
+        props.sidecar = bpy.path.relpath(target, start=os.path.dirname(os.path.abspath(blend_path)))
+    else:
+        props.sidecar = target
+    props.storage_error = ""
+    return target
 
-    space = DualSpace.load(path)
-    if _key_of(space) != key:
-        return None
-    _remember(space)
-    return space
 
-
-def store(obj, space, build_seconds: float = 0.0) -> None:
-    """Record a freshly built space for ``obj`` (memory now, sidecar on the next save)."""
+def store(obj, space, build_seconds: float = 0.0, write: bool = True) -> str | None:
+    """Record ``space`` for ``obj``: in memory and in the object's properties now; with ``write``
+    also on disk now where the preference allows it (the cache folder, or beside a saved .blend;
+    otherwise on the next save).  Returns None, or the reason it could not be written (the space
+    is then kept in memory, and the panel shows the reason)."""
     _remember(space)
     props = obj.volsample_similarity
     props.mesh_hash = space.mesh_hash
@@ -137,12 +278,19 @@ def store(obj, space, build_seconds: float = 0.0) -> None:
     props.order = space.order
     props.n_vertices = len(space.vertex_map)
     props.build_seconds = float(build_seconds)
-    if bpy.data.filepath:
-        write_sidecar(obj, bpy.data.filepath)
+    props.storage_error = ""
+    if not write:
+        return None
+    try:
+        write_space(obj, overwrite=True)
+    except StorageError as exc:
+        props.storage_error = str(exc)
+        return str(exc)
+    return None
 
 
 def forget(obj=None) -> None:
-    """Drop the memory cache (all, or the object's entry); the object keeps its sidecar record."""
+    """Drop the memory cache (all, or the object's entry); the object keeps its file record."""
     if obj is None:
         _memory.clear()
     else:
@@ -168,53 +316,41 @@ def check(obj, state: MeshState | None = None) -> str:
     return status(obj)
 
 
-# ---------------------------------------------------------------------- sidecar files
-def sidecar_folder(blend_path: str) -> str:
-    stem = os.path.splitext(os.path.basename(blend_path))[0]
-    return os.path.join(os.path.dirname(os.path.abspath(blend_path)), stem + ".volsample")
+# ---------------------------------------------------------------------- saving with the .blend
+def _tell(messages) -> None:
+    """Show the save problems in a popup (when Blender has a window; background: console only)."""
+    wm = getattr(bpy.context, "window_manager", None)
+    if wm is None or not getattr(wm, "windows", None):
+        return
 
+    def draw(menu, context):
+        for line in messages:
+            menu.layout.label(text=line)
 
-def write_sidecar(obj, blend_path: str) -> str | None:
-    """Write the object's in-memory space beside ``blend_path``; record its relative path."""
-    props = obj.volsample_similarity
-    space = _memory.get(_props_key(props))
-    if space is None:
-        # not in memory: keep an existing sidecar if it is where the new .blend will look
-        old = sidecar_path(obj)
-        if old and os.path.isfile(old):
-            folder = sidecar_folder(blend_path)
-            if os.path.dirname(os.path.abspath(old)) != folder:
-                from ...core.sample.dual_space import DualSpace
-
-                space = DualSpace.load(old)
-            else:
-                return old
-        else:
-            return None
-    folder = sidecar_folder(blend_path)
-    os.makedirs(folder, exist_ok=True)
-    settings = f"r{float(props.radius):.6g}_g{int(props.grid)}_o{int(props.order)}"
-    path = os.path.join(folder, f"{bpy.path.clean_name(obj.name)}_{props.mesh_hash[:16]}_{settings}.npz")
-    if not os.path.isfile(path):
-        tmp = path + ".tmp"
-        space.save(tmp)
-        os.replace(tmp, path)
-    props.sidecar = bpy.path.relpath(path, start=os.path.dirname(os.path.abspath(blend_path)))
-    return path
+    try:
+        wm.popup_menu(draw, title="VolSample: similarity spaces not saved", icon="ERROR")
+    except (RuntimeError, TypeError, AttributeError):
+        pass
 
 
 @persistent
 def _on_save_pre(*args):
     path = args[0] if args and isinstance(args[0], str) and args[0] else bpy.data.filepath
-    if not path:
-        return
+    new_messages = []
     for obj in bpy.data.objects:
-        if obj.type == "MESH" and obj.volsample_similarity.mesh_hash:
-            try:
-                write_sidecar(obj, path)
-            except (OSError, ValueError) as exc:  # never block saving the user's file (nor the
-                # other objects' sidecars): a stale/corrupt old sidecar raises ValueError
-                print(f"VolSample: could not write the dual space of {obj.name!r}: {exc}")
+        if obj.type != "MESH" or not obj.volsample_similarity.mesh_hash:
+            continue
+        props = obj.volsample_similarity
+        try:
+            write_space(obj, path)
+        except StorageError as exc:  # never block saving the user's file (nor other objects')
+            message = f"{obj.name}: {exc} (kept in memory for this session)"
+            if props.storage_error != message:  # one line per new reason, not on every save
+                print(f"VolSample: {message}")
+                new_messages.append(message)
+            props.storage_error = message
+    if new_messages:
+        _tell(new_messages)
 
 
 CLASSES = (VOLSAMPLE_PG_similarity,)
@@ -230,5 +366,6 @@ def register():
 def unregister():
     while _on_save_pre in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.remove(_on_save_pre)
+    forget()  # the memory cache (up to MEMORY_LIMIT spaces, ~100 MiB each) goes with the add-on
     del bpy.types.Object.volsample_similarity
     unregister_classes(CLASSES)

@@ -29,6 +29,10 @@ class VOLSAMPLE_PT_similarity(bpy.types.Panel):
                 "unchecked": "Space cached (checked on use)",
                 "stale": "Stale: the mesh changed, rebuild"}[st]
         layout.label(text=text, icon=icons[st])
+        if props.storage_error:  # the space could not be written to disk (kept in memory)
+            box = layout.box()
+            box.label(text="Not saved to disk (kept in memory):", icon="ERROR")
+            box.label(text=props.storage_error)
         col = layout.column(align=True)
         op = col.operator("volsample.similarity_build", icon="PLAY")
         if props.mesh_hash:

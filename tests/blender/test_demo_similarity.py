@@ -7,7 +7,6 @@ colouring, the colour grid on the bumps), the saved .blend for the propagated UV
 from __future__ import annotations
 
 import importlib.util
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +18,6 @@ Image = pytest.importorskip("PIL.Image")
 ROOT = Path(__file__).resolve().parents[2]
 MODULE = "bl_ext.user_default.volsample"
 
-pytestmark = pytest.mark.skipif(
-    not (ROOT / "sample_data" / "bumpy-cube.obj").is_file()
-    and not os.path.isfile(str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")), reason="bumpy-cube.obj missing")
 
 
 def _demo():

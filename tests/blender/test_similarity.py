@@ -14,11 +14,9 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 
-MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
+MESH = str(Path(__file__).resolve().parents[2] / "sample_data" / "bumpy-cube.obj")  # in the repo
 EXPECTED_BUMPS = 6
 PKG = "bl_ext.user_default.volsample.addon.similarity"
-
-pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="shared mesh data not present")
 
 
 def _positions(mesh):
@@ -373,17 +371,18 @@ def test_cache_keeps_spaces_of_different_settings_apart(extension, tmp_path):
     assert cache.lookup(obj, state.hash) is large
     obj.volsample_similarity.radius = 0.05
     assert cache.lookup(obj, state.hash) is small
-    blend = str(tmp_path / "two.blend")  # sidecars go beside it (nothing is saved here)
+    blend = str(tmp_path / "two.blend")  # spaces go into the cache folder (nothing is saved here)
     obj.volsample_similarity.radius = 0.1
-    path_large = cache.write_sidecar(obj, blend)
+    path_large = cache.write_space(obj, blend)
     obj.volsample_similarity.radius = 0.05
-    path_small = cache.write_sidecar(obj, blend)
+    path_small = cache.write_space(obj, blend)
     assert os.path.isfile(path_large) and os.path.isfile(path_small) and path_small != path_large
     cache.forget()
     obj.volsample_similarity.sidecar = path_small
     assert cache.lookup(obj, state.hash).radius == pytest.approx(0.05)
     obj.volsample_similarity.radius = 0.1
-    assert cache.lookup(obj, state.hash) is None  # the recorded sidecar is the small space's
+    # the recorded file is the small space's: the large one is found in the cache folder by key
+    assert cache.lookup(obj, state.hash).radius == pytest.approx(0.1)
     obj.volsample_similarity.sidecar = path_large
     assert cache.lookup(obj, state.hash).radius == pytest.approx(0.1)
     cache.forget()

@@ -13,7 +13,6 @@ Expectations are states captured before each operator (exact equality), not snap
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +21,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import bmesh  # noqa: E402
 
-MESH = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes" / "bumpy-cube.obj")
+MESH = str(Path(__file__).resolve().parents[2] / "sample_data" / "bumpy-cube.obj")  # in the repo
 UI = ("EXEC_DEFAULT", True)  # execution context, undo: what a button or hotkey does
-
-pytestmark = pytest.mark.skipif(not os.path.isfile(MESH), reason="shared mesh data not present")
 
 
 def _obj():

@@ -415,10 +415,8 @@ def test_cli_render_hapt(tmp_path):
     import sys
     from pathlib import Path
 
-    src = (Path(__file__).resolve().parents[2].parent / "shared" / "data") / "volumes" / "tetraMesh.vtk"
-    if not src.is_file():
-        pytest.skip("tetraMesh.vtk not available")
     root = Path(__file__).resolve().parents[2]
+    src = root / "sample_data" / "tetraMesh.vtk"  # byte-identical to ../shared's copy
     npy = tmp_path / "out.npy"
     cmd = [sys.executable, "-m", "core.volume", "render", str(src), "--algorithm", "hapt", "--size", "48",
            "--frames", "2", "--rotate", "36", "--mode", "dvr+iso", "--iso", "0.5:1,0,0,0.5",
