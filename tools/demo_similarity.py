@@ -15,7 +15,8 @@ through the installed extension's operators, exactly as from the VolSample sideb
 6. Edit Begin, the artist's own edit of the exemplar bump (its tip pulled out with a
    proportional-editing ``transform.translate``), then Propagate Edit
    (``volsample.propagate_edit``): every bump follows;
-7. the .blend saved (``similarity_demo.blend`` and its dual-space sidecar folder) and the result
+7. the .blend saved (``similarity_demo.blend``; the dual space is in the extension's cache folder,
+   or beside the .blend with the "Similarity Spaces" preference set so) and the result
    rendered -> ``similarity_demo.png``.  The three pictures are copied to ``docs/images/``
    (``similarity_demo.png``, ``similarity_uvs.png``, ``similarity_colouring.png``).
 
@@ -39,7 +40,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 MESH_NAME = "bumpy-cube.obj"
-MESH_CANDIDATES = (ROOT / "sample_data" / MESH_NAME, (Path(__file__).resolve().parents[1].parent / "shared" / "data") / "meshes" / MESH_NAME)
+MESH_CANDIDATES = (ROOT / "sample_data" / MESH_NAME,)  # in the repository (sample_data/README.md)
 EXT_ID = "volsample"
 UV_MAP = "Bumps"
 IMAGE_NAME = "VolSample Grid"

@@ -318,19 +318,22 @@ def check(obj, state: MeshState | None = None) -> str:
 
 # ---------------------------------------------------------------------- saving with the .blend
 def _tell(messages) -> None:
-    """Show the save problems in a popup (when Blender has a window; background: console only)."""
-    wm = getattr(bpy.context, "window_manager", None)
-    if wm is None or not getattr(wm, "windows", None):
+    """Show the save problems in a popup once the save is done (a timer); not in background
+    Blender (no windows: a popup there crashes it), where the console line is the report."""
+    if bpy.app.background:
         return
 
     def draw(menu, context):
         for line in messages:
             menu.layout.label(text=line)
 
-    try:
-        wm.popup_menu(draw, title="VolSample: similarity spaces not saved", icon="ERROR")
-    except (RuntimeError, TypeError, AttributeError):
-        pass
+    def show():
+        wm = bpy.context.window_manager
+        if wm is not None and wm.windows:
+            wm.popup_menu(draw, title="VolSample: similarity spaces not saved", icon="ERROR")
+        return None  # run once
+
+    bpy.app.timers.register(show, first_interval=0.1)
 
 
 @persistent
