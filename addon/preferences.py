@@ -28,7 +28,8 @@ class VOLSAMPLE_AddonPreferences(bpy.types.AddonPreferences):
         items=[("CACHE", "Cache Folder", "In the cache directory, found again by the mesh's "
                 "geometry from any .blend on this computer; written right after the build"),
                ("SIDECAR", "Beside the .blend", "In a <file>.volsample folder next to the .blend, "
-                "travelling with the project folder; written when the .blend is saved")],
+                "travelling with the project folder; written after the build once the .blend "
+                "has a file, and on every save")],
         default="CACHE",
     )
 

@@ -83,7 +83,7 @@ class Gathered:
         if self.space is None:
             if obj.volsample_similarity.mesh_hash:
                 raise OperatorError("The similarity space is stale (the mesh changed since it was "
-                                    "built, or its sidecar file is missing): rebuild it")
+                                    "built, or its file on disk is missing): rebuild it")
             raise OperatorError("No similarity space for this mesh: build it first")
         self.centre_caller = -1
         self.centre = -1

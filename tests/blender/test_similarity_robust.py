@@ -280,6 +280,8 @@ def test_spaces_in_the_cache_folder_and_preferences_draw_creates_nothing(clean_s
     from bl_ext.user_default.volsample.addon import preferences
     from bl_ext.user_default.volsample.addon.similarity import cache
 
+    bpy.ops.wm.read_homefile(use_empty=True)  # an unsaved file, whatever ran before
+    cache.forget()
     prefs = bpy.context.preferences.addons[PKG].preferences
     assert prefs.similarity_storage == "CACHE"
     folder = tmp_path / "not-yet"
@@ -315,6 +317,8 @@ def test_spaces_in_the_cache_folder_and_preferences_draw_creates_nothing(clean_s
 def test_sidecar_mode_writes_beside_the_saved_blend(clean_scene, tmp_path):
     from bl_ext.user_default.volsample.addon.similarity import cache
 
+    bpy.ops.wm.read_homefile(use_empty=True)  # an unsaved file, whatever ran before
+    cache.forget()
     prefs = bpy.context.preferences.addons[PKG].preferences
     prefs.similarity_storage = "SIDECAR"
     try:
