@@ -16,23 +16,29 @@ propagation a starting alignment (thesis 4.1, "Propagating Mesh Processing").
 
 Why not pymeshlab's quadric fitting (``compute_curvature_principal_directions_per_vertex``, the
 default until issue 11): it aborts the whole process with "double free or corruption" -- no
-exception, Blender dies with the user's work -- on open jittered sheets, folds and meshes scaled to
-1e-30 or 1e30, and measured against the shape operator (``bench/sample_frames.py``, each case in
-its own process, pymeshlab 2025.7) it is never better:
+exception; inside Blender the user's session dies with its unsaved work -- on open jittered
+sheets, folds and meshes scaled to 1e-30 or 1e30 (issue 11's measurement; reproduced here on a
+sphere at both scales, not on the sheets of tests/core/hostile_meshes.py), and
+measured against the shape operator (``bench/sample_frames.py``, each case in its own process,
+pymeshlab 2025.7, docs/benchmarks.md) it is nowhere better where it works:
 * exact principal directions (Monge patch z = f(x, y) on regular, stretched and jittered
   triangulations; a cylinder on a regular and a jittered one): angle to the maximal-|k|
-  direction median 0.4-0.5 degrees (p90 1.0-1.5) for the shape operator, 44-47 degrees (p90 ~90)
-  for pymeshlab, which also misses the nearest principal direction by 33-37 degrees at the 90th
-  percentile (1.7-12 degrees median) and 34 degrees on the jittered cylinder;
+  direction median 0.4-0.5 degrees (p90 1.0-1.5) with the shape operator, 44-47 degrees (p90
+  ~90: it often returns the other principal direction) with pymeshlab, whose directions are also
+  33-37 degrees off the nearest principal direction at the 90th percentile (34 on the jittered
+  cylinder);
 * planted copies (tests/core/sample_synthetic.py, seeds 1-2, every copy centre queried; the
   re-triangulated propagation test, seeds 0-9, 30 copies mapped): query precision and recall
   1.0 with both; propagation mapping error median 0.028 eps, largest 0.086 eps with both;
 * real meshes: bumpy-cube, every bump's 5 nearest regions on the other bumps with both;
   cycloidal gear lobes (tests/core/test_real_meshes.py's metric) precision p10 / median
   0.27 / 0.89 and lobe recall 0.42 / 0.69 with the shape operator, 0.30 / 0.90 and 0.44 / 0.71
-  with pymeshlab -- whose quadric fitting fails on the gear and left all 21,384 vertices with the
-  fallback axis frame, i.e. that row compares the shape operator with world-axis frames;
-* time: 0.3 s (bumpy-cube, 20K vertices) and 0.9 s (armadillo, 43K) vs 1.2 s and 1.6 s.
+  with pymeshlab -- whose fitting returns nothing on the gear, so all 21,384 vertices took the
+  fallback axis frame: that row compares the shape operator with world-axis frames, within the
+  test's bars either way; on the 220 x 220 sheets pymeshlab leaves 10% of the vertices (the
+  whole plain sheet) without a direction, the shape operator none where the sheet is curved;
+* time (loaded machine): 0.6 s (bumpy-cube, 20K vertices) and 2.3 s (armadillo, 43K) vs 2.5 s
+  and 4.8 s.
 So the shape operator is the only estimate; pymeshlab stays in ``bench/sample_frames.py`` as the
 peer of that measurement, run in child processes.
 """
