@@ -166,8 +166,14 @@ def clean_mesh(vertices, faces, weld_tolerance: float = 1e-7, name: str = "mesh"
     report["duplicate_faces"] = int(len(fk) - len(first_face))
     fk = fk[np.sort(first_face)]
     if len(fk) == 0:
+        far = float(np.abs(vu).max(initial=0.0))
+        hint = ""
+        if len(vu) and far > 1e6 * max(diag, np.finfo(np.float64).tiny):
+            hint = (f"; its coordinates are {far:.3g} from the origin for a size of {diag:.3g}: "
+                    "at that distance float32 positions (as Blender stores them) cannot tell its "
+                    "vertices apart -- move it near the origin")
         raise MeshError(f"{name}: no non-degenerate triangle left after cleaning "
-                        f"({len(f)} faces in input)")
+                        f"({len(f)} faces in input){hint}")
 
     # --- compact: drop unreferenced groups ---------------------------------------------------
     # cleaned vertices keep the caller's order (by their first caller vertex): a clean input

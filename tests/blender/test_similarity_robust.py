@@ -92,6 +92,8 @@ def test_hostile_mesh_build_in_blender(hostile_builds, source):
     if source in ("sheet_j50_bumps", "sheet_fold", "scale_1e-30", "scale_1e30", "duplicates",
                   "quads_ngons"):
         assert b["result"] == ["FINISHED"], b
+    if source == "moved_1e8" and b["result"] != ["FINISHED"]:  # float32 in Blender: collapsed
+        assert "from the origin" in b["message"], b
     if source == "pydata:nan":
         assert b["result"] != ["FINISHED"] and "non-finite" in b["message"], b
 

@@ -119,3 +119,14 @@ def test_ply_header_checked_against_the_file_size(tmp_path):
     rv, rf = load_mesh(ok)
     np.testing.assert_array_equal(rf, f)
     np.testing.assert_allclose(rv, v, atol=1e-6)
+
+
+def test_far_mesh_collapsed_to_float32_says_why():
+    """A unit sphere 1e8 from the origin stored as float32 (Blender's positions) has no triangle
+    left: the message says it is the distance from the origin."""
+    from core.sample.mesh import clean_mesh
+
+    v, f = icosphere(2)
+    far = (v + 1e8).astype(np.float32).astype(np.float64)
+    with pytest.raises(MeshError, match="from the origin"):
+        clean_mesh(far, f)
