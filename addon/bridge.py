@@ -77,11 +77,14 @@ def vertex_selection(mesh: bpy.types.Mesh) -> np.ndarray:
     return sel
 
 
-#: Blender's selection attributes (4.x/5.x): name and domain.
-SELECTION_ATTRIBUTES = ((".select_vert", "POINT"), (".select_edge", "EDGE"), (".select_poly", "FACE"))
+#: Blender's selection attributes (4.x/5.x): name, domain, and the element collection whose
+#: ``select`` property writes them.
+SELECTION_ATTRIBUTES = ((".select_vert", "POINT", "vertices"), (".select_edge", "EDGE", "edges"),
+                        (".select_poly", "FACE", "polygons"))
 
 
-def _write_boolean_attribute(mesh: bpy.types.Mesh, name: str, domain: str, flags) -> None:
+def _write_boolean_attribute(mesh: bpy.types.Mesh, name: str, domain: str, collection: str,
+                             flags) -> None:
     """Write ``flags`` into the BOOLEAN attribute ``name`` on ``domain``, replacing an attribute
     of that name with another type or domain.  (bpy 5.0's ``Mesh.from_pydata`` leaves
     ``.select_edge`` as an INT32_2D attribute, on which ``edges.foreach_set("select", ...)``
@@ -90,9 +93,14 @@ def _write_boolean_attribute(mesh: bpy.types.Mesh, name: str, domain: str, flags
     if attr is not None and (attr.data_type != "BOOLEAN" or attr.domain != domain):
         mesh.attributes.remove(attr)
         attr = None
+    flags = np.ascontiguousarray(flags, dtype=bool)
     if attr is None:
-        attr = mesh.attributes.new(name, "BOOLEAN", domain)
-    attr.data.foreach_set("value", np.ascontiguousarray(flags, dtype=bool))
+        try:
+            attr = mesh.attributes.new(name, "BOOLEAN", domain)
+        except RuntimeError:  # a Blender that keeps the name for itself: no broken layer is left,
+            getattr(mesh, collection).foreach_set("select", flags)  # so its property is safe
+            return
+    attr.data.foreach_set("value", flags)
 
 
 def set_vertex_selection(mesh: bpy.types.Mesh, selected) -> None:
@@ -110,8 +118,8 @@ def set_vertex_selection(mesh: bpy.types.Mesh, selected) -> None:
     mesh.polygons.foreach_get("loop_start", starts)
     face_sel = np.logical_and.reduceat(sel[lv], starts) if len(starts) else np.zeros(0, bool)
     edge_sel = sel[ev.reshape(-1, 2)].all(axis=1)
-    for (name, domain), flags in zip(SELECTION_ATTRIBUTES, (sel, edge_sel, face_sel)):
-        _write_boolean_attribute(mesh, name, domain, flags)
+    for (name, domain, collection), flags in zip(SELECTION_ATTRIBUTES, (sel, edge_sel, face_sel)):
+        _write_boolean_attribute(mesh, name, domain, collection, flags)
     mesh.update()
 
 
