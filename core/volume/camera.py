@@ -107,7 +107,10 @@ class Camera:
         if abs(np.cos(el)) < 1e-6:
             up = np.array([-np.sin(az), 0.0, -np.cos(az)]) * np.sign(np.sin(el))
         view = look_at(eye, target, up)
-        near = max(distance - radius * 1.01, distance * 1e-3)
+        # outside the bounding sphere the near plane stays in front of the data; inside (the
+        # eye in the volume) it sits at 1% of the radius, cutting the data there (ParaView's
+        # behaviour: what lies in front of the near plane is rendered)
+        near = max(distance - radius * 1.01, radius * 1e-2)
         far = distance + radius * 1.01
         aspect = w / h
         proj = perspective(fov, aspect, near, far) if fov else orthographic(ortho_scale, aspect, near, far)
@@ -137,6 +140,51 @@ class Camera:
     @property
     def view_projection(self) -> np.ndarray:
         return self.projection @ self.view
+
+    @property
+    def near(self) -> float:
+        """Distance of the near clipping plane along the view axis (view z = -near), read from
+        the projection's z row (clip z = -w there)."""
+        p = self.projection
+        if self.is_perspective:
+            return float(p[2, 3] / (p[2, 2] - 1.0))
+        return float((p[2, 3] + 1.0) / p[2, 2])
+
+    def near_plane(self) -> np.ndarray:
+        """The near clipping plane in world space: ``(n, d)`` (4,) with ``n . x + d`` the signed
+        distance of ``x`` to the plane, positive on the visible side (clip ``z >= -w``).
+
+        Every renderer draws the volume from this plane on: what lies between the eye and the
+        plane is cut away, as in Blender's and ParaView's views. The far plane cuts nothing."""
+        row = (self.projection[2] + self.projection[3]) @ self.view
+        return row / np.linalg.norm(row[:3])
+
+    def near_distances(self, points) -> np.ndarray:
+        """Signed distances (N,) of world points to :meth:`near_plane` (>= 0: visible side)."""
+        plane = self.near_plane()
+        return np.asarray(points, dtype=np.float64) @ plane[:3] + plane[3]
+
+    def without_far_plane(self) -> np.ndarray:
+        """The projection with the same near plane and none at the far end (clip z < w for
+        every point beyond the near plane), for GL stages that keep the clipper's near plane."""
+        p = self.projection.copy()
+        n = self.near
+        if self.is_perspective:
+            p[2] = (0.0, 0.0, -1.0, -2.0 * n)
+        else:  # the far plane pushed out by 1e8 x the near distance scale (float32-safe)
+            reach = 1e8 * max(abs(n), 1.0)
+            p[2] = (0.0, 0.0, -2.0 / reach, -1.0 - 2.0 * n / reach)
+        return p
+
+    def ray_start(self, origins, dirs) -> np.ndarray:
+        """Ray parameter (...,) where rays ``origins + t dirs`` (as :meth:`pixel_rays`) cross the
+        near plane: 0 for orthographic rays (they start on it), ``near / cos`` for perspective."""
+        plane = self.near_plane()
+        o = np.asarray(origins, dtype=np.float64)
+        d = np.asarray(dirs, dtype=np.float64)
+        h = o @ plane[:3] + plane[3]
+        dn = d @ plane[:3]  # > 0 for every ray through the view (they point through the plane)
+        return np.maximum(-h / np.where(dn > 0, dn, 1.0), 0.0)
 
     def gl_matrix(self, m: np.ndarray | None = None) -> bytes:
         """Column-major float32 bytes of ``m`` (default: view_projection) for a GLSL mat4."""
