@@ -36,6 +36,18 @@ Table entry: ``(class, perm)``; the permutation orders the local vertices for th
 * class 4 ``perm = (t, t2, z1, z2)``: t, t2 coincide; triangle (t, z1, z2).
 
 Packed for GLSL as ``class | perm0 << 4 | perm1 << 6 | perm2 << 8 | perm3 << 10``.
+
+Near-degenerate projections (the GPU stages ``pt_classify.glsl`` and this CPU version agree):
+a test whose triangle has a height below :data:`COLLINEAR_PX` pixels (``|D| / longest edge``, in
+pixels of the image) counts as zero, so a vertex within that distance of the line of two others
+is classified *on* it (class 3) and two vertices that close coincide (class 4). Otherwise the
+rasteriser's sub-pixel snapping (1/256 px on llvmpipe and D3D-class GPUs) can move the thick
+vertex across a silhouette edge, folding the fan over itself: pixels covered twice or not at
+all, with the thickness extrapolated far beyond the cell's (the bright pixels of fine regular
+grids seen nearly edge-on, next to projected vertices). For the same reason the thick vertex of
+classes 1, 3 and 4 is the lone vertex ``perm[0]`` itself, at the very clip position its thin
+copies and the neighbouring cells use (:func:`thick_vertex` returns ``lone_is_back``), so shared
+fan edges are bit-identical.
 """
 from __future__ import annotations
 
@@ -43,6 +55,8 @@ import numpy as np
 
 #: Number of triangles per class (index 0: nothing drawn).
 TRIANGLES_PER_CLASS = np.array([0, 3, 4, 2, 1], dtype=np.int64)
+#: Heights (pixels) below which three projected vertices count as collinear (module docstring).
+COLLINEAR_PX = 1.0 / 128.0
 
 
 def _entry(signs_lambda: tuple[int, int, int, int]) -> tuple[int, tuple[int, int, int, int]]:
@@ -110,22 +124,44 @@ def cross_tests(ndc_xy: np.ndarray) -> np.ndarray:
     return np.stack([cz(v1, v2), cz(v1, v3), cz(v2, v3), cz(v4, v5)], axis=1)
 
 
-def classify(ndc_xy: np.ndarray, eps: float = 0.0):
+#: The vertices of the triangle each test measures (test k: the triangle without vertex 3 - k).
+_TEST_TRIANGLES = ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
+
+
+def snapped_tests(ndc_xy: np.ndarray, half_viewport=None, eps_px: float = COLLINEAR_PX) -> np.ndarray:
+    """The four tests of :func:`cross_tests`, in pixels^2 when ``half_viewport`` = (W/2, H/2) is
+    given, each set to 0 when its triangle's height ``|D| / longest edge`` is at most ``eps_px``
+    pixels (module docstring); without ``half_viewport`` the exact NDC values."""
+    p = np.asarray(ndc_xy, dtype=np.float64)
+    if half_viewport is None:
+        return cross_tests(p)
+    q = p * np.asarray(half_viewport, dtype=np.float64)
+    c = cross_tests(q)
+    edge = {(i, j): np.linalg.norm(q[:, i] - q[:, j], axis=1) for i in range(4) for j in range(i + 1, 4)}
+    for k, (a, b, d) in enumerate(_TEST_TRIANGLES):
+        longest = np.maximum(np.maximum(edge[a, b], edge[a, d]), edge[b, d])
+        c[:, k] = np.where(np.abs(c[:, k]) <= eps_px * longest, 0.0, c[:, k])
+    return c
+
+
+def classify(ndc_xy: np.ndarray, eps: float = 0.0, half_viewport=None):
     """Classify projected tetrahedra (appendix D). Returns ``(index, class, perm)``:
     idTTT (M,), class (M,) in 0..4 and the vertex permutation (M, 4).
 
-    ``eps``: cross products with ``|c| <= eps`` count as zero (0 = exact signs, as the shader).
+    ``half_viewport`` (W/2, H/2): the near-collinear rule of the renderers (:func:`snapped_tests`);
+    ``eps``: besides, cross products with ``|c| <= eps`` count as zero (0 = exact signs).
     """
-    c = cross_tests(ndc_xy)
+    c = snapped_tests(ndc_xy, half_viewport)
     s = np.where(np.abs(c) <= eps, 0, np.sign(c)).astype(np.int64) + 1
     idx = tests_to_index(s[:, 0], s[:, 1], s[:, 2], s[:, 3])
     return idx, TTT_CLASS[idx], TTT_PERM[idx]
 
 
-def affine_weights(ndc_xy: np.ndarray):
+def affine_weights(ndc_xy: np.ndarray, half_viewport=None):
     """Radon weights of the thick vertex: ``(w_pos, w_neg)`` each (M, 4), non-negative, each row
-    summing to 1 (0 where degenerate), with ``X = w_pos @ p = w_neg @ p`` (module docstring)."""
-    c = cross_tests(ndc_xy)
+    summing to 1 (0 where degenerate), with ``X = w_pos @ p = w_neg @ p`` (module docstring);
+    ``half_viewport``: from the renderers' snapped tests (:func:`snapped_tests`)."""
+    c = snapped_tests(ndc_xy, half_viewport)
     lam = np.stack([c[:, 3], -c[:, 2], c[:, 1], -c[:, 0]], axis=1)
     pos = np.maximum(lam, 0.0)
     neg = np.maximum(-lam, 0.0)
@@ -138,7 +174,7 @@ def affine_weights(ndc_xy: np.ndarray):
 
 
 def thick_vertex(view_positions: np.ndarray, clip_w: np.ndarray, ndc_xy: np.ndarray,
-                 scalars: np.ndarray):
+                 scalars: np.ndarray, half_viewport=None, extra: np.ndarray | None = None):
     """The thick vertex of each projected tetrahedron (appendix C, eq. C.1 generalised).
 
     Inputs per tetrahedron: view-space vertices (M, 4, 3), clip w (M, 4) (1 for orthographic),
@@ -147,28 +183,43 @@ def thick_vertex(view_positions: np.ndarray, clip_w: np.ndarray, ndc_xy: np.ndar
     weights ``w_i / clip_w_i`` (normalised), so the thickness is measured along the eye ray in
     view space. Returns ``(x_ndc (M, 2), front_view (M, 3), back_view (M, 3), scalar_front (M,),
     scalar_back (M,), thickness (M,))``; front = nearer the eye (larger view z).
+    ``half_viewport``: the renderers' near-collinear rule (:func:`snapped_tests`).
+
+    With ``extra`` (M, 4, K) per-vertex attributes (world positions, gradients), a dict instead,
+    with those keys and ``extra_front``, ``extra_back`` (M, K) interpolated the same way, and
+    ``lone_is_back`` (M,): the lone vertex ``perm[0]`` of classes 1, 3, 4 is the back end.
     """
     vp = np.asarray(view_positions, dtype=np.float64)
     w = np.asarray(clip_w, dtype=np.float64)
     s = np.asarray(scalars, dtype=np.float64)
     p = np.asarray(ndc_xy, dtype=np.float64)
-    wp, wn = affine_weights(p)
+    wp, wn = affine_weights(p, half_viewport)
     x_ndc = np.einsum("mi,mij->mj", wp, p)
 
-    def on_ray(wts):
+    def on_ray(wts, values):
         q = wts / w
         q = q / np.maximum(q.sum(axis=1, keepdims=True), 1e-300)
-        return np.einsum("mi,mij->mj", q, vp), np.einsum("mi,mi->m", q, s)
+        return np.einsum("mi,mi...->m...", q, values)
 
-    pa, sa = on_ray(wp)
-    pb, sb = on_ray(wn)
+    pa, pb = on_ray(wp, vp), on_ray(wn, vp)
     a_front = pa[:, 2] >= pb[:, 2]
-    front = np.where(a_front[:, None], pa, pb)
-    back = np.where(a_front[:, None], pb, pa)
-    s_front = np.where(a_front, sa, sb)
-    s_back = np.where(a_front, sb, sa)
+
+    def ends(a, b):
+        f = a_front.reshape((-1,) + (1,) * (a.ndim - 1))
+        return np.where(f, a, b), np.where(f, b, a)
+
+    front, back = ends(pa, pb)
+    s_front, s_back = ends(on_ray(wp, s), on_ray(wn, s))
     thickness = np.linalg.norm(front - back, axis=1)
-    return x_ndc, front, back, s_front, s_back, thickness
+    if extra is None:
+        return x_ndc, front, back, s_front, s_back, thickness
+    e = np.asarray(extra, dtype=np.float64)
+    e_front, e_back = ends(on_ray(wp, e), on_ray(wn, e))
+    lone = TTT_PERM[classify(p, half_viewport=half_viewport)[0], 0]
+    lone_positive = wp[np.arange(len(p)), lone] > 0
+    return {"x_ndc": x_ndc, "front": front, "back": back, "scalar_front": s_front,
+            "scalar_back": s_back, "thickness": thickness, "extra_front": e_front,
+            "extra_back": e_back, "lone_is_back": lone_positive != a_front}
 
 
 def fan_triangles(cls: int, perm) -> list[tuple[int, int, int]]:
