@@ -16,8 +16,8 @@
 // Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
 in vec3 f_segment;
 #ifdef PERSPECTIVE
-in vec3 f_front;
-noperspective in vec2 f_back;
+in vec3 f_front;  // view-space front point
+in vec2 f_back;   // (scalar_back, 1) * w_front / w_back (hapt_dvr.geom)
 #endif
 #ifdef ISO_IN_DVR
 flat in vec4 f_iso_colour[N_ISO];  // premultiplied, shaded (hapt_dvr.geom)
@@ -54,11 +54,12 @@ vec4 segment(float sf, float sb, float l) { return integrate(transfer(sf), trans
 void main() {
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
 #ifdef PERSPECTIVE
-    // exact along this pixel's eye ray (see hapt_dvr.geom); orthographic: the interpolated
-    // values are exact already (everything is affine in screen space)
-    float w_back = 1.0 / f_back.y;
-    sb = f_back.x * w_back;
-    l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
+    // exact along this pixel's eye ray (see hapt_dvr.geom): the back point is the front point
+    // scaled by w_back / w_front = 1 / q; orthographic: the interpolated values are exact
+    // already (everything is affine in screen space)
+    float q = f_back.y;
+    sb = f_back.x / q;
+    l = length(f_front) * max(1.0 / q - 1.0, 0.0);
 #endif
 #ifdef ISO_IN_DVR
     float lo = min(sf, sb), hi = max(sf, sb);

@@ -1,12 +1,16 @@
 #version 430
 // HAPT geometry stage, direct volume rendering (thesis 3.4 "Projection", appendices C and D).
 // Classification after the perspective divide with the four cross products of appendix D and
-// the Ternary Truth Table TTT_TABLE (derived in core/render/classification.py). The thick vertex
-// X is the Radon point of the projected vertices (weights = signed minors); its front and back
-// points are found on the eye ray with perspective-correct weights and carry
-// (scalar_front, scalar_back, thickness) measured in view space; thin vertices carry (s, s, 0).
-// With ISO_IN_DVR the flat, head-lit iso-surface colours of this cell are passed on so the
-// fragment stage can split the ray integral at the iso-values (mode 'dvr+iso').
+// the Ternary Truth Table TTT_TABLE (derived in core/render/classification.py; near-collinear
+// projections snapped to classes 3 / 4, pt_classify.glsl). The thick vertex X is the Radon point
+// of the projected vertices (weights = signed minors); its front and back points are found on
+// the eye ray with perspective-correct weights and carry (scalar_front, scalar_back, thickness)
+// measured in view space; thin vertices carry (s, s, 0). For classes 1, 3, 4 X is the lone vertex
+// at the clip position of its thin copies (bit-identical fan edges with the neighbours).
+// Every vertex lies on the visible side of the near plane (core/render/near_clip.py splits the
+// cells it cuts on the CPU), so gl_Position.z is 0: the GL clipper cuts nothing at the near or
+// far plane. With ISO_IN_DVR the flat, head-lit iso-surface colours of this cell are passed on
+// so the fragment stage can split the ray integral at the iso-values (mode 'dvr+iso').
 layout(points) in;
 layout(triangle_strip, max_vertices = 8) out;
 
@@ -19,10 +23,14 @@ in Tet {
 out vec3 f_segment;  // scalar_front, scalar_back, thickness
 // Exact perspective segments: over each fan triangle the front and back surfaces are planes
 // through (X_front | X_back, a, b); the front is interpolated perspective-correctly (gl_Position
-// is the front point), the back through noperspective (scalar_back / w_back, 1 / w_back).
+// is the front point). On the back plane q = w_front / w_back and scalar_back * q are affine in
+// the front point, so they are perspective-correct attributes too: the fragment gets
+// w_back / w_front = 1 / q exactly. (noperspective attributes would do the same in exact
+// arithmetic, but Mesa's clipper interpolates them wrongly where it clips a triangle at the
+// view's sides: NaN wedges at the image corners.)
 #ifdef PERSPECTIVE
-out vec3 f_front;                  // view-space front point
-noperspective out vec2 f_back;     // scalar_back / w_back, 1 / w_back
+out vec3 f_front;  // view-space front point
+out vec2 f_back;   // (scalar_back, 1) * w_front / w_back
 #endif
 #ifdef ISO_IN_DVR
 uniform float iso_value[N_ISO];  // normalised, ascending
@@ -32,19 +40,17 @@ flat out vec4 f_iso_colour[N_ISO];  // premultiplied, shaded; N_ISO: compile-tim
 vec4 cell_iso[N_ISO];  // this cell's, written with every vertex (outputs are undefined after EmitVertex)
 #endif
 
-const int TTT[81] = TTT_TABLE;
+#include "pt_classify.glsl"
 
-float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
-
-void put(vec4 pos, vec3 seg, vec3 front, float w_back) {
-    gl_Position = pos;
+void put(vec4 pos, vec3 seg, vec3 front, float w_ratio) {
+    gl_Position = vec4(pos.xy, 0.0, pos.w);
     f_segment = seg;
 #ifdef ISO_IN_DVR
     for (int k = 0; k < N_ISO; ++k) f_iso_colour[k] = cell_iso[k];
 #endif
 #ifdef PERSPECTIVE
     f_front = front;
-    f_back = vec2(seg.y / w_back, 1.0 / w_back);
+    f_back = vec2(seg.y, 1.0) * w_ratio;
 #endif
     EmitVertex();
 }
@@ -63,25 +69,20 @@ void main() {
         s[i] = tet[0].view_s[i].w;
         c[i] = proj * vec4(v[i], 1.0);
 #ifdef PERSPECTIVE
-        if (c[i].w <= 0.0) return;  // behind the eye: not drawn
+        if (c[i].w <= 0.0) return;  // behind the eye (the CPU split leaves none)
         p[i] = c[i].xy / c[i].w;
 #else
         p[i] = c[i].xy;  // orthographic: w = 1
 #endif
     }
-    float c1 = cross2(p[1] - p[0], p[2] - p[0]);
-    float c2 = cross2(p[1] - p[0], p[3] - p[0]);
-    float c3 = cross2(p[2] - p[0], p[3] - p[0]);
-    float c4 = cross2(p[1] - p[2], p[1] - p[3]);
-    int idx = 27 * (int(sign(c1)) + 1) + 9 * (int(sign(c2)) + 1) + 3 * (int(sign(c3)) + 1)
-              + (int(sign(c4)) + 1);
-    int code = TTT[idx];
+    vec4 tests = projection_tests(p);
+    int code = ttt_code(tests);
     int cls = code & 15;
     if (cls == 0) return;
     int q0 = (code >> 4) & 3, q1 = (code >> 6) & 3, q2 = (code >> 8) & 3, q3 = (code >> 10) & 3;
 
     // Radon weights lambda = (D0, -D1, D2, -D3); perspective-correct on each side.
-    float lam[4] = float[4](c4, -c3, c2, -c1);
+    float lam[4] = float[4](tests.w, -tests.z, tests.y, -tests.x);
     vec3 pa = vec3(0.0), pb = vec3(0.0);
     float sa = 0.0, sb = 0.0, wa = 0.0, wb = 0.0;
     for (int i = 0; i < 4; ++i) {
@@ -101,7 +102,14 @@ void main() {
     vec3 thick = vec3(a_front ? sa : sb, a_front ? sb : sa, distance(pa, pb));
     vec3 back = a_front ? pb : pa;
     vec4 X = proj * vec4(front, 1.0);
-    float Xwb = (proj * vec4(back, 1.0)).w;
+    float X_ratio = X.w / (proj * vec4(back, 1.0)).w;  // w_front / w_back
+    if (cls != 2) {  // X is the lone vertex q0: its own clip position (scaled to the front's w)
+#ifdef PERSPECTIVE
+        X = c[q0] * (X.w / c[q0].w);
+#else
+        X = c[q0];
+#endif
+    }
 
 #ifdef ISO_IN_DVR
     // shade only cells that some iso-value crosses (the others' fragments never read them)
@@ -113,8 +121,8 @@ void main() {
     for (int k = 0; k < N_ISO; ++k) cell_iso[k] = colours[k];
 #endif
 
-#define PUT(q) put(c[q], vec3(s[q], s[q], 0.0), v[q], c[q].w)
-#define PUTX put(X, thick, front, Xwb)
+#define PUT(q) put(c[q], vec3(s[q], s[q], 0.0), v[q], 1.0)
+#define PUTX put(X, thick, front, X_ratio)
     if (cls == 1) {         // (t; a, b, c): strip a b X c a
         PUT(q1); PUT(q2); PUTX; PUT(q3); PUT(q1);
     } else if (cls == 2) {  // edges ab x cd: strip a c X b d, then X d a

@@ -11,7 +11,7 @@ in Tet {
 out vec3 f_segment;
 #ifdef PERSPECTIVE
 out vec3 f_front;
-noperspective out vec2 f_back;
+out vec2 f_back;
 #endif
 const int STRIP[6] = int[6](0, 1, 2, 3, 0, 1);
 void main() {
@@ -22,7 +22,7 @@ void main() {
         f_segment = vec3(tet[0].view_s[i].w, tet[0].view_s[i].w, 0.0);
 #ifdef PERSPECTIVE
         f_front = tet[0].view_s[i].xyz;
-        f_back = vec2(tet[0].view_s[i].w / clip.w, 1.0 / clip.w);
+        f_back = vec2(tet[0].view_s[i].w, 1.0);
 #endif
         EmitVertex();
     }

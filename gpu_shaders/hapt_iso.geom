@@ -4,6 +4,8 @@
 // per crossed iso-value, flat normal = the cell's scalar gradient, head-light diffuse+specular.
 // The iso-values of one cell are emitted far-to-near (the scalar is monotonic along the view
 // ray inside a cell), so back-to-front blending stays ordered inside the cell too.
+// Surfaces need no CPU near-plane split: the GL clipper cuts them exactly at the near plane,
+// also where a cell reaches behind the eye (proj has no far plane: Camera.without_far_plane).
 layout(points) in;
 #ifndef ISO_MAX_VERTICES
 #define ISO_MAX_VERTICES 16
@@ -37,7 +39,6 @@ void put_edge(int i, int j, float value) {
 void main() {
     for (int i = 0; i < 4; ++i) {
         v[i] = tet[0].view_s[i].xyz;
-        if ((proj * vec4(v[i], 1.0)).w <= 0.0) return;  // behind the eye: not drawn
         s[i] = tet[0].view_s[i].w;
     }
     vec4 colours[4];

@@ -10,7 +10,7 @@ in Tet {
 out vec3 f_segment;
 #ifdef PERSPECTIVE
 out vec3 f_front;
-noperspective out vec2 f_back;
+out vec2 f_back;
 #endif
 void main() {
     vec4 c = proj * (tet[0].view_s[0] + tet[0].view_s[1] + tet[0].view_s[2] + tet[0].view_s[3]);

@@ -7,6 +7,7 @@
   column ``if``; sample at ``(gamma_f + .5/R, gamma_b + .5/R)``.
 * :func:`composite_background` -- premultiplied image over an opaque or premultiplied background.
 * :func:`bind_tables` -- the TF and psi textures on units 0 and 1 of a program that samples them.
+* :func:`set_viewport_uniform` -- ``half_viewport`` (pixels per NDC unit) for the classification.
 * :func:`draw_back_to_front` -- one blended pass (ONE, ONE_MINUS_SRC_ALPHA) into a render target:
   clear, draw, finish, read back, background; with the time stamps the renderers' timings use.
 * :func:`stage_timings` -- ``{stage_ms: ...}`` and ``frame_ms`` from consecutive time stamps.
@@ -114,6 +115,13 @@ def bind_tables(prog, tf_tex, tf_size: int, psi_tex, psi_resolution: int) -> Non
         psi_tex.use(1)
         prog["psi_texture"].value = 1
         prog["psi_size"].value = float(psi_resolution)
+
+
+def set_viewport_uniform(prog, camera) -> None:
+    """``half_viewport = (W/2, H/2)`` (NDC -> pixels) where ``prog`` classifies projections
+    (``pt_classify.glsl``: the near-collinear rule is in pixels of the image)."""
+    if "half_viewport" in prog:
+        prog["half_viewport"].value = (camera.width / 2.0, camera.height / 2.0)
 
 
 class BlendedPass(NamedTuple):

@@ -43,7 +43,17 @@ perspective term (``PERSPECTIVE`` undefined).
 Orthographic and perspective: classification after the perspective divide; the thick vertex's
 front/back points are found on the eye ray (perspective-correct weights) and, in perspective,
 the fragment stage recomputes the back scalar and the thickness exactly along its own eye ray
-(``PERSPECTIVE``). Cells with a vertex behind the eye (clip w <= 0) are not drawn.
+(``PERSPECTIVE``, from perspective-correct attributes only).
+
+Any camera (close up, the eye inside the volume, vertices behind the eye): the volume is drawn
+from the camera's near plane on (:meth:`Camera.near_plane`; the far plane cuts nothing). Cells
+wholly before the plane are left out and the cells it cuts are split on the CPU into the
+tetrahedra of their visible part (:mod:`core.render.near_clip`), drawn in their cell's place in
+the order; a view that cuts no cell (the usual orthographic or outside view) costs one pass over
+the vertices and draws exactly as before. Iso-surfaces alone (``'iso'``) are cut by the GL
+clipper at the near plane. Why the CPU and not the geometry stage: the split would need
+``max_vertices`` 24 in every cell's program (the thesis: unused output slots cost speed), and
+PTINT, which has no geometry stage, shares the same split.
 """
 from __future__ import annotations
 
@@ -53,9 +63,10 @@ import numpy as np
 
 from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
-from .classification import glsl_table
-from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
-                     sized_target, transfer_table)
+from .classification import COLLINEAR_PX, glsl_table
+from .common import (bind_tables, draw_back_to_front, psi_texture, set_viewport_uniform,
+                     stage_timings, tf_texture, sized_target, transfer_table)
+from .near_clip import SplitCache, expanded_order
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
@@ -157,6 +168,8 @@ class HaptRenderer:
         self._vaos, self._programs = {}, {}
         self._stream = self._index = self._vertex_ssbo = self._tf_tex = self._psi_tex = None
         self._target = self._cells_buffer = None
+        self._piece_room = 0  # piece records the resident buffers hold beyond the mesh's cells
+        self._vertex_room = 0  # 'ssbo': pieces whose vertices fit after the mesh's
         try:
             self._setup(volume, fetch, budget_bytes, psi_resolution, chunk_cells, max_image_pixels,
                         resident, ctx)
@@ -188,6 +201,8 @@ class HaptRenderer:
         self._index = None
         self._order_key = None
         self._order = None
+        #: the near-plane split of the current camera (core.render.near_clip)
+        self.near_split = SplitCache(volume.positions, volume.tets)
         self.set_scalars(volume.normalized_scalars)
         per_cell = 64 if fetch == "attributes" else 16
         resident_vertices = self._allocated.get("vertex_ssbo", 0)
@@ -215,17 +230,62 @@ class HaptRenderer:
         self.per_cell_bytes = per_cell
         if self.resident:
             self.chunk_cells = m
-            self._cells_buffer = self.ctx.buffer(self._cells.tobytes())
-            self._index = self.ctx.buffer(reserve=m * 4, dynamic=True)
-            self._allocated["cell_buffer"] = m * per_cell
-            self._allocated["index_buffer"] = m * 4
-            self._stream = self._cells_buffer
+            self._allocate_resident(0)
         else:
             self.chunk_cells = int(min(m, room // per_cell))
             if chunk_cells is not None:  # a smaller fixed chunk (tests of the streaming path)
                 self.chunk_cells = max(1, min(self.chunk_cells, int(chunk_cells)))
             self._stream = self.ctx.buffer(reserve=self.chunk_cells * per_cell, dynamic=True)
             self._allocated["stream_buffer"] = self.chunk_cells * per_cell
+
+    def _allocate_resident(self, piece_room: int) -> None:
+        """(Re)allocate the resident cell records and index buffer with room for ``piece_room``
+        near-plane pieces after the mesh's cells; the vertex arrays are rebuilt on next use."""
+        m = self.volume.n_tets
+        for vao in self._vaos.values():
+            vao.release()
+        self._vaos.clear()
+        for old in (self._cells_buffer, self._index):
+            if old is not None:
+                old.release()
+        cells = m + piece_room
+        self._cells_buffer = self.ctx.buffer(reserve=cells * self.per_cell_bytes)
+        self._cells_buffer.write(self._cells.tobytes())
+        self._index = self.ctx.buffer(reserve=cells * 4, dynamic=True)
+        self._allocated["cell_buffer"] = cells * self.per_cell_bytes
+        self._allocated["index_buffer"] = cells * 4
+        self._stream = self._cells_buffer
+        self._piece_room = piece_room
+
+    def _allocate_vertices(self, piece_room: int) -> None:
+        """The 'ssbo' vertex buffer with room for 4 vertices per near-plane piece."""
+        n = self.volume.n_vertices
+        if self._vertex_ssbo is not None:
+            self._vertex_ssbo.release()
+        self._vertex_ssbo = self.ctx.buffer(reserve=(n + 4 * piece_room) * 16)
+        self._vertex_ssbo.write(self._verts.tobytes())
+        self._allocated["vertex_ssbo"] = (n + 4 * piece_room) * 16
+        self._vertex_room = piece_room
+
+    def _room_for_pieces(self, count: int) -> None:
+        """Grow the resident buffers (and the 'ssbo' vertices) to hold ``count`` pieces."""
+        grow = max(2 * count, 1024)
+        extra = 0
+        if self.resident and count > self._piece_room:
+            extra += (grow - self._piece_room) * (self.per_cell_bytes + 4)
+        if self.fetch == "ssbo" and count > self._vertex_room:
+            extra += (grow - self._vertex_room) * 64
+        if not extra:
+            return
+        if self.gpu_bytes + extra > self.budget_bytes:
+            raise HaptError(
+                f"the {count} cells the near plane cuts need {extra} more bytes than the budget "
+                f"of {self.budget_bytes} leaves; move the camera's near plane (clip start) or "
+                "raise budget_bytes")
+        if self.resident and count > self._piece_room:
+            self._allocate_resident(grow)
+        if self.fetch == "ssbo" and count > self._vertex_room:
+            self._allocate_vertices(grow)
 
     # ------------------------------------------------------------------ data
     def set_scalars(self, normalized_scalars: np.ndarray):
@@ -237,6 +297,7 @@ class HaptRenderer:
         verts[:, :3] = self.volume.positions
         verts[:, 3] = s
         self._scalars = s
+        self._verts = verts
         if self.fetch == "attributes":
             self._cells = verts[self.volume.tets]  # (M, 4, 4): the per-cell records
             if self._cells_buffer is not None:
@@ -244,12 +305,24 @@ class HaptRenderer:
         else:
             self._cells = np.ascontiguousarray(self.volume.tets, dtype=np.int32)
             if self._vertex_ssbo is None:
-                self._vertex_ssbo = self.ctx.buffer(verts.tobytes())
-                self._allocated["vertex_ssbo"] = verts.nbytes
+                self._allocate_vertices(0)
             else:
                 self._vertex_ssbo.write(verts.tobytes())
         self._smin = self._scalars[self.volume.tets].min(axis=1)
         self._smax = self._scalars[self.volume.tets].max(axis=1)
+
+    def _piece_records(self, split) -> np.ndarray:
+        """The records of all near-plane pieces of ``split``: (S, 4, 4) float32 vertices
+        ('attributes'), or, for 'ssbo', (S, 4) int32 indices of their vertices, which are written
+        to the vertex buffer after the mesh's."""
+        n = len(split.parent)
+        verts = np.empty((n, 4, 4), dtype=np.float32)
+        verts[..., :3] = split.piece_positions(self.volume.positions, self.volume.tets)
+        verts[..., 3] = split.interpolate(self._scalars, self.volume.tets)
+        if self.fetch == "attributes":
+            return verts
+        self._vertex_ssbo.write(verts.tobytes(), offset=self.volume.n_vertices * 16)
+        return (self.volume.n_vertices + np.arange(4 * n, dtype=np.int32)).reshape(n, 4)
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
@@ -257,7 +330,8 @@ class HaptRenderer:
         key = (mode, integration, null, perspective) + ((n_iso,) if mode != "dvr" and not null else ())
         if key in self._programs:
             return self._programs[key], key
-        defines = {"TTT_TABLE": glsl_table(), **self.extra_defines}
+        defines = {"TTT_TABLE": glsl_table(), "COLLINEAR_PX": repr(float(COLLINEAR_PX)),
+                   **self.extra_defines}
         if mode == "iso":  # the smallest max_vertices for this many iso-values (it costs speed)
             defines["ISO_MAX_VERTICES"] = 4 * max(1, int(n_iso))
         if self.fetch == "ssbo":
@@ -278,16 +352,22 @@ class HaptRenderer:
             geom, frag = "hapt_iso.geom", "hapt_iso.frag"
         else:
             geom, frag = "hapt_dvr.geom", "hapt.frag"
-        prog = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag, defines=defines)
-        idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
-        if self.fetch == "attributes":
-            vao = self.ctx.vertex_array(
-                prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")], **idx)
-        else:
-            vao = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")], **idx)
-        self._programs[key] = prog
-        self._vaos[key] = vao
-        return prog, key
+        self._programs[key] = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag,
+                                           defines=defines)
+        return self._programs[key], key
+
+    def _vao(self, key):
+        """The vertex array of program ``key`` over the current cell buffer (made on first use
+        and again after the resident buffers grow)."""
+        if key not in self._vaos:
+            prog = self._programs[key]
+            idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
+            if self.fetch == "attributes":
+                self._vaos[key] = self.ctx.vertex_array(
+                    prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")], **idx)
+            else:
+                self._vaos[key] = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")], **idx)
+        return self._vaos[key]
 
     def _target_for(self, camera) -> RenderTarget:
         if camera.width * camera.height * 16 > self._target_reserve:
@@ -359,17 +439,29 @@ class HaptRenderer:
         table = transfer_table(tf)
         if discard and not null and not (mode != "iso" and np.all(table[:, 3] > 0)):
             order = self.visible_cells(order, table, iso_values, mode)
+        # the near plane: hidden cells left out, cut cells replaced by their visible pieces
+        # (not for surfaces alone: the GL clipper cuts those exactly)
+        split = self.near_split(camera) if mode != "iso" else None
+        ids = expanded_order(order, split)
+        records = None
+        if split is not None and len(split.parent):
+            self._room_for_pieces(len(split.parent))
+            records = self._piece_records(split)
+            if self.resident:
+                self._cells_buffer.write(records.tobytes(), offset=self.volume.n_tets * self.per_cell_bytes)
         t2 = time.perf_counter()
 
         ctx = self.ctx
         persp = bool(camera.is_perspective)
         prog, key = self._program(mode, integration, null, persp, len(iso_values))
-        vao = self._vaos[key]
+        vao = self._vao(key)
         self._tf_tex = tf_texture(ctx, table, self._tf_tex)
         self._allocated["tf_texture"] = table.nbytes
         prog["view"].write(camera.gl_matrix(camera.view))
         if "proj" in prog:
-            prog["proj"].write(camera.gl_matrix(camera.projection))
+            proj = camera.without_far_plane() if mode == "iso" else camera.projection
+            prog["proj"].write(camera.gl_matrix(proj))
+        set_viewport_uniform(prog, camera)
         bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
         if mode != "dvr" and not null:
             n = len(iso_values)
@@ -393,18 +485,29 @@ class HaptRenderer:
 
         import moderngl
 
+        m = self.volume.n_tets
+
+        def gather(part):  # the records of cells and pieces, in draw order
+            if records is None:
+                return self._cells[part]
+            out = np.empty((len(part),) + self._cells.shape[1:], dtype=self._cells.dtype)
+            whole = part < m
+            out[whole] = self._cells[part[whole]]
+            out[~whole] = records[part[~whole] - m]
+            return out
+
         def draw():  # -> number of draw calls (chunks)
             if self.resident:
-                if len(order):
+                if len(ids):
                     self._index.orphan()
-                    self._index.write(np.ascontiguousarray(order, dtype=np.int32))
-                    vao.render(moderngl.POINTS, vertices=len(order))
+                    self._index.write(np.ascontiguousarray(ids, dtype=np.int32))
+                    vao.render(moderngl.POINTS, vertices=len(ids))
                 return 1
             chunks = 0
-            for a in range(0, len(order), self.chunk_cells):
-                part = order[a:a + self.chunk_cells]
+            for a in range(0, len(ids), self.chunk_cells):
+                part = ids[a:a + self.chunk_cells]
                 self._stream.orphan()
-                self._stream.write(np.ascontiguousarray(self._cells[part]))
+                self._stream.write(np.ascontiguousarray(gather(part)))
                 vao.render(moderngl.POINTS, vertices=len(part))
                 chunks += 1
             return chunks
@@ -413,10 +516,12 @@ class HaptRenderer:
         timings = stage_timings(("sort_ms", "filter_ms", "draw_ms", "readback_ms"),
                                 (t0, t1, t2, frame.drawn, frame.read))
         timings.update({
-            "cells_drawn": int(len(order)),
+            "cells_drawn": int(len(ids)),
             "sort_cached": sort_cached,
             "chunks": frame.value,
             "gpu_bytes": self.gpu_bytes,
+            "near_cut_cells": 0 if split is None else int(split.cut.sum()),
+            "near_hidden_cells": 0 if split is None else int(split.hidden.sum()),
         })
         image = frame.image
         return image, timings
