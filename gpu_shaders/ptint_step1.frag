@@ -4,16 +4,20 @@
 // (RGBA32I, the four vertex indices of one tetrahedron per texel, laid out like this target),
 // the Vertices Texture (RGBA32F: x, y, z, normalised scalar) and, for IPTINT (GRADIENTS), the
 // Gradients Texture (RGBA32F: per-vertex gradient). Outputs, into multiple render targets:
-//   0: the thick vertex (its front point, world space) and the packed Ternary Truth Table entry
-//      (class | perm << 4 .. of core/render/classification.py) as a float;
+//   0: the thick vertex and the packed Ternary Truth Table entry (class | perm << 4 .. of
+//      core/render/classification.py) as a float: for class 2 the thick vertex's front point
+//      (world space); for classes 1, 3, 4 the lone vertex perm0 itself, bit-identical to its thin
+//      copy (watertight fan edges), with 4096 added to the code when it is the segment's back
+//      end (ptint_step2.vert then finds the front point on its eye ray);
 //   1: (scalar_front, scalar_back, thickness, centroid depth);
 //   2, 3 (GRADIENTS): front and back gradients at the thick vertex.
-// Classification after the perspective divide with the four cross products of appendix D; the
+// Classification after the perspective divide with the four cross products of appendix D
+// (near-collinear projections snapped, pt_classify.glsl); the
 // thick vertex is the Radon point of the projected vertices, its front and back points on the
 // eye ray found with perspective-correct weights (the same construction as hapt_dvr.geom), so
 // the thickness is measured along the eye ray in view space. Centroid depth as Camera.depth:
 // -z_view (orthographic) or the eye distance (PERSPECTIVE). A tetrahedron with a vertex behind
-// the eye gets code 0 (not drawn).
+// the eye gets code 0 (the CPU draws the visible pieces of the cells the near plane cuts).
 uniform isampler2D tets_texture;
 uniform sampler2D vertices_texture;
 #ifdef GRADIENTS
@@ -32,9 +36,7 @@ layout(location = 2) out vec4 out_gradient_front;
 layout(location = 3) out vec4 out_gradient_back;
 #endif
 
-const int TTT[81] = TTT_TABLE;
-
-float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
+#include "pt_classify.glsl"
 
 ivec2 texel(int i, int width) { return ivec2(i % width, i / width); }
 
@@ -81,17 +83,12 @@ void main() {
     out_thick = vec4(P[0], 0.0);
     if (behind) return;
 
-    float c1 = cross2(p[1] - p[0], p[2] - p[0]);
-    float c2 = cross2(p[1] - p[0], p[3] - p[0]);
-    float c3 = cross2(p[2] - p[0], p[3] - p[0]);
-    float c4 = cross2(p[1] - p[2], p[1] - p[3]);
-    int idx = 27 * (int(sign(c1)) + 1) + 9 * (int(sign(c2)) + 1) + 3 * (int(sign(c3)) + 1)
-              + (int(sign(c4)) + 1);
-    int code = TTT[idx];
+    vec4 tests = projection_tests(p);
+    int code = ttt_code(tests);
     if ((code & 15) == 0) return;
 
     // Radon weights lambda = (D0, -D1, D2, -D3), perspective-correct on each side
-    float lam[4] = float[4](c4, -c3, c2, -c1);
+    float lam[4] = float[4](tests.w, -tests.z, tests.y, -tests.x);
     vec3 va = vec3(0.0), vb = vec3(0.0), Pa = vec3(0.0), Pb = vec3(0.0);
     float sa = 0.0, sb = 0.0, wa = 0.0, wb = 0.0;
 #ifdef GRADIENTS
@@ -110,6 +107,8 @@ void main() {
     vb /= wb; Pb /= wb; sb /= wb;
     bool a_front = va.z >= vb.z;
     out_thick = vec4(a_front ? Pa : Pb, float(code));
+    int lone = (code >> 4) & 3;
+    if ((code & 15) != 2) out_thick = vec4(P[lone], float(code + ((lam[lone] > 0.0) != a_front ? 4096 : 0)));
     out_segment = vec4(a_front ? sa : sb, a_front ? sb : sa, distance(va, vb), depth);
 #ifdef GRADIENTS
     ga /= wa; gb /= wb;

@@ -15,8 +15,8 @@
 // Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
 in vec3 f_segment;
 #ifdef PERSPECTIVE
-in vec3 f_front;
-noperspective in vec2 f_back;
+in vec3 f_front;  // view-space front point
+in vec2 f_back;   // (scalar_back, 1) * w_front / w_back (ptint_step2.vert)
 #endif
 uniform sampler2D tf_texture;
 uniform sampler2D psi_texture;
@@ -24,11 +24,7 @@ uniform float tf_size;
 uniform float psi_size;
 #ifdef GRADIENTS
 in vec3 f_gradient_front;
-#ifdef PERSPECTIVE
-noperspective in vec3 f_gradient_back;
-#else
-in vec3 f_gradient_back;
-#endif
+in vec3 f_gradient_back;  // * w_front / w_back in perspective
 uniform float iso_value[N_ISO];     // normalised, ascending (N_ISO: compile-time count)
 uniform vec4 iso_rgba[N_ISO];       // straight RGB, alpha = surface opacity
 uniform vec4 lighting;          // ambient, diffuse, specular, shininess
@@ -79,9 +75,9 @@ vec4 phong(vec3 gradient, vec3 to_eye, vec4 rgba) {
 void main() {
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
 #ifdef PERSPECTIVE
-    float w_back = 1.0 / f_back.y;
-    sb = f_back.x * w_back;
-    l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
+    float q = f_back.y;  // w_front / w_back along this pixel's eye ray
+    sb = f_back.x / q;
+    l = length(f_front) * max(1.0 / q - 1.0, 0.0);
     vec3 to_eye = normalize(-f_front);
 #else
     vec3 to_eye = vec3(0.0, 0.0, 1.0);
@@ -89,7 +85,7 @@ void main() {
 #ifdef GRADIENTS
     vec3 gf = f_gradient_front;
 #ifdef PERSPECTIVE
-    vec3 gb = f_gradient_back * w_back;
+    vec3 gb = f_gradient_back / q;
 #else
     vec3 gb = f_gradient_back;
 #endif

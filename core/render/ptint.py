@@ -36,7 +36,12 @@ Texture (16 B), 2 or 4 step-1 texels (32 / 64 B), one thick vertex (32 / 64 B) a
 
 Orthographic and perspective cameras, the same conventions as HAPT: float32 (H, W, 4)
 premultiplied RGBA, row 0 bottom; in perspective the segment is measured along each pixel's
-eye ray (front surface perspective-correct, back surface through ``noperspective``).
+eye ray (front surface perspective-correct, the back surface from perspective-correct
+attributes too, see ``ptint_step2.vert``). Any camera, as HAPT: the volume is drawn from the
+near plane on; the cells the plane cuts are split on the CPU (:mod:`core.render.near_clip`) and
+their pieces go through the CPU twin of step 1 (:func:`core.render.classification.thick_vertex`,
+float64), their vertices after the thick vertices in the vertex buffers, their fans in their
+cell's place in the index buffer.
 """
 from __future__ import annotations
 
@@ -47,10 +52,11 @@ import numpy as np
 
 from ..gpu import RenderTarget, get_context, gl_info, load_program
 from ..volume.model import TetVolume
-from .classification import fan_triangles, glsl_table
-from .common import (bind_tables, draw_back_to_front, psi_texture, stage_timings, tf_texture,
-                     sized_target, transfer_table, transparent_tets)
+from .classification import COLLINEAR_PX, classify, fan_triangles, glsl_table, packed_table, thick_vertex
+from .common import (bind_tables, draw_back_to_front, psi_texture, set_viewport_uniform, stage_timings,
+                     tf_texture, sized_target, transfer_table, transparent_tets)
 from .hapt import HaptError, parse_iso
+from .near_clip import SplitCache, expanded_order
 
 VARIANTS = ("pt", "ptint", "iptint")
 SORTS = ("centroid", "slices", "exact")
@@ -60,6 +66,10 @@ TEXTURE_WIDTH = 2048
 FAN_SLOTS = 7
 RESTART = 0xFFFFFFFF
 DEFAULT_SLICES = 256
+#: Added to the TTT code of a thick vertex stored at its lone vertex as the segment's back end.
+LONE_BACK = 4096
+#: Vertices per near-plane piece in the vertex buffers: its 4 thin vertices and its thick vertex.
+PIECE_VERTICES = 5
 
 
 class PtintError(HaptError):
@@ -230,15 +240,47 @@ class PtintRenderer:
         self._vert_tex = self.ctx.texture((vw, vh), 4, dtype="f4")
         self._vert_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._allocated["vertices_texture"] = vw * vh * 16
-        stride = 16 * (self.n_vertices + self.n_slots)
+        self._thin: dict = {}  # CPU copies of the thin vertices' attributes (buffer regrowth)
+        self._piece_room = 0  # near-plane pieces the vertex and index buffers have room for
+        self._index = None
         for name in ("position", "segment"):
-            self._buffers[name] = self.ctx.buffer(reserve=stride, dynamic=True)
-            self._allocated[f"{name}_buffer"] = stride
-        self._index = self.ctx.buffer(reserve=self.n_tets * FAN_SLOTS * 4, dynamic=True)
-        self._allocated["index_buffer"] = self.n_tets * FAN_SLOTS * 4
+            self._make_buffer(name)
+        self._make_index()
         self._extended = extended_cells(volume.tets, self.n_vertices)
         self._gradients = None
+        #: the near-plane split of the current camera (core.render.near_clip)
+        self.near_split = SplitCache(volume.positions, volume.tets)
         self.set_scalars(volume.normalized_scalars)
+
+    def _make_buffer(self, name: str) -> None:
+        """Vertex buffer ``name``: the N thin vertices, the thick vertex slots of step 1, then
+        room for the near-plane pieces (5 vertices each); the thin part is (re)written."""
+        if name in self._buffers:
+            self._buffers[name].release()
+        stride = 16 * (self.n_vertices + self.n_slots + PIECE_VERTICES * self._piece_room)
+        self._buffers[name] = self.ctx.buffer(reserve=stride, dynamic=True)
+        self._allocated[f"{name}_buffer"] = stride
+        if name in self._thin:
+            self._buffers[name].write(self._thin[name].tobytes())
+
+    def _make_index(self) -> None:
+        if self._index is not None:
+            self._index.release()
+        n = (self.n_tets + self._piece_room) * FAN_SLOTS * 4
+        self._index = self.ctx.buffer(reserve=n, dynamic=True)
+        self._allocated["index_buffer"] = n
+
+    def _room_for_pieces(self, count: int) -> None:
+        """Grow the vertex and index buffers to hold ``count`` near-plane pieces (the step-2
+        vertex arrays are rebuilt on next use)."""
+        if count <= self._piece_room:
+            return
+        self._piece_room = max(2 * count, 1024)
+        for name in list(self._buffers):
+            self._make_buffer(name)
+        self._make_index()
+        for key in [k for k in self._vaos if k[0] == "step2"]:
+            self._vaos.pop(key).release()
 
     # ------------------------------------------------------------------ data
     def set_scalars(self, normalized_scalars: np.ndarray, gradients: np.ndarray | None = None):
@@ -258,6 +300,7 @@ class PtintRenderer:
         pos[:, 3] = 0.0
         seg = np.zeros((self.n_vertices, 4), dtype=np.float32)
         seg[:, 0] = seg[:, 1] = s
+        self._thin["position"], self._thin["segment"] = pos, seg
         self._buffers["position"].write(pos.tobytes())
         self._buffers["segment"].write(seg.tobytes())
         ts = s[self.volume.tets]
@@ -286,14 +329,13 @@ class PtintRenderer:
         g4 = np.zeros((self.n_vertices, 4), dtype=np.float32)
         g4[:, :3] = g
         vw, vh = self.vertex_grid
+        self._thin["gradient_front"] = self._thin["gradient_back"] = g4
         if self._grad_tex is None:
             self._grad_tex = self.ctx.texture((vw, vh), 4, dtype="f4")
             self._grad_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._allocated["gradients_texture"] = vw * vh * 16
-            stride = 16 * (self.n_vertices + self.n_slots)
             for name in ("gradient_front", "gradient_back"):
-                self._buffers[name] = self.ctx.buffer(reserve=stride, dynamic=True)
-                self._allocated[f"{name}_buffer"] = stride
+                self._make_buffer(name)
         self._grad_tex.write(_padded(g4, vh, vw).tobytes())
         self._buffers["gradient_front"].write(g4.tobytes())
         self._buffers["gradient_back"].write(g4.tobytes())
@@ -302,7 +344,7 @@ class PtintRenderer:
     def _step1_program(self, gradients: bool, perspective: bool):
         key = ("step1", gradients, perspective)
         if key not in self._programs:
-            defines = {"TTT_TABLE": glsl_table()}
+            defines = {"TTT_TABLE": glsl_table(), "COLLINEAR_PX": repr(float(COLLINEAR_PX))}
             if gradients:
                 defines["GRADIENTS"] = 1
             if perspective:
@@ -326,16 +368,16 @@ class PtintRenderer:
                     defines["ISO_ONLY"] = 1
             if perspective:
                 defines["PERSPECTIVE"] = 1
-            prog = load_program(self.ctx, vertex="ptint_step2.vert", fragment="ptint_step2.frag",
-                                defines=defines)
+            self._programs[key] = load_program(self.ctx, vertex="ptint_step2.vert",
+                                               fragment="ptint_step2.frag", defines=defines)
+        if key not in self._vaos:  # (again after the buffers grew)
             content = [(self._buffers["position"], "4f", "in_position"),
                        (self._buffers["segment"], "4f", "in_segment")]
             if variant == "iptint":
                 content += [(self._buffers["gradient_front"], "4f", "in_gradient_front"),
                             (self._buffers["gradient_back"], "4f", "in_gradient_back")]
-            vao = self.ctx.vertex_array(prog, content, index_buffer=self._index, index_element_size=4)
-            self._programs[key] = prog
-            self._vaos[key] = vao
+            self._vaos[key] = self.ctx.vertex_array(self._programs[key], content,
+                                                    index_buffer=self._index, index_element_size=4)
         return self._programs[key], self._vaos[key]
 
     def _step1_target(self, attachments: int) -> RenderTarget:
@@ -365,7 +407,8 @@ class PtintRenderer:
     # ------------------------------------------------------------------ step 1
     def step1(self, camera, *, gradients: bool = False) -> dict:
         """Run step 1 for ``camera`` and read its targets back: a dict of (M, 4) float32 arrays
-        ``thick`` (front point xyz, packed TTT code), ``segment`` (scalar_front, scalar_back,
+        ``thick`` (xyz: the front point for class 2, else the lone vertex; w: the packed TTT code,
+        plus :data:`LONE_BACK` when that vertex is the back end), ``segment`` (scalar_front, scalar_back,
         thickness, centroid depth) and, with ``gradients``, ``gradient_front`` and
         ``gradient_back`` (xyz, 0). They are also copied into the step-2 vertex buffers (after
         the mesh's N thin vertices)."""
@@ -382,6 +425,7 @@ class PtintRenderer:
         prog["view"].write(camera.gl_matrix(camera.view))
         prog["proj"].write(camera.gl_matrix(camera.projection))
         prog["n_tets"].value = self.n_tets
+        set_viewport_uniform(prog, camera)
         prog["tets_width"].value = self.tet_grid[0]
         prog["vertices_width"].value = self.vertex_grid[0]
         self._tets_tex.use(0)
@@ -407,6 +451,50 @@ class PtintRenderer:
             self._buffers[buf].write(data, offset=offset)
             out[name] = np.frombuffer(data, dtype=np.float32).reshape(-1, 4)[:self.n_tets]
         return out
+
+    # ------------------------------------------------------------------ near plane
+    def _piece_fans(self, split, camera, gradients: bool) -> np.ndarray:
+        """Step 1 for the near-plane pieces, on the CPU (float64, the same classification and
+        thick vertex as ``ptint_step1.frag``): their 4 thin vertices and thick vertex are written
+        after the step-1 slots of the vertex buffers; returns their fans, (S, FAN_SLOTS) uint32."""
+        n = len(split.parent)  # (render() made room for them)
+        tets = self.volume.tets
+        world = split.piece_positions(self.volume.positions, tets)  # float32: bit-identical corners
+        s = split.interpolate(self._scalars, tets)
+        flat = world.reshape(-1, 3).astype(np.float64)
+        ndc, w = camera.project(flat)
+        ndc, w = ndc[:, :2].reshape(n, 4, 2), w.reshape(n, 4)
+        view = camera.to_view(flat).reshape(n, 4, 3)
+        half = (camera.width / 2.0, camera.height / 2.0)
+        extra = world.astype(np.float64)
+        g = None
+        if gradients:
+            g = split.interpolate(self._gradients, tets)
+            extra = np.concatenate([extra, g], axis=2)
+        idx, cls, perm = classify(ndc, half_viewport=half)
+        t = thick_vertex(view, w, ndc, s, half_viewport=half, extra=extra)
+        lone = perm[:, 0]
+        lone_back = t["lone_is_back"] & (cls != 2) & (cls > 0)
+        code = packed_table()[idx].astype(np.int64) + LONE_BACK * lone_back
+        verts = np.zeros((4, n, PIECE_VERTICES, 4), dtype=np.float32)  # position, segment, g_f, g_b
+        verts[0, :, :4, :3] = world
+        verts[0, :, 4, :3] = np.where((cls == 2)[:, None], t["extra_front"][:, :3], world[np.arange(n), lone])
+        verts[0, :, 4, 3] = code
+        verts[1, :, :4, 0] = verts[1, :, :4, 1] = s
+        verts[1, :, 4, :3] = np.stack([t["scalar_front"], t["scalar_back"], t["thickness"]], axis=1)
+        names = ["position", "segment"]
+        if gradients:
+            verts[2, :, :4, :3] = verts[3, :, :4, :3] = g
+            verts[2, :, 4, :3] = t["extra_front"][:, 3:]
+            verts[3, :, 4, :3] = t["extra_back"][:, 3:]
+            names += ["gradient_front", "gradient_back"]
+        base = self.n_vertices + self.n_slots
+        for k, name in enumerate(names):
+            self._buffers[name].write(verts[k].tobytes(), offset=16 * base)
+        ext = np.empty((n, 6), dtype=np.uint32)
+        ext[:, :5] = base + PIECE_VERTICES * np.arange(n, dtype=np.uint32)[:, None] + np.arange(5, dtype=np.uint32)
+        ext[:, 5] = RESTART
+        return fan_indices(code & (LONE_BACK - 1), np.arange(n), None, None, ext).reshape(n, FAN_SLOTS)
 
     # ------------------------------------------------------------------ rendering
     def render(self, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "data",
@@ -454,6 +542,9 @@ class PtintRenderer:
         persp = bool(camera.is_perspective)
 
         t0 = time.perf_counter()
+        split = self.near_split(camera)
+        if split is not None:  # grown before step 1 writes its thick vertices into the buffers
+            self._room_for_pieces(len(split.parent))
         self._draw_step1(camera, gradients)
         t1 = time.perf_counter()
         data = self._read_step1(gradients)
@@ -477,6 +568,8 @@ class PtintRenderer:
         t3 = time.perf_counter()
         code_sorted = codes[order].astype(np.int64)
         keep = (code_sorted & 15) > 0
+        if split is not None:  # cut cells: drawn as pieces (whatever step 1 made of them)
+            keep |= split.cut[order]
         if discard:
             table = transfer_table(tf)
             smin, smax = self._smin[order], self._smax[order]
@@ -488,8 +581,19 @@ class PtintRenderer:
             else:
                 keep &= ~transparent_tets(smin, smax, table, iso_values)
         cells = order[keep]
-        indices = fan_indices(code_sorted[keep], cells, self.volume.tets, self.n_vertices,
-                              self._extended)
+        if split is None:
+            indices = fan_indices(code_sorted[keep] & (LONE_BACK - 1), cells, self.volume.tets,
+                                  self.n_vertices, self._extended)
+        else:
+            ids = expanded_order(cells, split)
+            whole = ids < self.n_tets
+            rows = np.empty((len(ids), FAN_SLOTS), dtype=np.uint32)
+            rows[whole] = fan_indices(codes[ids[whole]].astype(np.int64) & (LONE_BACK - 1), ids[whole],
+                                      self.volume.tets, self.n_vertices, self._extended).reshape(-1, FAN_SLOTS)
+            if not whole.all():
+                rows[~whole] = self._piece_fans(split, camera, gradients)[ids[~whole] - self.n_tets]
+            indices = rows.reshape(-1)
+            cells = ids
         if len(indices):
             self._index.write(indices.tobytes())
         t4 = time.perf_counter()
@@ -524,7 +628,9 @@ class PtintRenderer:
         timings = stage_timings(
             ("step1_ms", "readback_ms", "sort_ms", "arrays_ms", "draw_ms", "image_readback_ms"),
             (t0, t1, t2, t3, t4, frame.drawn, frame.read))
-        timings.update({"cells_drawn": int(len(cells)), "gpu_bytes": self.gpu_bytes})
+        timings.update({"cells_drawn": int(len(cells)), "gpu_bytes": self.gpu_bytes,
+                        "near_cut_cells": 0 if split is None else int(split.cut.sum()),
+                        "near_hidden_cells": 0 if split is None else int(split.hidden.sum())})
         image = frame.image
         return image, timings
 

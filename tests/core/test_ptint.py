@@ -21,7 +21,7 @@ except GLContextError as exc:  # pragma: no cover
 
 from core.render.classification import affine_weights, classify, packed_table, thick_vertex  # noqa: E402
 from core.render.ptint import (  # noqa: E402
-    FAN_SLOTS, Light, PtintError, PtintRenderer, render_ptint, slices_order,
+    FAN_SLOTS, LONE_BACK, Light, PtintError, PtintRenderer, render_ptint, slices_order,
 )
 from core.volume.reference import render_reference  # noqa: E402
 
@@ -97,15 +97,24 @@ def test_step1_targets_match_cpu_classification_and_thick_vertex(name, fov):
     ndc, w = ndc.reshape(-1, 4, 3), w.reshape(-1, 4)
     view = cam.to_view(P.reshape(-1, 3)).reshape(-1, 4, 3)
     s = vol.normalized_scalars.astype(np.float64)[vol.tets]
-    idx, cls, _ = classify(ndc[..., :2])
-    x_ndc, front, back, sf, sb, l = thick_vertex(view, w, ndc[..., :2], s)
+    half = (cam.width / 2, cam.height / 2)
+    idx, cls, perm = classify(ndc[..., :2], half_viewport=half)
+    t = thick_vertex(view, w, ndc[..., :2], s, half_viewport=half, extra=P)
+    x_ndc, front, sf, sb, l = t["x_ndc"], t["front"], t["scalar_front"], t["scalar_back"], t["thickness"]
     depth = cam.depth(vol.centroids.astype(np.float64))
 
     code = out["thick"][:, 3].astype(np.int64)
-    assert np.array_equal(code, packed_table()[idx])  # class and permutation
-    assert np.all(cls > 0)
+    assert np.array_equal(code & (LONE_BACK - 1), packed_table()[idx])  # class and permutation
+    assert np.all(cls > 0) and np.any(cls == 2) and np.any(cls == 1)
+    # classes 1, 3, 4: the thick vertex is the lone vertex itself (bit for bit), flagged when it
+    # is the segment's back end; class 2: the front point on the eye ray through X
+    lone = cls != 2
+    assert np.array_equal(code >= LONE_BACK, lone & t["lone_is_back"])
+    assert np.any(lone & t["lone_is_back"]) and np.any(lone & ~t["lone_is_back"])
+    assert np.array_equal(out["thick"][lone, :3], vol.positions[vol.tets[lone, perm[lone, 0]]])
     gpu_front = cam.to_view(out["thick"][:, :3].astype(np.float64))
-    assert np.abs(gpu_front - front).max() < 1e-4
+    assert np.abs(gpu_front - front)[~lone].max() < 1e-4
+    assert np.abs(gpu_front - np.where(t["lone_is_back"][:, None], t["back"], front))[lone].max() < 1e-4
     seg = out["segment"].astype(np.float64)
     assert np.abs(seg[:, 0] - sf).max() < 1e-4
     assert np.abs(seg[:, 1] - sb).max() < 1e-4
@@ -116,7 +125,7 @@ def test_step1_targets_match_cpu_classification_and_thick_vertex(name, fov):
     assert np.abs(fn[:, :2] - x_ndc).max() < 1e-4
 
     # gradients: the same perspective-correct weights on each Radon side, front = nearer
-    wp, wn = affine_weights(ndc[..., :2])
+    wp, wn = affine_weights(ndc[..., :2], half_viewport=half)
     G = planted.astype(np.float64)[vol.tets]
 
     def on_ray(wts):
