@@ -79,6 +79,7 @@ class TetVolume:
     field_name: str | None = None
     degenerate_removed: int = 0
     reoriented: int = 0
+    duplicates_removed: int = 0
     grid_dims: tuple[int, ...] | None = None
     #: For a normalised copy: world = positions * scale + center (see :meth:`normalized`).
     center: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -112,6 +113,9 @@ class TetVolume:
           longest edge (a scale-free shape measure, so one corrupt coordinate elsewhere does not
           flag every cell), are dropped (counted); negatively oriented ones get two vertices
           swapped (counted). Thin but valid slivers (measure ~1e-7 at the blunt fin's wall) stay.
+        * A tetrahedron on the same four vertices as an earlier one (a duplicated cell, in any
+          vertex order) is dropped, counted in ``duplicates_removed`` and warned about: drawn
+          twice it would double the opacity there, and its faces would pair with its twin's.
         """
         where = _where(source)
         pos = np.asarray(positions)
@@ -159,6 +163,15 @@ class TetVolume:
             t, vol6 = t[~degenerate], vol6[~degenerate]
         if len(t) == 0:
             raise VolumeError(f"{where}every tetrahedron has zero volume")
+        key = np.sort(t, axis=1)
+        order = np.lexsort(key.T[::-1])
+        twin = np.zeros(len(t), dtype=bool)
+        twin[order[1:]] = np.all(key[order[1:]] == key[order[:-1]], axis=1)
+        duplicates = int(np.count_nonzero(twin))
+        if duplicates:
+            warnings.warn(f"{where}{duplicates} duplicated tetrahedra (the same four vertices as "
+                          "another) removed", stacklevel=2)
+            t, vol6 = t[~twin], vol6[~twin]
         inverted = vol6 < 0
         t = t.copy()
         t[inverted, 2], t[inverted, 3] = t[inverted, 3], t[inverted, 2].copy()
@@ -184,6 +197,7 @@ class TetVolume:
             field_name=field_name,
             degenerate_removed=removed,
             reoriented=int(np.count_nonzero(inverted)),
+            duplicates_removed=duplicates,
             grid_dims=grid_dims,
         )
 
@@ -283,6 +297,7 @@ class TetVolume:
             field_name=self.field_name,
             degenerate_removed=self.degenerate_removed,
             reoriented=self.reoriented,
+            duplicates_removed=self.duplicates_removed,
             grid_dims=self.grid_dims,
             center=center,
             scale=half,
@@ -300,6 +315,7 @@ class TetVolume:
             positions=self.positions, tets=self.tets, scalars=s, scalar_range=rng,
             gradients=None, name=self.name, source=self.source, field_name=self.field_name,
             degenerate_removed=self.degenerate_removed, reoriented=self.reoriented,
+            duplicates_removed=self.duplicates_removed,
             grid_dims=self.grid_dims, center=self.center, scale=self.scale,
         )
 
@@ -310,6 +326,7 @@ class TetVolume:
             "tetrahedra": self.n_tets,
             "degenerate_removed": self.degenerate_removed,
             "reoriented": self.reoriented,
+            "duplicates_removed": self.duplicates_removed,
             "scalar_range": [float(self.scalar_range[0]), float(self.scalar_range[1])],
             "bbox": self.bbox.tolist(),
             "boundary_faces": int(len(self.boundary_faces)),

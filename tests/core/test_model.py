@@ -53,7 +53,7 @@ def test_adjacency_is_symmetric_and_matches_shared_faces():
 
 def test_degenerate_dropped_inverted_reoriented_and_counted():
     p = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], float)
-    tets = np.array([[0, 1, 2, 3], [0, 2, 1, 3], [0, 1, 4, 2]])  # ok, inverted, flat
+    tets = np.array([[0, 1, 2, 3], [1, 2, 4, 3], [0, 1, 4, 2]])  # ok, inverted, flat
     v = TetVolume.from_arrays(p, tets, np.arange(5.0))
     assert v.n_tets == 2 and v.degenerate_removed == 1 and v.reoriented == 1
     assert np.all(signed_volumes(v.positions, v.tets) > 0)
