@@ -8,6 +8,7 @@ import pytest
 from scipy import integrate
 
 from core.volume.camera import Camera
+from core.volume.model import signed_volumes
 from core.volume.reference import render_reference
 from core.volume.transfer_function import TransferFunction
 from ref_meshes import cube5, kuhn_grid, random_convex, ray_tet_intervals, u_shape, volume
@@ -22,8 +23,8 @@ def constant_tf(alpha=0.3, **kw):
     return TransferFunction(rgba, **kw)
 
 
-def render(vol, cam, tf, **kw):
-    stats = {}
+def render(vol, cam, tf, stats=None, **kw):
+    stats = {} if stats is None else stats
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         img = render_reference(vol, cam, tf, stats=stats, **kw)
@@ -241,3 +242,123 @@ def test_compare_statistics_and_cli(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["max_abs"] == 0
     assert main(["render", str(off), "--algorithm", "nope"]) == 2
     assert "unknown --algorithm" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- any camera
+def box_thickness_from(cam, half):
+    """Thickness of the box |x| <= half along each pixel ray beyond the near plane."""
+    o, d = cam.pixel_rays()
+    ts = cam.ray_start(o, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-half - o) / d
+        t2 = (half - o) / d
+    t_in = np.maximum(np.nanmax(np.minimum(t1, t2), axis=-1), ts)
+    t_out = np.nanmin(np.maximum(t1, t2), axis=-1)
+    return np.maximum(t_out - t_in, 0)
+
+
+@pytest.mark.parametrize("eye", [(0.13, -0.21, 0.07), (0.0, 0.0, 0.0), (0.0, 0.0, 0.3), (0.3, 0.3, 0.0)],
+                         ids=["in-a-cell", "on-a-vertex", "on-an-edge", "on-a-face"])
+@pytest.mark.parametrize("fov", [40.0, 110.0])
+def test_eye_inside_the_mesh_sees_what_lies_beyond_the_near_plane(eye, fov):
+    """The eye inside a Kuhn grid, also exactly on one of its vertices, edges or faces (the grid
+    has vertices at 0 and +-0.6 on every axis): the rays start in the cell their direction runs
+    into; the thickness is the box's beyond the near plane, analytically."""
+    from core.volume.camera import look_at, perspective
+
+    xs = np.linspace(-0.6, 0.6, 3)
+    pts, tets = kuhn_grid(xs, xs, xs)
+    vol = volume(pts, tets)
+    tf = constant_tf(0.3)
+    for target in ((1.0, 0.4, -0.3), (0.0, 0.0, -1.0), (-0.2, 1.0, 0.1)):
+        eye_ = np.asarray(eye, dtype=np.float64)
+        cam = Camera(look_at(eye_, eye_ + np.asarray(target)), perspective(fov, 1.0, 0.05, 10.0), 23, 23)
+        img = render(vol, cam, tf)
+        exp = expected_constant(tf, box_thickness_from(cam, 0.6))
+        assert np.abs(img - exp).max() < 2e-5, (eye, fov, target)
+        assert (exp[..., 3] > 0).all()
+
+
+@pytest.mark.parametrize("fov", [None, 50.0])
+def test_near_plane_inside_a_non_convex_mesh(fov):
+    """The near plane cuts the U: what lies beyond it, against brute-force ray clipping."""
+    pts, tets = u_shape(9)
+    vol = volume(pts, tets)
+    tf = constant_tf(0.4)
+    base = Camera.orbit(80, 10, size=24, fov=fov, distance=1.0 if fov else None)
+    proj = base.projection.copy()
+    if fov is None:  # an orthographic near plane through the middle of the U
+        near, far = base.near + 1.6, base.near + 4.0
+        proj[2, 2], proj[2, 3] = -2.0 / (far - near), -(far + near) / (far - near)
+    cam = Camera(base.view, proj, 24, 24)
+    img = render(vol, cam, tf)
+    o, d = cam.pixel_rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    ts = cam.ray_start(o, d)
+    lo, hi = ray_tet_intervals(vol, o, d)
+    th = union_length(np.maximum(lo, ts[:, None]), hi).reshape(cam.height, cam.width)
+    np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
+    assert (th > 0).sum() > 50
+
+
+def test_zero_volume_duplicated_and_inverted_cells():
+    """A grid with a cell flattened to zero volume (kept: the bare 'Singular matrix' of issue 16),
+    a duplicated cell and inverted cells: the flat cell is crossed with zero length, the
+    duplicate is removed by name, the inverted cells reoriented; thickness from brute force."""
+    xs = np.linspace(-0.8, 0.8, 4)
+    pts, tets = kuhn_grid(xs, xs, xs)
+    p = pts.copy()
+    # move an interior vertex to the centre of the opposite face of one of its cells (the star
+    # of a Kuhn vertex is convex: its cells stay positive, that one (and a coplanar twin) is flat)
+    v = int(np.flatnonzero((np.abs(p) < 0.3).all(axis=1))[0])
+    cell = int(np.flatnonzero((tets == v).any(axis=1))[0])
+    p[v] = p[[u for u in tets[cell] if u != v]].mean(axis=0)
+    six_v = signed_volumes(p, tets)
+    zero = np.abs(six_v) < 1e-12
+    assert zero[cell] and zero.sum() <= 2
+    assert (np.sign(six_v[~zero]) == np.sign(signed_volumes(pts, tets)[~zero])).all()  # none inverted
+    flat = volume(p, tets, drop_degenerate=False)
+    assert flat.degenerate_removed == 0
+    tf = constant_tf(0.5)
+    cam = Camera.orbit(20, 30, fov=45, size=24)
+    img = render(flat, cam, tf)
+    o, d = cam.pixel_rays()
+    lo, hi = ray_tet_intervals(flat, o.reshape(-1, 3), d.reshape(-1, 3))
+    hi[:, zero] = -np.inf  # (brute force cannot clip by the flat cells' degenerate planes)
+    th = union_length(lo, hi).reshape(24, 24)
+    np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
+    # duplicated (in another vertex order) and inverted cells
+    messy = np.concatenate([tets, tets[5:6, [2, 0, 1, 3]]])
+    messy[:7] = messy[:7, [1, 0, 2, 3]]
+    with pytest.warns(UserWarning, match="1 duplicated tetrahedra"):
+        vol = volume(pts, messy)
+    inverted = int((signed_volumes(pts, messy[:-1]) < 0).sum())
+    assert (vol.duplicates_removed, vol.reoriented, vol.n_tets) == (1, inverted, len(tets))
+    clean = render(volume(pts, tets), cam, tf)
+    np.testing.assert_allclose(render(vol, cam, tf), clean, atol=1e-6)
+    assert clean[..., 3].max() > 0.3
+
+
+def test_plot3d_combustor_corner_never_cycles():
+    """A corner of the NASA combustor (PLOT3D, 5 tets per cell; sample_data/README.md): rays of
+    this view graze the corner edge, where the old walk bounced between two cells until it was
+    cut (3 of these 32 x 32 rays, 19 of the full 512 x 512 frame). Every ray completes, with the
+    thickness of brute-force clipping against every tetrahedron."""
+    from pathlib import Path
+
+    from core.volume.io import load_volume
+
+    data = Path(__file__).resolve().parents[2] / "sample_data"
+    grid = load_volume(data / "combcornerxyz.bin", q=data / "combcornerq.bin")
+    vol = grid.to_tets().normalized()
+    assert (grid.dims, vol.n_tets, vol.degenerate_removed) == ((9, 5, 5), 640, 0)
+    tf = constant_tf(0.3)
+    for cam in (Camera.orbit(30, 20, size=32), Camera.orbit(30, 20, size=48)):
+        stats = {}
+        img = render(vol, cam, tf, stats=stats)
+        assert stats["jumps"] > 0  # the degenerate steps were met, and passed
+        o, d = cam.pixel_rays()
+        lo, hi = ray_tet_intervals(vol, o.reshape(-1, 3), d.reshape(-1, 3))
+        th = union_length(lo, hi).reshape(cam.height, cam.width)
+        np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
+        assert (th > 0).sum() > 100
