@@ -538,6 +538,40 @@ def test_viewport_camera_source(spx):
     np.testing.assert_allclose(got, exp, rtol=0, atol=1e-6)
 
 
+def test_scene_camera_inside_the_volume(scene):
+    """Issue 16: a scene camera placed inside an imported volume (the blunt fin, a PLOT3D grid),
+    rendered through the Volume Preview panel's operator: the part of the volume in front of the
+    camera's clip start is drawn (as ParaView does), finite everywhere, and HAPT and PTINT agree
+    with the exact reference renderer on the same camera over the pixels it covers."""
+    core = _core()
+    obj = _import(_data("bluntfinxyz.bin"))
+    s = obj.volsample_volume
+    s.resolution = 48
+    vol = core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
+    # the eye: a cell centre near the middle of the data, in world space
+    mid = int(np.argmin(np.linalg.norm(vol.centroids - np.array([0.2, 0.0, 0.0]), axis=1)))
+    local = vol.centroids[mid].astype(np.float64) * vol.scale + vol.center
+    eye = np.array(obj.matrix_world) @ np.append(local, 1.0)
+    cam = _look_at_camera(scene, tuple(eye[:3] + np.array([-2.0, 0.4, 0.6])), (2.0, -0.4, -0.6), lens=18.0)
+    cam.data.clip_start = 0.01
+    bpy.context.view_layer.update()
+    assert np.allclose(np.array(cam.location), eye[:3], atol=1e-5)
+    expected_cam = _expected_camera(scene, obj, vol, 48, 48)
+    assert core.volume.reference._eye_cells(vol, *core.volume.reference.tet_planes(vol),
+                                            core.volume.reference.flat_cells(vol), expected_cam.eye,
+                                            1e-9).size  # the eye is in a cell of the mesh
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    ref = core.volume.reference.render_reference(vol, expected_cam, tf)
+    covered = ref[..., 3] > 0
+    assert covered.mean() > 0.9  # inside: the volume is all around
+    for algorithm in ("HAPT", "PTINT", "REFERENCE"):
+        s.algorithm = algorithm
+        got = _render(obj)
+        assert got.shape == (48, 48, 4) and np.isfinite(got).all(), algorithm
+        mse = float(np.mean((got[covered] - ref[covered]) ** 2))
+        assert mse == 0 or 10 * np.log10(1 / mse) >= 50.0, (algorithm, mse)
+
+
 # ---------------------------------------------------------------------- panels
 class _Layout:
     """Records a panel's draw calls and checks every property and operator it names exists."""
