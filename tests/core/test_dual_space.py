@@ -110,6 +110,7 @@ def test_clean_mesh_planted_defects():
         clean_mesh(v, [[0, 0, 1]])
 
 
+@pytest.mark.skipif(not os.path.isdir(MESHES), reason="real meshes not available")
 def test_messy_mesh_builds_and_maps_back():
     v, f = load_mesh(os.path.join(MESHES, "bumpy.off"))
     rng = np.random.default_rng(0)
@@ -157,6 +158,7 @@ def test_progress_and_cancel(planted):
     assert fr == sorted(fr) and 0 <= fr[0] and fr[-1] <= 1
 
 
+@pytest.mark.skipif(not os.path.isdir(MESHES), reason="real meshes not available")
 def test_cli_build(tmp_path):
     out = tmp_path / "bumpy.npz"
     env = dict(os.environ, PYTHONPATH=ROOT)
