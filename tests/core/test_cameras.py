@@ -360,3 +360,27 @@ def test_near_collinear_projections_are_classified_on_the_line():
     # the lone vertex (z = -2.6) is the back end; the front point lies on the edge 0-1 above it
     assert t["lone_is_back"].tolist() == [True, True]
     np.testing.assert_allclose(t["back"], view[:, 2], atol=1e-12)
+
+
+@needs_gl
+def test_near_pieces_through_every_hapt_data_path():
+    """The near-plane pieces through the resident records (the default), the streamed chunks and
+    the 'ssbo' vertex fetch (resident and streamed): the same image, and again after the
+    resident buffers grew for a camera that cuts more cells."""
+    from core.render.hapt import HaptRenderer
+
+    vol, tf = MESHES["grid"], smooth_tf()
+    cams = [Camera.orbit(35, 25, fov=70, distance=d, size=40) for d in (0.9, 0.3, 0.05)]
+    paths = [HaptRenderer(vol), HaptRenderer(vol, resident=False, chunk_cells=700),
+             HaptRenderer(vol, fetch="ssbo"), HaptRenderer(vol, fetch="ssbo", resident=False, chunk_cells=500)]
+    try:
+        for cam in cams:
+            imgs = [r.render(cam, tf) for r in paths]
+            assert imgs[0][1]["near_cut_cells"] > 0 or cam is cams[0]
+            for img, t in imgs[1:]:
+                np.testing.assert_allclose(img, imgs[0][0], atol=1e-6)
+                assert t["cells_drawn"] == imgs[0][1]["cells_drawn"]
+            assert imgs[1][1]["chunks"] > 1
+    finally:
+        for r in paths:
+            r.release()
