@@ -39,8 +39,9 @@ Packed for GLSL as ``class | perm0 << 4 | perm1 << 6 | perm2 << 8 | perm3 << 10`
 
 Near-degenerate projections (the GPU stages ``pt_classify.glsl`` and this CPU version agree):
 a test whose triangle has a height below :data:`COLLINEAR_PX` pixels (``|D| / longest edge``, in
-pixels of the image) counts as zero, so a vertex within that distance of the line of two others
-is classified *on* it (class 3) and two vertices that close coincide (class 4). Otherwise the
+pixels of the image), and whose Radon weight moves the thick vertex by less than that, counts as
+zero, so a vertex within that distance of the line of two others is classified *on* it (class 3)
+and two vertices that close coincide (class 4). Otherwise the
 rasteriser's sub-pixel snapping (1/256 px on llvmpipe and D3D-class GPUs) can move the thick
 vertex across a silhouette edge, folding the fan over itself: pixels covered twice or not at
 all, with the thickness extrapolated far beyond the cell's (the bright pixels of fine regular
@@ -131,17 +132,29 @@ _TEST_TRIANGLES = ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
 def snapped_tests(ndc_xy: np.ndarray, half_viewport=None, eps_px: float = COLLINEAR_PX) -> np.ndarray:
     """The four tests of :func:`cross_tests`, in pixels^2 when ``half_viewport`` = (W/2, H/2) is
     given, each set to 0 when its triangle's height ``|D| / longest edge`` is at most ``eps_px``
-    pixels (module docstring); without ``half_viewport`` the exact NDC values."""
+    pixels *and* dropping its Radon weight moves the thick vertex by at most ``eps_px`` pixels
+    (``|D| * R / S``, ``R`` the farthest distance from the weight's vertex to the others, ``S``
+    the sum of the positive weights): a near-collinear triple seen in a long needle-like
+    projection keeps its sign, its weight is not negligible there (module docstring). Without
+    ``half_viewport`` the exact NDC values."""
     p = np.asarray(ndc_xy, dtype=np.float64)
     if half_viewport is None:
         return cross_tests(p)
     q = p * np.asarray(half_viewport, dtype=np.float64)
     c = cross_tests(q)
-    edge = {(i, j): np.linalg.norm(q[:, i] - q[:, j], axis=1) for i in range(4) for j in range(i + 1, 4)}
+    edge = {}
+    for i in range(4):
+        for j in range(i + 1, 4):
+            edge[i, j] = edge[j, i] = np.linalg.norm(q[:, i] - q[:, j], axis=1)
+    weight_sum = 0.5 * np.abs(c).sum(axis=1)
+    out = c.copy()
     for k, (a, b, d) in enumerate(_TEST_TRIANGLES):
         longest = np.maximum(np.maximum(edge[a, b], edge[a, d]), edge[b, d])
-        c[:, k] = np.where(np.abs(c[:, k]) <= eps_px * longest, 0.0, c[:, k])
-    return c
+        lone = 3 - k  # the vertex whose Radon weight this test is
+        reach = np.max([edge[lone, j] for j in range(4) if j != lone], axis=0)
+        small = (np.abs(c[:, k]) <= eps_px * longest) & (np.abs(c[:, k]) * reach <= eps_px * weight_sum)
+        out[:, k] = np.where(small, 0.0, c[:, k])
+    return out
 
 
 def classify(ndc_xy: np.ndarray, eps: float = 0.0, half_viewport=None):

@@ -360,6 +360,12 @@ def test_near_collinear_projections_are_classified_on_the_line():
     # the lone vertex (z = -2.6) is the back end; the front point lies on the edge 0-1 above it
     assert t["lone_is_back"].tolist() == [True, True]
     np.testing.assert_allclose(t["back"], view[:, 2], atol=1e-12)
+    # a needle (a thin wall cell of the blunt fin at 512 x 512, pixel coordinates): the triangle
+    # (0, 2, 3) is 0.0074 px high, but vertex 1's Radon weight moves the thick vertex by 1.5 px:
+    # it stays class 2 (as an exact classification says)
+    px = np.array([[[402.097, 195.589], [363.741, 203.253], [363.616, 203.089], [401.972, 195.606]]])
+    needle = (px + 0.5) / 256.0 - 1.0
+    assert classify(needle, half_viewport=(256.0, 256.0))[1].tolist() == classify(needle)[1].tolist() == [2]
 
 
 @needs_gl
