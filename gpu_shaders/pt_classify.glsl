@@ -15,17 +15,22 @@ const int TTT[81] = TTT_TABLE;
 
 float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
 
-float snapped_test(float c, float longest, float reach, float weight_sum) {
-    return abs(c) <= COLLINEAR_PX * longest && abs(c) * reach <= COLLINEAR_PX * weight_sum ? 0.0 : c;
+// abs(c) <= COLLINEAR_PX * longest and abs(c) * reach <= COLLINEAR_PX * weight_sum, squared
+// (no square roots: this runs for every cell)
+float snapped_test(float c, float longest2, float reach2, float weight_sum) {
+    float e2 = COLLINEAR_PX * COLLINEAR_PX, c2 = c * c;
+    return c2 <= e2 * longest2 && c2 * reach2 <= e2 * weight_sum * weight_sum ? 0.0 : c;
 }
+
+float dist2(vec2 a, vec2 b) { vec2 d = a - b; return dot(d, d); }
 
 // (test1, test2, test3, test4) of appendix D for projected (NDC) vertices p, near-zeros snapped;
 // test k's triangle leaves out vertex 3 - k, whose Radon weight it is
 vec4 projection_tests(vec2 p[4]) {
     vec2 q0 = p[0] * half_viewport, q1 = p[1] * half_viewport;
     vec2 q2 = p[2] * half_viewport, q3 = p[3] * half_viewport;
-    float e01 = distance(q0, q1), e02 = distance(q0, q2), e03 = distance(q0, q3);
-    float e12 = distance(q1, q2), e13 = distance(q1, q3), e23 = distance(q2, q3);
+    float e01 = dist2(q0, q1), e02 = dist2(q0, q2), e03 = dist2(q0, q3);  // squared edges
+    float e12 = dist2(q1, q2), e13 = dist2(q1, q3), e23 = dist2(q2, q3);
     vec4 c = vec4(cross2(q1 - q0, q2 - q0), cross2(q1 - q0, q3 - q0), cross2(q2 - q0, q3 - q0),
                   cross2(q1 - q2, q1 - q3));
     float sum = 0.5 * (abs(c.x) + abs(c.y) + abs(c.z) + abs(c.w));
