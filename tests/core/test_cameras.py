@@ -114,8 +114,9 @@ def test_distance_sweep_every_renderer_against_reference(renderers, mesh, fov):
         for name, img in _dvr_images(renderers, vol, cam, tf).items():
             assert np.isfinite(img).all(), (name, mesh, fov, dist)
             psnr = footprint_psnr(img, ref)
-            # PT averaging is not exact even for a linear TF (mean colour x mean attenuation)
-            assert psnr >= (40.0 if name in ("pt", "hapt-average") else 50.0), (name, mesh, fov, dist, psnr)
+            # (PT averaging is not exact even for a linear TF, mean colour x mean attenuation:
+            # it lands at 56 dB here, partial pre-integration at 63 dB and more)
+            assert psnr >= 50.0, (name, mesh, fov, dist, psnr)
 
 
 @needs_gl
@@ -134,7 +135,7 @@ def test_orthographic_near_plane_inside_the_volume(renderers, mesh):
         assert (ref[..., 3] > 0).sum() > 100
         for name, img in _dvr_images(renderers, vol, cam, tf).items():
             assert np.isfinite(img).all(), (name, near)
-            assert footprint_psnr(img, ref) >= (40.0 if name in ("pt", "hapt-average") else 50.0), (name, near)
+            assert footprint_psnr(img, ref) >= 50.0, (name, near)
 
 
 @needs_gl
