@@ -21,7 +21,7 @@ import numpy as np
 from .propagate import ExemplarRegion, PropagationError, exemplar_region, plan_propagation, propagate_attribute
 
 __all__ = ["crater_displacement", "edit_displacement", "propagate_displacement", "propagate_crater",
-           "propagate_edit"]
+           "propagate_edit", "most_moved_vertex", "propagate_caller_edit"]
 
 
 def crater_displacement(vertices, normals, centre_position, radius, depth, sigma=None,
@@ -98,3 +98,38 @@ def propagate_edit(space, exemplar, targets, edited_vertices, plan=None, **plan_
         exemplar = exemplar_region(space, exemplar) if plan is None else plan.exemplar
     disp = edit_displacement(space.vertices, edited_vertices, exemplar.vertices)
     return propagate_displacement(space, exemplar, targets, disp, plan=plan, **plan_options)
+
+
+def most_moved_vertex(before, after) -> int:
+    """The vertex an edit moved farthest (``before`` / ``after`` (N, 3)), -1 when none moved."""
+    d = np.linalg.norm(np.asarray(after, dtype=np.float64) - np.asarray(before, dtype=np.float64), axis=1)
+    return int(np.argmax(d)) if d.shape[0] and d.max() > 0 else -1
+
+
+def propagate_caller_edit(space, plan, targets, before, after, blend=True):
+    """Propagate an edit of the caller's mesh, the one ``space`` was built from (caller vertex k
+    is cleaned vertex ``space.vertex_map[k]``): ``before`` / ``after`` (N_in, 3) the caller's
+    positions before the edit (those the space was built for) and now.
+
+    The exemplar's edit is propagated to the target regions of ``plan`` in local frames
+    (:func:`propagate_edit`). Returns ``(positions, outside)``: ``after`` with every target
+    region's vertices moved to ``before`` + the propagated displacement (N_in, 3), and the caller
+    vertices the edit moved outside the exemplar region (N_in,) bool, which are not propagated."""
+    b = np.asarray(before, dtype=np.float64)
+    a = np.asarray(after, dtype=np.float64)
+    n_in = len(space.vertex_map)
+    if b.shape != (n_in, 3) or a.shape != (n_in, 3):
+        raise PropagationError(f"before {b.shape} and after {a.shape} must both be ({n_in}, 3): "
+                               "the edit must keep the topology")
+    mapped = space.vertex_map >= 0
+    edited = np.asarray(space.vertices, dtype=np.float64).copy()
+    edited[space.vertex_map[mapped]] = a[mapped]
+    _, field, _ = propagate_edit(space, plan.exemplar, targets, edited, plan=plan, blend=blend)
+    in_targets = np.zeros(n_in, dtype=bool)
+    in_targets[space.caller_vertices(np.unique(plan.vertices))] = True
+    in_exemplar = np.zeros(n_in, dtype=bool)
+    in_exemplar[space.caller_vertices(plan.exemplar.vertices)] = True
+    moved = np.linalg.norm(a - b, axis=1) > 0
+    result = a.copy()
+    result[in_targets] = b[in_targets] + space.to_caller(field, fill=0.0)[in_targets]
+    return result, moved & ~in_exemplar

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["PropagationError", "ExemplarRegion", "exemplar_region", "vertex_adjacency",
+__all__ = ["PropagationError", "ExemplarRegion", "exemplar_region", "exemplar_vertex", "vertex_adjacency",
            "local_frame", "local_coordinates", "vertex_vector_areas", "transport_frames",
            "region_normals", "falloff_weight"]
 
@@ -129,6 +129,20 @@ def _faces_inside(faces, vertex_set, n_vertices) -> np.ndarray:
     inside[vertex_set] = True
     f = np.asarray(faces, dtype=np.int64)
     return f[inside[f].all(axis=1)]
+
+
+def exemplar_vertex(positions, selection, active: int = -1, fallback: int = -1) -> int:
+    """The exemplar's centre chosen from a selection: ``active`` when it is selected, else the
+    selected vertex nearest the selection's centroid, else ``fallback`` (-1: none).
+    ``positions`` (N, 3), ``selection`` (N,) bool."""
+    sel = np.asarray(selection, dtype=bool).ravel()
+    if 0 <= active < sel.shape[0] and sel[active]:
+        return int(active)
+    chosen = np.flatnonzero(sel)
+    if chosen.shape[0] == 0:
+        return int(fallback)
+    p = np.asarray(positions, dtype=np.float64)[chosen]
+    return int(chosen[np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1))])
 
 
 def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None) -> ExemplarRegion:

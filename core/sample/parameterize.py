@@ -26,7 +26,7 @@ from .propagate import plan_propagation, propagate_attribute
 
 __all__ = ["ParameterizationError", "exemplar_uvs_from_corners", "boundary_loops", "mean_value_weights", "harmonic_solve",
            "mean_value_parameterization", "xatlas_parameterization", "exemplar_parameterization",
-           "propagate_parameterization"]
+           "propagate_parameterization", "propagate_exemplar_uvs"]
 
 
 class ParameterizationError(ValueError):
@@ -275,4 +275,21 @@ def propagate_parameterization(space, exemplar, targets, method="mvc", plan=None
     # exemplar vertices unused by faces are NaN and are never corners of a located triangle, except
     # through the nearest-vertex fallback, which only picks vertices used by faces
     out, plan = propagate_attribute(space, exemplar, targets, uv, plan=plan, kind="scalar", blend=False)
+    return out, plan
+
+
+def propagate_exemplar_uvs(space, exemplar, targets, exemplar_uvs, plan=None, **plan_options):
+    """The exemplar's own per-vertex UVs (``exemplar_uvs_from_corners``: (N, 2), NaN outside its
+    UV-mapped vertices) copied to every target region, unblended (thesis 4.2: the exemplar's UVs,
+    however they were made). Returns ``(uvs (N, 2), plan)``: the exemplar keeps its UVs, the
+    target regions' vertices get the propagated ones, every other vertex is NaN."""
+    uv = np.asarray(exemplar_uvs, dtype=np.float64)
+    if plan is None:
+        plan = plan_propagation(space, exemplar, targets, **plan_options)
+    out, plan = propagate_attribute(space, plan.exemplar, targets, np.where(np.isfinite(uv), uv, 0.0),
+                                    plan=plan, kind="scalar", blend=False)
+    covered = np.zeros(len(out), dtype=bool)
+    covered[plan.exemplar.vertices] = np.isfinite(uv[plan.exemplar.vertices, 0])
+    covered[plan.vertices] = True
+    out[~covered] = np.nan
     return out, plan

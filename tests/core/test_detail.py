@@ -69,3 +69,33 @@ def test_propagated_edit_reproduces_the_edit_on_each_copy(scene):
 def test_edit_must_keep_topology():
     with pytest.raises(PropagationError):
         edit_displacement(np.zeros((4, 3)), np.zeros((5, 3)), [0])
+
+
+def test_caller_edit_moves_every_copy_and_keeps_the_rest(scene):
+    """Propagate Edit on the caller's indices (the add-on's mesh): each copy gets the exemplar's
+    edit rotated with it, the exemplar keeps the artist's edit, a vertex edited outside the
+    exemplar region is reported and left where the artist put it, the rest is untouched."""
+    from core.sample.detail import most_moved_vertex, propagate_caller_edit
+    from core.sample.propagate import plan_propagation
+
+    space, g, info = scene
+    diag = float(np.linalg.norm(space.vertices.max(0) - space.vertices.min(0)))
+    ex = exemplar_region(space, info["centres"][0], radius=info["region_radius"])
+    plan = plan_propagation(space, ex, info["centres"][1:])
+    tv = g.tile_vertices
+    fade = np.clip(1 - np.linalg.norm(tv[:, :2], axis=1) / 0.6, 0, None) ** 2
+    tile_edit = np.column_stack([0.1 * fade * tv[:, 1], -0.05 * fade, 0.08 * fade * np.sin(4 * tv[:, 0])])
+    before = g.vertices.copy()  # the caller's positions (the space was built from them)
+    after = before.copy()
+    after[g.copy_vertices(0)] += tile_edit
+    far = int(g.copy_vertices(0)[np.argmax(np.linalg.norm(tv[:, :2], axis=1))])  # the tile's corner
+    after[far] += (0.0, 0.0, 0.3)
+    assert most_moved_vertex(before, after) == far and most_moved_vertex(before, before) == -1
+    result, outside = propagate_caller_edit(space, plan, info["centres"][1:], before, after)
+    for c in range(1, len(g.rotations)):
+        expected = before[g.copy_vertices(c)] + tile_edit @ g.rotations[c].T
+        assert np.linalg.norm(result[g.copy_vertices(c)] - expected, axis=1).max() < 1e-3 * diag
+    assert np.array_equal(result[g.copy_vertices(0)], after[g.copy_vertices(0)])
+    assert np.flatnonzero(outside).tolist() == [far]
+    with pytest.raises(PropagationError):
+        propagate_caller_edit(space, plan, info["centres"][1:], before, after[:-1])

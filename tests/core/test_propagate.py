@@ -182,3 +182,27 @@ def test_region_parts_follow_edges_not_whole_faces():
     adjacency = vertex_adjacency(faces, 5)
     assert np.array_equal(np.sort(_connected_part(adjacency, ball, 0)), [0, 1, 2, 3])
     assert np.array_equal(_region_parts(faces, 5, [ball], [0])[0], [0, 1, 2, 3])
+
+
+def test_exemplar_uvs_go_to_every_copy_unblended(scene):
+    """The exemplar's own UVs (a linear map of the tile's coordinates) land on every copy's
+    corresponding vertices; vertices outside the exemplar and the copies' regions get none."""
+    from core.sample.parameterize import propagate_exemplar_uvs
+
+    space, g, info = scene
+    cm = info["copy_map"]
+    ex = exemplar_region(space, info["centres"][0], radius=info["region_radius"])
+    tile_uv = 0.5 + 0.3 * g.tile_vertices[:, :2] @ np.array([[0.8, -0.6], [0.6, 0.8]])
+    uv = np.full((space.n_vertices, 2), np.nan)
+    uv[cm[0]] = tile_uv
+    uv[np.setdiff1d(np.arange(space.n_vertices), ex.vertices)] = np.nan  # only the exemplar's
+    out, plan = propagate_exemplar_uvs(space, ex, info["centres"][1:], uv)
+    inside = np.isin(cm[0], ex.vertices)
+    for c in range(1, cm.shape[0]):
+        got = out[cm[c][inside]]
+        assert np.abs(got - tile_uv[inside]).max() < 2e-3
+    assert np.array_equal(out[ex.vertices], uv[ex.vertices])
+    mapped = np.zeros(space.n_vertices, dtype=bool)
+    mapped[ex.vertices] = True
+    mapped[plan.vertices] = True
+    assert np.all(np.isnan(out[~mapped])) and np.all(np.isfinite(out[mapped]))
