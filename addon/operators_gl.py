@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import bpy
 
-from .utils import register_classes, unregister_classes
 
 
 class VOLSAMPLE_OT_gl_check(bpy.types.Operator):
@@ -27,14 +26,6 @@ class VOLSAMPLE_OT_gl_check(bpy.types.Operator):
 
 
 CLASSES = (VOLSAMPLE_OT_gl_check,)
-
-
-def register():
-    register_classes(CLASSES)
-    bpy.types.WindowManager.volsample_gl_status = bpy.props.StringProperty(
-        name="OpenGL", default="", options={"SKIP_SAVE"})
-
-
-def unregister():
-    del bpy.types.WindowManager.volsample_gl_status
-    unregister_classes(CLASSES)
+PROPERTIES = ((bpy.types.WindowManager, "volsample_gl_status", bpy.props.StringProperty(
+    name="OpenGL", description="The OpenGL renderer and version of VolSample's headless context, "
+    "after Check OpenGL", default="", options={"SKIP_SAVE"})),)

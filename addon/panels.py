@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import bpy
 
-from .utils import register_classes, unregister_classes
 
 
 class VOLSAMPLE_PT_main(bpy.types.Panel):
@@ -24,10 +23,3 @@ class VOLSAMPLE_PT_main(bpy.types.Panel):
 
 CLASSES = (VOLSAMPLE_PT_main,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

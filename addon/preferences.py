@@ -1,11 +1,16 @@
-"""Add-on preferences: default render resolution, where caches live and where similarity spaces go."""
+"""Add-on preferences: default render resolution, where caches live and where similarity spaces go.
+
+The cache folder holds what VolSample derives and keeps on disk: the similarity spaces
+(``similarity/cache.py``). Volumes are not cached on disk: their arrays live in memory and are
+reloaded from the original file (``volume/data_cache.py``); a preview travels inside the .blend
+(``volume/preview.py``)."""
 from __future__ import annotations
 
 import os
 
 import bpy
 
-from .utils import EXTENSION_PACKAGE, register_classes, unregister_classes
+from .utils import EXTENSION_PACKAGE
 
 
 class VOLSAMPLE_AddonPreferences(bpy.types.AddonPreferences):
@@ -18,8 +23,8 @@ class VOLSAMPLE_AddonPreferences(bpy.types.AddonPreferences):
     )
     cache_directory: bpy.props.StringProperty(
         name="Cache Directory",
-        description="Folder for cached data (similarity spaces in the cache folder). "
-                    "Empty: the extension's own user folder",
+        description="Folder for VolSample's cached data: the similarity spaces (when Similarity "
+                    "Spaces is Cache Folder). Empty: the extension's own user folder",
         default="", subtype="DIR_PATH",
     )
     similarity_storage: bpy.props.EnumProperty(
@@ -56,10 +61,3 @@ def cache_directory(create: bool = True) -> str:
 
 CLASSES = (VOLSAMPLE_AddonPreferences,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

@@ -7,18 +7,10 @@ from ..utils import ModuleList
 #: Sub-modules in registration order (cache first: the operators use its object properties).
 SUBMODULES = ("cache", "build_op", "query_ops", "uv_op", "edit_ops", "attribute_op", "panels",
               "menus")
-_MODULES = ModuleList(__name__, SUBMODULES)
+MODULES = ModuleList(__name__, SUBMODULES)
 
 
 def __getattr__(name):
     if name == "CLASSES":  # every class the package registers (the extension tests read this)
-        return _MODULES.classes()
+        return MODULES.classes()
     raise AttributeError(name)
-
-
-def register():
-    _MODULES.register()
-
-
-def unregister():
-    _MODULES.unregister()

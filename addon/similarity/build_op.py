@@ -20,7 +20,6 @@ import time
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 from . import cache
 
 
@@ -249,10 +248,3 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
 
 CLASSES = (VOLSAMPLE_OT_similarity_build,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

@@ -41,7 +41,7 @@ from bpy.app.handlers import persistent
 
 from .. import bridge
 from ..preferences import cache_directory
-from ..utils import preferences as addon_preferences, register_classes, unregister_classes
+from ..utils import preferences as addon_preferences
 
 #: Dual spaces kept in memory (each can be ~100 MiB for a 100K-vertex mesh).
 MEMORY_LIMIT = 4
@@ -357,18 +357,11 @@ def _on_save_pre(*args):
 
 
 CLASSES = (VOLSAMPLE_PG_similarity,)
+PROPERTIES = ((bpy.types.Object, "volsample_similarity", bpy.props.PointerProperty(
+    type=VOLSAMPLE_PG_similarity, name="VolSample Similarity",
+    description="The object's SAMPLE similarity space record (hash, settings, file)")),)
+HANDLERS = (("save_pre", _on_save_pre),)
 
 
-def register():
-    register_classes(CLASSES)
-    bpy.types.Object.volsample_similarity = bpy.props.PointerProperty(type=VOLSAMPLE_PG_similarity)
-    if _on_save_pre not in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.append(_on_save_pre)
-
-
-def unregister():
-    while _on_save_pre in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.remove(_on_save_pre)
+def on_unregister():
     forget()  # the memory cache (up to MEMORY_LIMIT spaces, ~100 MiB each) goes with the add-on
-    del bpy.types.Object.volsample_similarity
-    unregister_classes(CLASSES)

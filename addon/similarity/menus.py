@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 
 
 class VOLSAMPLE_MT_similarity(bpy.types.Menu):
@@ -35,13 +34,12 @@ def _mesh_menu(self, context):
 
 
 CLASSES = (VOLSAMPLE_MT_similarity,)
+MENUS = ((bpy.types.VIEW3D_MT_select_edit_mesh, _select_menu), (bpy.types.VIEW3D_MT_edit_mesh, _mesh_menu))
 _keymaps = []
 
 
-def register():
-    register_classes(CLASSES)
-    bpy.types.VIEW3D_MT_select_edit_mesh.append(_select_menu)
-    bpy.types.VIEW3D_MT_edit_mesh.append(_mesh_menu)
+def on_register():
+    """Shift+Alt+G: Select Similar Regions; Ctrl+Shift+Alt+G: the Similarity menu (Mesh keymap)."""
     kc = bpy.context.window_manager.keyconfigs.addon if bpy.context.window_manager else None
     if kc is not None:  # None in some background sessions
         km = kc.keymaps.new(name="Mesh", space_type="EMPTY")
@@ -52,13 +50,10 @@ def register():
         _keymaps.append((km, kmi))
 
 
-def unregister():
+def on_unregister():
     for km, kmi in _keymaps:
         try:
             km.keymap_items.remove(kmi)
         except (ReferenceError, RuntimeError):
             pass
     _keymaps.clear()
-    bpy.types.VIEW3D_MT_edit_mesh.remove(_mesh_menu)
-    bpy.types.VIEW3D_MT_select_edit_mesh.remove(_select_menu)
-    unregister_classes(CLASSES)

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 from . import cache
 
 
@@ -53,10 +52,3 @@ class VOLSAMPLE_PT_similarity(bpy.types.Panel):
 
 CLASSES = (VOLSAMPLE_PT_similarity,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)
