@@ -12,7 +12,6 @@ import numpy as np
 import bpy
 
 from .. import bridge
-from ..utils import register_classes, unregister_classes
 from .common import (Gathered, OperatorError, TargetOptions, poll_mesh, run, writing)
 
 
@@ -42,8 +41,10 @@ class VOLSAMPLE_OT_propagate_attribute(TargetOptions, bpy.types.Operator):
     bl_label = "Propagate Colours / Weights"
     bl_options = {"REGISTER", "UNDO"}
 
-    attribute: bpy.props.EnumProperty(name="Attribute", items=_attribute_items)
-    blend: bpy.props.BoolProperty(name="Blend Borders", default=True)
+    attribute: bpy.props.EnumProperty(name="Attribute", description="The colour attribute or vertex "
+                                      "group whose exemplar values are propagated", items=_attribute_items)
+    blend: bpy.props.BoolProperty(name="Blend Borders", description="Fade the propagated values into "
+                                  "the existing ones at each region's border", default=True)
 
     @classmethod
     def poll(cls, context):
@@ -82,9 +83,10 @@ class VOLSAMPLE_OT_propagate_attribute(TargetOptions, bpy.types.Operator):
                 if attr.domain == "POINT":
                     per_vertex = data
                 elif attr.domain == "CORNER":
-                    per_vertex = np.zeros((len(g.selection), 4))
-                    lv = bridge.mesh_loop_vertices(g.mesh)
-                    per_vertex[lv[::-1]] = data[::-1]  # the first corner of each vertex
+                    from ...core.sample.corners import first_corner_values
+
+                    per_vertex = first_corner_values(data, bridge.mesh_loop_vertices(g.mesh),
+                                                     len(g.selection))
                 else:
                     raise OperatorError(f"Colour attribute {name!r} is on the {attr.domain} domain; "
                                         "use a vertex or face-corner colour")
@@ -141,10 +143,3 @@ class VOLSAMPLE_OT_propagate_attribute(TargetOptions, bpy.types.Operator):
 
 CLASSES = (VOLSAMPLE_OT_propagate_attribute,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

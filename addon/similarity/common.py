@@ -93,16 +93,13 @@ class Gathered:
             if self.centre < 0:
                 raise OperatorError("The exemplar vertex is not part of any face")
 
-    def _exemplar_vertex(self, fallback=None) -> int:
-        if self.active >= 0 and self.active < len(self.selection) and self.selection[self.active]:
-            return self.active
-        sel = np.flatnonzero(self.selection)
-        if sel.shape[0] == 0:
-            if fallback is not None:
-                return int(fallback)
+    def _exemplar_vertex(self, fallback: int = -1) -> int:
+        from ...core.sample.exemplar import exemplar_vertex
+
+        vertex = exemplar_vertex(self.state.vertices, self.selection, self.active, fallback)
+        if vertex < 0:
             raise OperatorError("Select the exemplar: a vertex at the centre of the region")
-        p = self.state.vertices[sel]
-        return int(sel[np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1))])
+        return vertex
 
     def to_caller(self, cleaned_values, fill=np.nan):
         return self.space.to_caller(cleaned_values, fill=fill)
@@ -139,7 +136,7 @@ class TargetOptions:
     """Redo-panel options shared by the operators that act on similar regions."""
 
     match: bpy.props.EnumProperty(
-        name="Match", items=[("THRESHOLD", "Threshold", "Every region whose dual distance is below "
+        name="Match", description="How the similar regions are chosen", items=[("THRESHOLD", "Threshold", "Every region whose dual distance is below "
                               "the threshold"),
                              ("K", "Nearest", "The k most similar regions")], default="THRESHOLD")
     threshold: bpy.props.FloatProperty(
@@ -291,7 +288,8 @@ def refresh_space(g: Gathered, work, reporter) -> None:
     space updated for the new positions (``core.sample.space_update.updated_space``: only what
     the edit can change is recomputed) is recorded for the object, so the next operator finds an
     up-to-date space without a rebuild (edits in a row).  A foreign edit afterwards changes the
-    hash again and still makes the space stale.  Kept in memory; written with the .blend."""
+    hash again and still makes the space stale.  Kept in memory now, written to disk when the
+    .blend is next saved (``cache._on_save_pre``, where the preference "Similarity Spaces" says)."""
     from ...core.sample.dual_space import StaleDualSpaceError
     from ...core.sample.space_update import updated_space
 

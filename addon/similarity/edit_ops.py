@@ -9,12 +9,9 @@ for the new positions (``common.refresh_space``), so edits can follow each other
 """
 from __future__ import annotations
 
-import numpy as np
-
 import bpy
 
 from .. import bridge
-from ..utils import register_classes, unregister_classes
 from . import cache
 from .common import (BEFORE_ATTRIBUTE, Gathered, OperatorError, TargetOptions, poll_mesh,
                      refresh_space, run, write_positions, writing)
@@ -50,7 +47,7 @@ class VOLSAMPLE_OT_edit_begin(bpy.types.Operator):
 
 class _PositionOutput:
     output: bpy.props.EnumProperty(
-        name="Output", items=[("DIRECT", "Mesh", "Move the vertices of the base mesh"),
+        name="Output", description="Where the result goes", items=[("DIRECT", "Mesh", "Move the vertices of the base mesh"),
                               ("SHAPE_KEY", "Shape Key", "Put the result in a new shape key")],
         default="DIRECT")
 
@@ -87,7 +84,7 @@ class VOLSAMPLE_OT_propagate_edit(TargetOptions, _PositionOutput, bpy.types.Oper
 
     def execute(self, context):
         def body(active, work):
-            from ...core.sample.detail import propagate_edit
+            from ...core.sample.detail import most_moved_vertex, propagate_caller_edit
 
             obj = work.object
             state = cache.MeshState(obj, work.mesh)
@@ -100,23 +97,15 @@ class VOLSAMPLE_OT_propagate_edit(TargetOptions, _PositionOutput, bpy.types.Oper
             if before is None or before.shape != state.vertices.shape:
                 raise OperatorError(f"No usable {what}: run Edit Begin (the vertex count must not "
                                     "change between Edit Begin and Propagate Edit)")
-            moved = np.linalg.norm(state.vertices - before, axis=1) > 0
-            if not moved.any():
+            most_moved = most_moved_vertex(before, state.vertices)
+            if most_moved < 0:
                 raise OperatorError("The mesh has not changed since the snapshot: edit the exemplar first")
             g = Gathered(context, active, work, positions_for_hash=before, need_exemplar=False)
-            g.centre_caller = g._exemplar_vertex(fallback=int(np.argmax(
-                np.linalg.norm(state.vertices - before, axis=1))))
+            g.centre_caller = g._exemplar_vertex(fallback=most_moved)
             g.centre = int(g.space.vertex_map[g.centre_caller])
             found, plan = self.plan(g)
-            edited = np.asarray(g.space.vertices, dtype=np.float64).copy()
-            ok = g.space.vertex_map >= 0
-            edited[g.space.vertex_map[ok]] = state.vertices[ok]
-            _, field, _ = propagate_edit(g.space, plan.exemplar, found.centres, edited, plan=plan,
-                                         blend=self.blend)
-            targets = g.caller_mask(np.unique(plan.vertices))
-            outside = moved & ~g.caller_mask(plan.exemplar.vertices)
-            result = state.vertices.copy()
-            result[targets] = before[targets] + g.to_caller(field, fill=0.0)[targets]
+            result, outside = propagate_caller_edit(g.space, plan, found.centres, before,
+                                                    state.vertices, blend=self.blend)
             key = write_positions(context, work, result, self.output == "SHAPE_KEY", "VolSample Edit")
             if key is None:  # the base mesh moved: keep the space for the next edit
                 refresh_space(g, work, self.report)
@@ -178,10 +167,3 @@ class VOLSAMPLE_OT_crater(TargetOptions, _PositionOutput, bpy.types.Operator):
 
 CLASSES = (VOLSAMPLE_OT_edit_begin, VOLSAMPLE_OT_propagate_edit, VOLSAMPLE_OT_crater)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

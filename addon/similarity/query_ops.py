@@ -13,7 +13,6 @@ import numpy as np
 import bpy
 
 from .. import bridge
-from ..utils import register_classes, unregister_classes
 from .common import (SIMILARITY_ATTRIBUTE, Gathered, TargetOptions, poll_mesh, run, writing)
 
 
@@ -44,7 +43,7 @@ class VOLSAMPLE_OT_similarity_show(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     colour_mode: bpy.props.EnumProperty(
-        name="Colouring", items=[("rank", "By Order", "Colour by the order of the dual distances "
+        name="Colouring", description="How dual distances become colours", items=[("rank", "By Order", "Colour by the order of the dual distances "
                                   "(thesis 5.2)"),
                                  ("linear", "Linear", "Colour linearly from the smallest to the "
                                   "largest distance")], default="rank")
@@ -81,7 +80,7 @@ class VOLSAMPLE_OT_select_similar(TargetOptions, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     select: bpy.props.EnumProperty(
-        name="Select", items=[("CENTRES", "Centres", "Select the centre vertex of each region"),
+        name="Select", description="What is selected of each similar region", items=[("CENTRES", "Centres", "Select the centre vertex of each region"),
                               ("REGIONS", "Regions", "Select every vertex of each region")],
         default="CENTRES")
     extend: bpy.props.BoolProperty(name="Extend", description="Keep the exemplar and the current "
@@ -124,10 +123,3 @@ class VOLSAMPLE_OT_select_similar(TargetOptions, bpy.types.Operator):
 
 CLASSES = (VOLSAMPLE_OT_similarity_show, VOLSAMPLE_OT_select_similar)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

@@ -13,7 +13,6 @@ import numpy as np
 import bpy
 
 from .. import bridge
-from ..utils import register_classes, unregister_classes
 from .common import (Gathered, OperatorError, TargetOptions, poll_mesh, run, writing)
 
 
@@ -27,14 +26,15 @@ class VOLSAMPLE_OT_propagate_uv(TargetOptions, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     source: bpy.props.EnumProperty(
-        name="Source", items=[("AUTO", "Existing or Computed", "The source UV map's exemplar UVs if "
+        name="Source", description="Where the exemplar's UVs come from", items=[("AUTO", "Existing or Computed", "The source UV map's exemplar UVs if "
                                "they cover it without seams, else the chosen method"),
                               ("MVC", "Mean Value", "Parameterize the exemplar onto a disc (Floater's "
                                "mean value coordinates)"),
                               ("XATLAS", "xatlas", "Parameterize the exemplar with xatlas")],
         default="AUTO")
     method: bpy.props.EnumProperty(
-        name="Method", items=[("MVC", "Mean Value", "Mean value coordinates"),
+        name="Method", description="How the exemplar is parameterized when its UV map cannot serve",
+        items=[("MVC", "Mean Value", "Mean value coordinates"),
                               ("XATLAS", "xatlas", "xatlas charts")], default="MVC")
     source_map: bpy.props.StringProperty(name="Source UV Map", description="UV map the exemplar's "
                                          "UVs are read from (empty: the active map)", default="")
@@ -67,8 +67,9 @@ class VOLSAMPLE_OT_propagate_uv(TargetOptions, bpy.types.Operator):
 
     def execute(self, context):
         def body(active, work):
-            from ...core.sample.parameterize import ParameterizationError, propagate_parameterization
-            from ...core.sample.propagate import propagate_attribute
+            from ...core.sample.corners import complete_face_corners
+            from ...core.sample.parameterize import (ParameterizationError, propagate_exemplar_uvs,
+                                                     propagate_parameterization)
 
             g = Gathered(context, active, work)
             found, plan = self.plan(g)
@@ -76,13 +77,7 @@ class VOLSAMPLE_OT_propagate_uv(TargetOptions, bpy.types.Operator):
             existing = self._existing_uvs(g, exemplar) if self.source == "AUTO" else None
             try:
                 if existing is not None:
-                    values = np.where(np.isfinite(existing), existing, 0.0)
-                    tex, _ = propagate_attribute(g.space, exemplar, found.centres, values, plan=plan,
-                                                 kind="scalar", blend=False)
-                    covered = np.zeros(len(g.space.vertices), dtype=bool)
-                    covered[exemplar.vertices] = np.isfinite(existing[exemplar.vertices, 0])
-                    covered[plan.vertices] = True
-                    tex[~covered] = np.nan
+                    tex, _ = propagate_exemplar_uvs(g.space, exemplar, found.centres, existing, plan=plan)
                     how = "the exemplar's UVs"
                 else:
                     method = self.method if self.source == "AUTO" else self.source
@@ -94,11 +89,8 @@ class VOLSAMPLE_OT_propagate_uv(TargetOptions, bpy.types.Operator):
                 raise OperatorError(f"Exemplar cannot be parameterized: {exc}") from None
             per_vertex = g.to_caller(tex, fill=np.nan)
             lv = bridge.mesh_loop_vertices(g.mesh)
-            starts = bridge.polygon_loop_starts(g.mesh)
-            loop_ok = np.isfinite(per_vertex[lv, 0])
-            face_ok = np.logical_and.reduceat(loop_ok, starts) if len(starts) else np.zeros(0, bool)
-            sizes = np.diff(np.append(starts, len(lv)))
-            write = np.repeat(face_ok, sizes)
+            write, face_ok = complete_face_corners(np.isfinite(per_vertex[:, 0]), lv,
+                                                   bridge.polygon_loop_starts(g.mesh))
             if not write.any():
                 raise OperatorError("No face lies entirely inside the exemplar and similar regions")
             name = self.target_map.strip() or "VolSample UV"
@@ -118,10 +110,3 @@ class VOLSAMPLE_OT_propagate_uv(TargetOptions, bpy.types.Operator):
 
 CLASSES = (VOLSAMPLE_OT_propagate_uv,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)
