@@ -206,7 +206,8 @@ def image_from_array(name: str, rgba, *, colorspace: str = "Non-Color", alpha_mo
     """Put a float32 (H, W, 4) array (row 0 = bottom) into the float image ``name``.
 
     An existing image of that name is updated in place (resized if needed), so panels, image
-    editors and material nodes that show it keep working. ``colorspace`` defaults to Non-Color
+    editors and material nodes that show it keep working; so is one that was generated and then
+    packed into the .blend (it becomes generated again). ``colorspace`` defaults to Non-Color
     so the pixels are shown and saved as computed (no view transform assumptions about data).
     """
     arr = np.asarray(rgba, dtype=np.float32)
@@ -214,6 +215,9 @@ def image_from_array(name: str, rgba, *, colorspace: str = "Non-Color", alpha_mo
         raise ValueError(f"expected an (H, W, 4) array, got {arr.shape}")
     h, w = arr.shape[:2]
     img = bpy.data.images.get(name)
+    if (img is not None and img.is_float and img.source == "FILE" and img.packed_file is not None
+            and not img.filepath_raw):  # generated data packed into the .blend: generated again
+        img.source = "GENERATED"
     if img is not None and (not img.is_float or img.source != "GENERATED"):
         img.name = name + ".old"  # keep the user's non-float image untouched
         img = None

@@ -58,6 +58,7 @@ def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: 
                       ext_module: str = EXT_MODULE) -> list[str]:
     data_cache = importlib.import_module(f"{ext_module}.addon.volume.data_cache")
     preview = importlib.import_module(f"{ext_module}.addon.volume.preview")
+    animation = importlib.import_module(f"{ext_module}.addon.volume.animation")
 
     out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
@@ -80,7 +81,7 @@ def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: 
     def render(tag):
         img = preview.render_object(bpy.context, obj)
         path = os.path.join(out_dir, f"volume_preview_{tag}.png")
-        preview.save_preview(img, path, "PNG")
+        animation.save_preview(img, path, "PNG")
         written.append(path)
 
     s.mode = "dvr"
@@ -91,10 +92,8 @@ def build_volume_demo(out_dir: str, data_dir: str | None = None, *, resolution: 
     render("bluntfin_hapt_iso")
     s.mode = "dvr"
     s.iso_0.enabled = False
-    if s.image is not None:
-        s.image.pack()  # the last preview travels inside the .blend (generated images do not)
     blend = os.path.join(out_dir, "volume_demo.blend")
-    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    bpy.ops.wm.save_as_mainfile(filepath=blend)  # the last preview is packed into it (float EXR)
     written.append(blend)
     return written
 

@@ -26,8 +26,6 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
-CLASSES = ()
-
 _CACHE: dict = {}
 
 
@@ -183,12 +181,8 @@ def _on_load_post(*_args):
     clear()
 
 
-def register():
-    if _on_load_post not in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.append(_on_load_post)
+HANDLERS = (("load_post", _on_load_post),)
 
 
-def unregister():
-    if _on_load_post in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.remove(_on_load_post)
+def on_unregister():
     clear()

@@ -23,10 +23,15 @@ import os
 import bpy
 from bpy_extras.io_utils import ImportHelper
 
-from ..utils import preferences, register_classes, unregister_classes
+from ..utils import preferences
 from . import data_cache, tf_ramp
 
 RAW_DTYPES = ("uint8", "int8", "uint16", "int16", "uint32", "int32", "float32", "float64")
+#: Their enum items: (type, type, "8-bit unsigned integers", ...).
+RAW_DTYPE_ITEMS = [(t, t, f"{''.join(c for c in t if c.isdigit())}-bit "
+                    + ("floats" if t.startswith("float") else
+                       "unsigned integers" if t.startswith("u") else "signed integers"))
+                   for t in RAW_DTYPES]
 ISO_COLOURS = ((1.0, 1.0, 1.0, 1.0), (1.0, 0.6, 0.2, 1.0), (0.3, 0.7, 1.0, 1.0), (0.6, 1.0, 0.4, 1.0))
 #: The extensions File > Import lists.
 EXTENSIONS = (".off", ".vtk", ".vtu", ".vti", ".vts", ".vtr", ".xyz", ".bin", ".p3d", ".x", ".g", ".grd",
@@ -142,10 +147,11 @@ class VOLSAMPLE_OT_volume_import(bpy.types.Operator, ImportHelper):
         size=3, default=(0, 0, 0), min=0)
     raw_dtype: bpy.props.EnumProperty(
         name="Type", description="Raw files: value type",
-        items=[(t, t, "") for t in RAW_DTYPES], default="uint8")
+        items=RAW_DTYPE_ITEMS, default="uint8")
     raw_endian: bpy.props.EnumProperty(
         name="Byte Order", description="Raw files: byte order",
-        items=[("little", "Little Endian", ""), ("big", "Big Endian", "")], default="little")
+        items=[("little", "Little Endian", "Least significant byte first (files from x86 and ARM "
+                "machines)"), ("big", "Big Endian", "Most significant byte first")], default="little")
     raw_spacing: bpy.props.FloatVectorProperty(
         name="Spacing", description="Raw files: grid spacing along x, y, z", size=3,
         default=(1.0, 1.0, 1.0), min=1e-9)
@@ -317,13 +323,4 @@ def _file_handler_class():
 VOLSAMPLE_FH_volume = _file_handler_class()
 CLASSES = (VOLSAMPLE_OT_volume_import, VOLSAMPLE_OT_volume_reload) + (
     (VOLSAMPLE_FH_volume,) if VOLSAMPLE_FH_volume is not None else ())
-
-
-def register():
-    register_classes(CLASSES)
-    bpy.types.TOPBAR_MT_file_import.append(menu_import)
-
-
-def unregister():
-    bpy.types.TOPBAR_MT_file_import.remove(menu_import)
-    unregister_classes(CLASSES)
+MENUS = ((bpy.types.TOPBAR_MT_file_import, menu_import),)

@@ -13,7 +13,6 @@ import os
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 from . import renderers, tf_ramp
 
 
@@ -141,10 +140,3 @@ class VOLSAMPLE_PT_volume_preview_object(bpy.types.Panel):
 
 CLASSES = (VOLSAMPLE_PT_volume_preview, VOLSAMPLE_PT_volume_preview_object)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

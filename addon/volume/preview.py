@@ -1,33 +1,24 @@
-"""Volume preview: Render Preview, Render Animation, transfer-function presets, Live re-render and
-the frame-change handler for time series (issue 8; the renderers of thesis 3.1-3.4).
+"""Volume preview: rendering the active volume into the float image named after it, the Render
+Preview operator, and that image kept in the .blend (issue 8; the renderers of thesis 3.1-3.4).
 
-Camera (:func:`preview_camera`). The renderers draw the *normalised* volume (thesis 3.4: centred
-and scaled into [-1, 1], ``p_data = p * scale + center``) so that the opacity unit distance is in
-normalised units. With ``A = object.matrix_world @ translate(center) @ scale(scale)`` and the
-Blender view / projection matrices ``V`` (world -> view, looking down -Z) and ``P`` (view ->
-clip): the model-view ``V @ A`` has a uniform scale ``k = |det(A_3x3)|^(1/3)`` (the object's
-scale times the normalisation scale; the geometric mean for a non-uniform object scale), which is
-moved into the projection: ``view = diag(1/k, 1/k, 1/k, 1) @ V @ A``,
-``projection = P @ diag(k, k, k, 1) / c`` with ``c`` restoring the standard last row (``c = k``
-for a perspective camera, whose ``w`` must stay ``-z_view``; ``c = 1`` orthographic). The product
-is ``P @ V @ A`` up to a positive factor (same NDC, same clipping: the image is unchanged) and
-view-space lengths are normalised lengths, which is where HAPT measures the thickness of a cell.
+Camera (:func:`preview_camera`): this module gathers Blender's numbers and ``core.volume.view``
+composes them (the camera model, and the normalised volume's camera: see that module).
 
-* Scene camera: ``V = camera.matrix_world^-1``, ``P = camera.calc_matrix_camera(depsgraph, x=w,
-  y=h)``; the preview's aspect is the scene's render aspect, ``resolution`` its longer side.
-* Viewport: ``V = region_3d.view_matrix``, ``P = region_3d.window_matrix``, aspect of the region.
+* Scene camera: the camera object's matrix, its lens / sensor / sensor fit / shift / clip planes /
+  orthographic scale (``core.volume.view.CameraParameters``); the preview's aspect is the scene's
+  render aspect (pixel aspect included), ``resolution`` its longer side.
+* Viewport: the 3D view's own ``view_matrix`` and ``window_matrix`` (they already hold its lens,
+  clip planes, zoom and camera-view framing), the aspect of its region.
 
-Live: property updates and a ``depsgraph_update_post`` handler ask for a re-render; a
-``bpy.app.timers`` timer renders after a debounce of :data:`DEBOUNCE_S` seconds without further
-requests, and only when the inputs' signature (settings, colour ramp, camera and object matrices,
-time step) changed; viewport-camera objects are polled by the same timer (view changes do not
-reach the depsgraph). Rendering runs on Blender's main thread (the GL context belongs to it), so a
-slow volume blocks the UI for one frame time; the debounce keeps edits from queueing frames.
+Keeping the preview (:func:`pack_previews`, a ``save_pre`` handler): the image is generated float
+data, which Blender does not write into a .blend by itself; when the file is saved, every volume's
+preview that changed since the last save is packed into it as a float OpenEXR (exact: 32-bit
+float, Non-Color, premultiplied), so the reopened file shows the last preview, in the Image Editor
+and as a texture, on any machine. The next render writes into the same image again.
 """
 from __future__ import annotations
 
 import hashlib
-import os
 import time
 
 import numpy as np
@@ -35,17 +26,11 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
-from ..utils import register_classes, unregister_classes
 from . import data_cache, renderers, tf_ramp
 
-#: Seconds without a new request before a live re-render.
-DEBOUNCE_S = 0.3
-#: Seconds between polls of the viewport view for live viewport previews.
-VIEWPORT_POLL_S = 0.5
-
-_pending: dict[str, float] = {}
-_last_signature: dict[str, str] = {}
-_state = {"in_animation": False}
+#: ``{object name: signature}`` of the last rendered preview (:func:`signature`; :mod:`.live`
+#: renders again only when it changed).
+last_signature: dict[str, str] = {}
 
 
 class PreviewError(ValueError):
@@ -74,62 +59,59 @@ def _find_region_3d(context):
     return None, None
 
 
-def _size(resolution: int, aspect: float) -> tuple[int, int]:
-    """(width, height) with the longer side ``resolution`` and width / height = ``aspect``."""
-    if aspect >= 1.0:
-        return int(resolution), max(1, int(round(resolution / aspect)))
-    return max(1, int(round(resolution * aspect))), int(resolution)
+def _camera_parameters(cam_data):
+    """A Blender Camera datablock's optics as ``core.volume.view.CameraParameters``."""
+    from ...core.volume.view import CameraParameters
+
+    if cam_data.type == "PANO":
+        raise PreviewError(f"The scene camera {cam_data.name!r} is panoramic: the volume renderers "
+                           "draw perspective and orthographic views; set its type to one of them")
+    return CameraParameters(
+        perspective=cam_data.type == "PERSP", lens=cam_data.lens, sensor_width=cam_data.sensor_width,
+        sensor_height=cam_data.sensor_height, sensor_fit=cam_data.sensor_fit,
+        ortho_scale=cam_data.ortho_scale, shift_x=cam_data.shift_x, shift_y=cam_data.shift_y,
+        clip_start=cam_data.clip_start, clip_end=cam_data.clip_end)
 
 
 def view_projection(context, obj):
-    """Blender's (view 4x4, projection 4x4, width, height) for the object's camera source."""
+    """(view 4x4, projection 4x4, width, height) of the object's camera source."""
+    from ...core.volume import view as core_view
+
     s = obj.volsample_volume
     scene = context.scene
-    if s.camera_source == "SCENE":
-        cam = scene.camera
-        if cam is None:
-            raise PreviewError("The scene has no active camera: add one, or set the preview's "
-                               "camera to Viewport")
-        r = scene.render
-        aspect = (r.resolution_x * r.pixel_aspect_x) / max(r.resolution_y * r.pixel_aspect_y, 1e-9)
-        w, h = _size(s.resolution, aspect)
-        depsgraph = context.evaluated_depsgraph_get()
-        proj = np.array(cam.calc_matrix_camera(depsgraph, x=w, y=h, scale_x=1.0, scale_y=1.0))
-        view = np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64))
-        return view, proj, w, h
-    r3d, region = _find_region_3d(context)
-    if r3d is None:
-        raise PreviewError("No 3D viewport to render from: open one, or set the preview's camera "
-                           "to Scene Camera")
-    w, h = _size(s.resolution, region.width / max(region.height, 1))
-    return np.array(r3d.view_matrix), np.array(r3d.window_matrix), w, h
-
-
-def compose_camera(view, projection, width, height, object_matrix, center, scale):
-    """The core Camera for the normalised volume (see the module docstring)."""
-    from ...core.volume.camera import Camera
-
-    norm = np.eye(4)
-    norm[:3, :3] *= float(scale)
-    norm[:3, 3] = np.asarray(center, dtype=np.float64)
-    model = np.asarray(object_matrix, dtype=np.float64) @ norm
-    k = abs(np.linalg.det(model[:3, :3])) ** (1.0 / 3.0)
-    if not k > 0:
-        raise PreviewError("The object's scale is zero: cannot render its volume")
-    d = np.diag([k, k, k, 1.0])
-    d_inv = np.diag([1.0 / k, 1.0 / k, 1.0 / k, 1.0])
-    proj = np.asarray(projection, dtype=np.float64)
-    scaled = proj @ d
-    # keep the projection in standard form (perspective: w = -z_view; orthographic: w = 1), which
-    # the renderers assume; a positive factor on the whole matrix leaves NDC and clipping unchanged
-    scaled *= np.linalg.norm(proj[3]) / np.linalg.norm(scaled[3])
-    return Camera.from_matrices(d_inv @ np.asarray(view, dtype=np.float64) @ model, scaled,
-                                width, height)
+    try:
+        if s.camera_source == "SCENE":
+            cam = scene.camera
+            if cam is None:
+                raise PreviewError("The scene has no active camera: add one, or set the preview's "
+                                   "camera to Viewport")
+            if cam.type != "CAMERA":
+                raise PreviewError(f"The scene camera {cam.name!r} is not a camera object")
+            r = scene.render
+            aspect = core_view.render_aspect(r.resolution_x, r.resolution_y, r.pixel_aspect_x,
+                                             r.pixel_aspect_y)
+            w, h = core_view.image_size(s.resolution, aspect)
+            proj = core_view.camera_projection(_camera_parameters(cam.data), w, h)
+            return core_view.camera_view(np.array(cam.matrix_world)), proj, w, h
+        r3d, region = _find_region_3d(context)
+        if r3d is None:
+            raise PreviewError("No 3D viewport to render from: open one, or set the preview's "
+                               "camera to Scene Camera")
+        w, h = core_view.image_size(s.resolution, region.width / max(region.height, 1))
+        return np.array(r3d.view_matrix), np.array(r3d.window_matrix), w, h
+    except core_view.ViewError as exc:
+        raise PreviewError(str(exc)) from None
 
 
 def preview_camera(context, obj, volume):
+    """The core Camera showing ``volume`` (normalised) as the camera source shows ``obj``."""
+    from ...core.volume.view import ViewError, volume_camera
+
     view, proj, w, h = view_projection(context, obj)
-    return compose_camera(view, proj, w, h, np.array(obj.matrix_world), volume.center, volume.scale)
+    try:
+        return volume_camera(view, proj, w, h, np.array(obj.matrix_world), volume.center, volume.scale)
+    except ViewError as exc:
+        raise PreviewError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------- rendering
@@ -170,7 +152,7 @@ def render_object(context, obj, step: int | None = None):
         s.image = img
     s.last_frame_ms = float(timings.get("frame_ms", (time.perf_counter() - t0) * 1e3))
     s.last_error = ""
-    _last_signature[obj.name] = signature(context, obj)
+    last_signature[obj.name] = signature(context, obj)
     return img
 
 
@@ -188,16 +170,17 @@ def friendly_error(exc: BaseException) -> str:
     return f"Preview failed ({type(exc).__name__}): {text}"
 
 
-def _is_volume(obj) -> bool:
+def is_volume(obj) -> bool:
     return obj is not None and obj.type == "MESH" and obj.volsample_volume.is_volume
 
 
-def _poll_volume(cls, context) -> bool:
-    if not _is_volume(context.object):
+def poll_volume(cls, context, need_renderer: bool = True) -> bool:
+    """An operator's poll: the active object is a volume (and a renderer exists)."""
+    if not is_volume(context.object):
         cls.poll_message_set("The active object is not a VolSample volume (File > Import > "
                              "VolSample Volume)")
         return False
-    if not renderers.ALGORITHMS:
+    if need_renderer and not renderers.ALGORITHMS:
         cls.poll_message_set("No volume renderer is available in this installation")
         return False
     return True
@@ -212,7 +195,7 @@ class VOLSAMPLE_OT_preview_render(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return _poll_volume(cls, context)
+        return poll_volume(cls, context)
 
     def execute(self, context):
         obj = context.object
@@ -225,205 +208,6 @@ class VOLSAMPLE_OT_preview_render(bpy.types.Operator):
             return {"CANCELLED"}
         self.report({"INFO"}, f"{img.name}: {img.size[0]}x{img.size[1]} in "
                               f"{obj.volsample_volume.last_frame_ms:.0f} ms")
-        return {"FINISHED"}
-
-
-# ---------------------------------------------------------------------- presets
-PRESET_ITEMS = [("hapt", "HAPT", "The original HAPT default (red-yellow-green-cyan-blue)"),
-                ("grayscale", "Grayscale", "Black to white, opacity ramp"),
-                ("cool-warm", "Cool-Warm", "Moreland's diverging map, opacity ramp")]
-
-
-class VOLSAMPLE_OT_tf_preset(bpy.types.Operator):
-    """Replace the active volume's transfer function by a preset"""
-
-    bl_idname = "volsample.tf_preset"
-    bl_label = "Transfer Function Preset"
-    bl_options = {"REGISTER", "UNDO"}
-
-    preset: bpy.props.EnumProperty(name="Preset", items=PRESET_ITEMS, default="hapt")
-
-    @classmethod
-    def poll(cls, context):
-        if not _is_volume(context.object):
-            cls.poll_message_set("The active object is not a VolSample volume")
-            return False
-        return True
-
-    def execute(self, context):
-        obj = context.object
-        try:
-            table = tf_ramp.preset_table(self.preset)
-        except ValueError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        tex = tf_ramp.ensure_texture(obj, preset=None)
-        tf_ramp.set_ramp_table(tex.color_ramp, table)
-        tex.update_tag()
-        request_live_render(obj)
-        return {"FINISHED"}
-
-
-class VOLSAMPLE_OT_tf_single_user(bpy.types.Operator):
-    """Give the active volume its own copy of a transfer function it shares with other objects"""
-
-    bl_idname = "volsample.tf_single_user"
-    bl_label = "Make Transfer Function Single User"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context):
-        if not _is_volume(context.object):
-            cls.poll_message_set("The active object is not a VolSample volume")
-            return False
-        if not tf_ramp.objects_sharing(context.object):
-            cls.poll_message_set("The transfer function is not shared with another object")
-            return False
-        return True
-
-    def execute(self, context):
-        tf_ramp.make_single_user(context.object)
-        request_live_render(context.object)
-        return {"FINISHED"}
-
-
-# ---------------------------------------------------------------------- animation
-def frame_path(base: str, frame: int, file_format: str) -> str:
-    ext = ".exr" if file_format == "OPEN_EXR" else ".png"
-    return f"{bpy.path.abspath(base)}{frame:04d}{ext}"
-
-
-def save_preview(img, path: str, file_format: str) -> None:
-    """Write the preview image to ``path`` (PNG 8-bit RGBA, or float OpenEXR)."""
-    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    img.file_format = file_format
-    if bpy.app.version >= (4, 3, 0):
-        img.save(filepath=path, save_copy=True)
-    else:  # Blender 4.2 has no save_copy: save a temporary copy (saving turns an image into a
-        # FILE image, which would make the next preview a new datablock; Image.copy() of a
-        # generated image does not keep its pixels)
-        from ..bridge import array_from_image, image_from_array
-
-        tmp = image_from_array(".VolSample save " + img.name, array_from_image(img),
-                               colorspace=img.colorspace_settings.name, alpha_mode=img.alpha_mode)
-        try:
-            tmp.filepath_raw = path
-            tmp.file_format = file_format
-            tmp.save()
-        finally:
-            bpy.data.images.remove(tmp)
-    if not os.path.exists(path):
-        raise OSError(f"{path}: the image could not be written")
-
-
-class VOLSAMPLE_OT_preview_render_animation(bpy.types.Operator):
-    """Render the active volume's preview for every frame of the scene range into image files"""
-
-    bl_idname = "volsample.preview_render_animation"
-    bl_label = "Render Preview Animation"
-    bl_options = {"REGISTER"}
-
-    filepath: bpy.props.StringProperty(
-        name="Output", description="Path prefix of the frames (frame number and extension are "
-        "appended); empty: the scene's output path", default="", subtype="FILE_PATH")
-    file_format: bpy.props.EnumProperty(
-        name="Format", items=[("PNG", "PNG", "8-bit RGBA"), ("OPEN_EXR", "OpenEXR", "Float RGBA")],
-        default="PNG")
-    frame_start: bpy.props.IntProperty(name="Start", default=-1, description="-1: the scene's")
-    frame_end: bpy.props.IntProperty(name="End", default=-1, description="-1: the scene's")
-
-    _timer = None
-
-    @classmethod
-    def poll(cls, context):
-        return _poll_volume(cls, context)
-
-    # shared by execute and modal: one frame per call
-    def _setup(self, context):
-        scene = context.scene
-        self._obj_name = context.object.name
-        self._frames = list(range(scene.frame_start if self.frame_start < 0 else self.frame_start,
-                                  (scene.frame_end if self.frame_end < 0 else self.frame_end) + 1))
-        self._base = self.filepath or scene.render.filepath or "//"
-        if self._base.endswith(("/", "\\")):
-            self._base += self._obj_name + "_"
-        self._index = 0
-        self._frame_before = scene.frame_current
-        self.written = []
-
-    def _step(self, context) -> bool:
-        """Render and save the next frame; False when done."""
-        if self._index >= len(self._frames):
-            return False
-        frame = self._frames[self._index]
-        obj = bpy.data.objects[self._obj_name]
-        _state["in_animation"] = True
-        try:
-            context.scene.frame_set(frame)
-        finally:
-            _state["in_animation"] = False
-        img = render_object(context, obj)
-        path = frame_path(self._base, frame, self.file_format)
-        save_preview(img, path, self.file_format)
-        self.written.append(path)
-        self._index += 1
-        return True
-
-    def _finish(self, context, ok: bool, message: str = ""):
-        context.scene.frame_set(self._frame_before)
-        wm = context.window_manager
-        wm.progress_end()
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        if ok:
-            self.report({"INFO"}, f"Wrote {len(self.written)} frames to {os.path.dirname(self.written[0]) if self.written else '-'}")
-        else:
-            self.report({"ERROR"}, message)
-
-    def execute(self, context):
-        """Synchronous: every frame now (scripts, background mode)."""
-        self._setup(context)
-        if not self._frames:
-            self.report({"ERROR"}, "The frame range is empty")
-            return {"CANCELLED"}
-        wm = context.window_manager
-        wm.progress_begin(0, len(self._frames))
-        try:
-            while self._step(context):
-                wm.progress_update(self._index)
-        except Exception as exc:
-            self._finish(context, False, friendly_error(exc))
-            return {"CANCELLED"}
-        self._finish(context, True)
-        return {"FINISHED"}
-
-    def invoke(self, context, event):
-        self._setup(context)
-        if not self._frames:
-            self.report({"ERROR"}, "The frame range is empty")
-            return {"CANCELLED"}
-        wm = context.window_manager
-        wm.progress_begin(0, len(self._frames))
-        self._timer = wm.event_timer_add(0.01, window=context.window)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        if event.type == "ESC":
-            self._finish(context, False, f"Cancelled after {len(self.written)} frames")
-            return {"CANCELLED"}
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        try:
-            more = self._step(context)
-        except Exception as exc:
-            self._finish(context, False, friendly_error(exc))
-            return {"CANCELLED"}
-        context.window_manager.progress_update(self._index)
-        if more and self._index < len(self._frames):
-            return {"RUNNING_MODAL"}
-        self._finish(context, True)
         return {"FINISHED"}
 
 
@@ -448,119 +232,40 @@ def signature(context, obj) -> str:
     return h.hexdigest()
 
 
-def request_live_render(obj) -> None:
-    """Ask for a debounced re-render of ``obj`` (ignored unless its Live option is on)."""
-    if not _is_volume(obj) or not obj.volsample_volume.live:
-        return
-    _pending[obj.name] = time.monotonic()
-    if not bpy.app.timers.is_registered(_live_timer):
-        bpy.app.timers.register(_live_timer, first_interval=DEBOUNCE_S)
 
 
-def _live_objects(scene):
-    return [o for o in scene.objects if _is_volume(o) and o.volsample_volume.live]
+# ---------------------------------------------------------------------- kept in the .blend
+def is_preview_data(img) -> bool:
+    """A float image that holds rendered data and no file of its own: a preview this module made
+    (generated), or one packed by :func:`pack_preview` (an image the user picked from disk is
+    never repacked)."""
+    return (img is not None and img.is_float and not img.filepath_raw
+            and (img.source == "GENERATED" or img.packed_file is not None))
 
 
-def live_step(context=None, now: float | None = None):
-    """One tick of the live timer: render the due objects whose inputs changed. Returns the
-    seconds until the next tick, or None to stop (the timer-free step used by the tests)."""
-    context = context or bpy.context
-    now = time.monotonic() if now is None else now
-    for name, t in list(_pending.items()):
-        if now - t < DEBOUNCE_S:
-            continue
-        _pending.pop(name, None)
-        obj = bpy.data.objects.get(name)
-        if not _is_volume(obj) or not obj.volsample_volume.live:
+def pack_preview(img) -> bool:
+    """Pack a preview that changed since it was last packed into the .blend as a float OpenEXR
+    (32-bit float: the pixels come back exactly). Returns True when it packed."""
+    if not is_preview_data(img) or (img.source != "GENERATED" and not img.is_dirty):
+        return False
+    img.file_format = "OPEN_EXR"
+    img.pack()
+    return True
+
+
+@persistent
+def pack_previews(*_args):
+    """``save_pre``: every volume's preview goes into the .blend being saved (a handler must not
+    raise: a preview that cannot be packed is a console line, the file is saved anyway)."""
+    for obj in bpy.data.objects:
+        s = getattr(obj, "volsample_volume", None)
+        if s is None or not s.is_volume or s.image is None:
             continue
         try:
-            if signature(context, obj) != _last_signature.get(name):
-                render_object(context, obj)
-        except Exception as exc:  # shown in the panel; a timer must not raise
-            obj.volsample_volume.last_error = friendly_error(exc)
-            _last_signature[name] = signature(context, obj)
-    if _pending:
-        return max(0.02, DEBOUNCE_S - (now - max(_pending.values())))
-    scene = getattr(context, "scene", None)
-    viewport = [o for o in _live_objects(scene)] if scene is not None else []
-    viewport = [o for o in viewport if o.volsample_volume.camera_source == "VIEWPORT"]
-    for o in viewport:
-        try:
-            changed = signature(context, o) != _last_signature.get(o.name)
-        except Exception:
-            changed = False
-        if changed:
-            _pending[o.name] = now
-    return VIEWPORT_POLL_S if (viewport or _pending) else None
+            pack_preview(s.image)
+        except RuntimeError as exc:
+            print(f"VolSample: the preview {s.image.name!r} of {obj.name!r} was not packed: {exc}")
 
 
-def _live_timer():
-    return live_step(bpy.context)
-
-
-@persistent
-def _on_depsgraph_update(scene, depsgraph):
-    live = _live_objects(scene)
-    if not live:
-        return
-    relevant = False
-    for update in depsgraph.updates:
-        if isinstance(update.id, (bpy.types.Object, bpy.types.Texture, bpy.types.Camera,
-                                  bpy.types.Scene)):
-            relevant = True
-            break
-    if relevant:
-        for obj in live:
-            request_live_render(obj)
-
-
-@persistent
-def _on_frame_change(scene, depsgraph=None):
-    """Time series: render the current time step of every volume that follows the frame."""
-    if _state["in_animation"]:
-        return
-    context = bpy.context
-    for obj in scene.objects:
-        if not _is_volume(obj):
-            continue
-        s = obj.volsample_volume
-        if s.n_frames > 1 and s.follow_frame:
-            try:
-                render_object(context, obj)
-            except Exception as exc:  # a handler must not raise
-                s.last_error = friendly_error(exc)
-        elif s.live:
-            request_live_render(obj)
-
-
-@persistent
-def _on_load_post(*_args):
-    _pending.clear()
-    _last_signature.clear()
-
-
-_HANDLERS = (("depsgraph_update_post", _on_depsgraph_update), ("frame_change_post", _on_frame_change),
-             ("load_post", _on_load_post))
-
-CLASSES = (VOLSAMPLE_OT_preview_render, VOLSAMPLE_OT_tf_preset, VOLSAMPLE_OT_tf_single_user,
-           VOLSAMPLE_OT_preview_render_animation)
-
-
-def register():
-    register_classes(CLASSES)
-    for name, fn in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        if fn not in handlers:
-            handlers.append(fn)
-
-
-def unregister():
-    for name, fn in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        if fn in handlers:
-            handlers.remove(fn)
-    if bpy.app.timers.is_registered(_live_timer):
-        bpy.app.timers.unregister(_live_timer)
-    _pending.clear()
-    _last_signature.clear()
-    unregister_classes(CLASSES)
+CLASSES = (VOLSAMPLE_OT_preview_render,)
+HANDLERS = (("save_pre", pack_previews),)

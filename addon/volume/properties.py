@@ -12,7 +12,7 @@ Two halves:
   distance, up to four iso-values with colours, sort and integration modes, camera source, the
   Live flag, and the result (``image``, ``last_frame_ms``, ``last_error``).
 
-Every preview setting has an update callback that asks :mod:`.preview` for a (debounced) live
+Every preview setting has an update callback that asks :mod:`.live` for a (debounced) live
 re-render when Live is on.
 """
 from __future__ import annotations
@@ -21,8 +21,7 @@ import json
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
-from . import renderers
+from . import live, renderers
 
 MAX_ISO = 4
 
@@ -31,9 +30,7 @@ def _live_update(self, context):
     """Property update: ask for a debounced re-render of the owning object (if Live)."""
     obj = self.id_data
     if isinstance(obj, bpy.types.Object):
-        from . import preview
-
-        preview.request_live_render(obj)
+        live.request_live_render(obj)
 
 
 def _algorithm_items(self, context):
@@ -43,10 +40,12 @@ def _algorithm_items(self, context):
 class VOLSAMPLE_PG_iso_value(bpy.types.PropertyGroup):
     """One iso-surface: value in the data's units, RGBA colour (alpha = opacity)."""
 
-    enabled: bpy.props.BoolProperty(name="Enabled", default=False, update=_live_update)
+    enabled: bpy.props.BoolProperty(name="Enabled", description="Show this iso-surface",
+                                    default=False, update=_live_update)
     value: bpy.props.FloatProperty(name="Value", description="Iso-value in the data's units",
                                    default=0.0, precision=4, update=_live_update)
-    color: bpy.props.FloatVectorProperty(name="Colour", subtype="COLOR", size=4, min=0.0, max=1.0,
+    color: bpy.props.FloatVectorProperty(name="Colour", description="Colour of the iso-surface "
+                                         "(alpha: its opacity)", subtype="COLOR", size=4, min=0.0, max=1.0,
                                          default=(1.0, 1.0, 1.0, 1.0), update=_live_update)
 
 
@@ -61,12 +60,18 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
                                            "to the volume reader", default="{}")
     frame_start: bpy.props.IntProperty(name="Start Frame", description="Scene frame showing the "
                                        "first time step", default=1, update=_live_update)
-    n_vertices: bpy.props.IntProperty(name="Vertices", default=0)
-    n_tets: bpy.props.IntProperty(name="Tetrahedra", default=0)
-    n_frames: bpy.props.IntProperty(name="Time Steps", default=1)
-    field_name: bpy.props.StringProperty(name="Field", default="")
-    scalar_min: bpy.props.FloatProperty(name="Scalar Min", default=0.0)
-    scalar_max: bpy.props.FloatProperty(name="Scalar Max", default=1.0)
+    n_vertices: bpy.props.IntProperty(name="Vertices", description="Vertices (grid points) of the "
+                                      "loaded volume", default=0)
+    n_tets: bpy.props.IntProperty(name="Tetrahedra", description="Tetrahedra of the loaded volume "
+                                  "(a grid: those its 5-per-cell split gives)", default=0)
+    n_frames: bpy.props.IntProperty(name="Time Steps", description="Time steps of the loaded data "
+                                    "(1: a single volume)", default=1)
+    field_name: bpy.props.StringProperty(name="Field", description="The data array shown as the "
+                                         "scalar", default="")
+    scalar_min: bpy.props.FloatProperty(name="Scalar Min", description="Smallest scalar of the data "
+                                        "(the transfer function's left end)", default=0.0)
+    scalar_max: bpy.props.FloatProperty(name="Scalar Max", description="Largest scalar of the data "
+                                        "(the transfer function's right end)", default=1.0)
 
     # ---------------------------------------------------------------- preview settings
     algorithm: bpy.props.EnumProperty(name="Algorithm", description="Volume rendering algorithm",
@@ -92,10 +97,14 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
         name="Unit Distance", description="Thickness (in the normalised [-1, 1] volume) of a slab "
         "whose opacity is the ramp's alpha (VTK's scalar opacity unit distance)",
         default=0.5, min=1e-4, soft_max=4.0, update=_live_update)
-    iso_0: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value)
-    iso_1: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value)
-    iso_2: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value)
-    iso_3: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value)
+    iso_0: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value, name="Iso-Surface 1",
+                                     description="First iso-surface slot")
+    iso_1: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value, name="Iso-Surface 2",
+                                     description="Second iso-surface slot")
+    iso_2: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value, name="Iso-Surface 3",
+                                     description="Third iso-surface slot")
+    iso_3: bpy.props.PointerProperty(type=VOLSAMPLE_PG_iso_value, name="Iso-Surface 4",
+                                     description="Fourth iso-surface slot")
     sort: bpy.props.EnumProperty(
         name="Sort", description="Visibility ordering of the cells",
         items=[("centroid", "Centroid", "Sort cells by centroid depth (fast, approximate)"),
@@ -122,8 +131,10 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
     # ---------------------------------------------------------------- result
     image: bpy.props.PointerProperty(name="Preview", type=bpy.types.Image,
                                      description="The last rendered preview")
-    last_frame_ms: bpy.props.FloatProperty(name="Frame Time", default=0.0, unit="NONE")
-    last_error: bpy.props.StringProperty(name="Last Error", default="", options={"SKIP_SAVE"})
+    last_frame_ms: bpy.props.FloatProperty(name="Frame Time", description="Milliseconds the last "
+                                           "preview took to render", default=0.0, unit="NONE")
+    last_error: bpy.props.StringProperty(name="Last Error", description="Why the last render "
+                                         "failed (empty: it succeeded)", default="", options={"SKIP_SAVE"})
 
     # ---------------------------------------------------------------- helpers
     def iso_slots(self):
@@ -153,13 +164,6 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
 
 
 CLASSES = (VOLSAMPLE_PG_iso_value, VOLSAMPLE_PG_volume)
-
-
-def register():
-    register_classes(CLASSES)
-    bpy.types.Object.volsample_volume = bpy.props.PointerProperty(type=VOLSAMPLE_PG_volume)
-
-
-def unregister():
-    del bpy.types.Object.volsample_volume
-    unregister_classes(CLASSES)
+PROPERTIES = ((bpy.types.Object, "volsample_volume", bpy.props.PointerProperty(
+    type=VOLSAMPLE_PG_volume, name="VolSample Volume",
+    description="The object's link to its volume data and its Volume Preview settings")),)

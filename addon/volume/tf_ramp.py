@@ -6,9 +6,8 @@ with ``layout.template_color_ramp``. The 256-entry table of
 :class:`core.volume.transfer_function.TransferFunction` is the ramp evaluated at ``i / 255``
 (ramp colour = emission colour, ramp alpha = opacity of a slab of ``unit_distance``).
 
-A preset (256 entries) is put into the ramp as at most 32 stops (Blender's limit) chosen greedily
-where the piecewise-linear interpolation of the stops is worst, which is exact for the
-piecewise-linear presets of the core (HAPT: 8 knots; grayscale, cool-warm: 2-3).
+A preset (256 entries) is put into the ramp as at most 32 stops (Blender's limit), chosen by
+``core.volume.ramp_fit`` (exact for the piecewise-linear presets of the core).
 """
 from __future__ import annotations
 
@@ -17,7 +16,6 @@ import numpy as np
 import bpy
 
 TF_SIZE = 256
-MAX_STOPS = 32  # Blender's colour ramp limit
 
 
 def texture_name(obj) -> str:
@@ -71,40 +69,23 @@ def preset_table(name: str) -> np.ndarray:
     return np.asarray(TransferFunction.preset(name).rgba, dtype=np.float32)
 
 
-def fit_stops(table: np.ndarray, max_stops: int = MAX_STOPS, tol: float = 1e-5):
-    """Indices (sorted) of at most ``max_stops`` table entries whose piecewise-linear
-    interpolation reproduces ``table`` (256, 4) best (greedy: add the worst entry until within
-    ``tol``)."""
-    t = np.asarray(table, dtype=np.float64)
-    x = np.arange(len(t))
-    knots = [0, len(t) - 1]
-    while len(knots) < max_stops:
-        k = np.array(sorted(knots))
-        approx = np.stack([np.interp(x, k, t[k, c]) for c in range(t.shape[1])], axis=1)
-        err = np.abs(approx - t).max(axis=1)
-        worst = int(np.argmax(err))
-        if err[worst] <= tol:
-            break
-        knots.append(worst)
-    return sorted(set(knots))
-
-
 def set_ramp_table(ramp: bpy.types.ColorRamp, table: np.ndarray) -> None:
-    """Replace the ramp's stops by a piecewise-linear fit of ``table`` (256, 4), linear RGB
-    interpolation."""
-    t = np.clip(np.asarray(table, dtype=np.float64), 0.0, 1.0)
-    knots = fit_stops(t)
+    """Replace the ramp's stops by a piecewise-linear fit of ``table`` (256, 4)
+    (``core.volume.ramp_fit.ramp_stops``), linear RGB interpolation."""
+    from ...core.volume.ramp_fit import MAX_STOPS, ramp_stops
+
+    positions, colours = ramp_stops(table, MAX_STOPS)
     ramp.color_mode = "RGB"
     ramp.interpolation = "LINEAR"
     elems = ramp.elements
     while len(elems) > 1:
         elems.remove(elems[-1])
     first = elems[0]
-    first.position = knots[0] / (TF_SIZE - 1)
-    first.color = tuple(t[knots[0]])
-    for k in knots[1:]:
-        e = elems.new(k / (TF_SIZE - 1))
-        e.color = tuple(t[k])
+    first.position = float(positions[0])
+    first.color = tuple(colours[0])
+    for position, colour in zip(positions[1:], colours[1:]):
+        e = elems.new(float(position))
+        e.color = tuple(colour)
 
 
 def transfer_function(settings):

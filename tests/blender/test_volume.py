@@ -1,12 +1,14 @@
 """Volume import and preview in background Blender (issue 8), through the installed extension.
 
-Expectations are computed independently of the add-on's camera/TF plumbing: the camera from
-Blender's own matrices composed here by hand (object transform, normalisation, the scale moved
-into the projection), the transfer function from the colour-ramp stops by linear interpolation,
+Expectations are computed independently of the add-on's camera/TF plumbing: the camera composed
+here by hand (object transform, normalisation, the scale moved into the projection) from the
+scene camera's matrices (core.volume.view's camera model, itself checked against Blender's own
+``calc_matrix_camera``), the transfer function from the colour-ramp stops by linear interpolation,
 and the image by calling the installed core renderer directly.
 """
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
 
@@ -70,13 +72,25 @@ def _look_at_camera(scene, target, offset, *, ortho_scale=None, lens=50.0, name=
     return cam
 
 
-def _expected_camera(scene, obj, volume, w=SIZE, h=SIZE):
-    """Blender camera -> core Camera for the normalised volume, composed by hand."""
+def _camera_matrices(cam, w, h):
+    """The scene camera's view and projection: Blender's camera model as core.volume.view restates
+    it (test_camera_settings_give_blenders_own_projection checks it against Blender's own
+    ``calc_matrix_camera`` to float32 precision; the images here need the same rounding)."""
+    view_mod = importlib.import_module(f"{PKG}.core.volume.view")
+    d = cam.data
+    params = view_mod.CameraParameters(
+        perspective=d.type == "PERSP", lens=d.lens, sensor_width=d.sensor_width,
+        sensor_height=d.sensor_height, sensor_fit=d.sensor_fit, ortho_scale=d.ortho_scale,
+        shift_x=d.shift_x, shift_y=d.shift_y, clip_start=d.clip_start, clip_end=d.clip_end)
+    return view_mod.camera_view(np.array(cam.matrix_world)), view_mod.camera_projection(params, w, h)
+
+
+def _expected_camera(scene, obj, volume, w=SIZE, h=SIZE, matrices=None):
+    """Blender camera -> core Camera for the normalised volume, composed by hand (``matrices``:
+    the camera's (view, projection) to use instead of :func:`_camera_matrices`)."""
     Camera = _core().volume.camera.Camera
     cam = scene.camera
-    dg = bpy.context.evaluated_depsgraph_get()
-    proj = np.array(cam.calc_matrix_camera(dg, x=w, y=h, scale_x=1.0, scale_y=1.0))
-    view = np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64))
+    view, proj = matrices if matrices is not None else _camera_matrices(cam, w, h)
     model = np.array(obj.matrix_world) @ np.block(
         [[np.eye(3) * volume.scale, np.asarray(volume.center).reshape(3, 1)], [np.zeros((1, 3)), np.ones((1, 1))]])
     k = abs(np.linalg.det(model[:3, :3])) ** (1.0 / 3.0)
@@ -97,11 +111,11 @@ def _render(obj):
     return bridge.array_from_image(img)
 
 
-def _expected_image(obj, tf=None, **kw):
+def _expected_image(obj, tf=None, matrices=None, **kw):
     core = _core()
     s = obj.volsample_volume
     vol = core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
-    cam = _expected_camera(bpy.context.scene, obj, vol)
+    cam = _expected_camera(bpy.context.scene, obj, vol, matrices=matrices)
     if tf is None:
         tf = core.volume.transfer_function.TransferFunction.preset("hapt")
     img, _ = core.render.hapt.render_hapt(vol, cam, tf, **kw)
@@ -323,6 +337,12 @@ def test_render_preview_equals_core(spx):
     expected = _expected_image(spx)
     assert expected[..., 3].max() > 0.2  # the volume is in view
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+    # with Blender's own (float32) camera matrices: the same picture up to their rounding
+    cam = bpy.context.scene.camera
+    dg = bpy.context.evaluated_depsgraph_get()
+    blender = (np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64)),
+               np.array(cam.calc_matrix_camera(dg, x=SIZE, y=SIZE, scale_x=1.0, scale_y=1.0)))
+    np.testing.assert_allclose(got, _expected_image(spx, matrices=blender), rtol=0, atol=1e-3)
 
 
 def test_object_transform_and_orthographic_camera(spx, scene):
@@ -351,6 +371,51 @@ def test_object_transform_and_orthographic_camera(spx, scene):
     ortho = _render(spx)
     np.testing.assert_allclose(ortho, _expected_image(spx), rtol=0, atol=1e-6)
     assert ortho[..., 3].max() > 0.2
+
+
+def test_camera_settings_give_blenders_own_projection(spx, scene):
+    """The preview's camera (gathered here, composed by core.volume.view) is the projection Blender
+    renders the scene with (``calc_matrix_camera`` at the render size and pixel aspect) for
+    perspective and orthographic cameras, every sensor fit, lens shift, portrait and landscape
+    frames and non-square pixels; the view ignores a scale on the camera object, as Blender does."""
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    cam = scene.camera
+    cam.scale = (2.0, 0.5, 3.0)
+    r = scene.render
+    cases = 0
+    for typ in ("PERSP", "ORTHO"):
+        for fit in ("AUTO", "HORIZONTAL", "VERTICAL"):
+            for (rx, ry, pax), shift in (((200, 100, 1.0), (0.0, 0.0)), ((100, 160, 1.0), (0.2, -0.1)),
+                                         ((100, 100, 2.0), (-0.05, 0.3))):
+                cam.data.type, cam.data.sensor_fit = typ, fit
+                cam.data.lens, cam.data.sensor_width, cam.data.sensor_height = 28.0, 36.0, 20.0
+                cam.data.ortho_scale, (cam.data.shift_x, cam.data.shift_y) = 12.0, shift
+                r.resolution_x, r.resolution_y, r.pixel_aspect_x = rx, ry, pax
+                bpy.context.view_layer.update()
+                view, proj, w, h = preview.view_projection(bpy.context, spx)
+                assert w / h == pytest.approx(rx * pax / ry)
+                dg = bpy.context.evaluated_depsgraph_get()
+                blender = np.array(cam.calc_matrix_camera(dg, x=rx, y=ry, scale_x=pax, scale_y=1.0))
+                np.testing.assert_allclose(proj, blender, rtol=1e-6, atol=1e-6 * np.abs(blender).max())
+                np.testing.assert_allclose(view, np.array(cam.matrix_world.normalized().inverted()),
+                                           atol=1e-4)
+                cases += 1
+    assert cases == 18
+    r.pixel_aspect_x = 1.0
+    cam.data.type = "PANO"
+    with pytest.raises(preview.PreviewError, match="panoramic"):
+        preview.view_projection(bpy.context, spx)
+
+
+def test_a_scaled_camera_object_sees_the_same_picture(spx, scene):
+    """(up to the float32 rounding of the camera's scaled axes: 1e-4, where the volume's pixels
+    reach 0.5)"""
+    first = _render(spx)
+    scene.camera.scale = (3.0, 3.0, 0.25)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(_render(spx), first, rtol=0, atol=1e-4)
+    assert first[..., 3].max() > 0.2
 
 
 def test_colour_ramp_edit_changes_image_as_core_predicts(spx):
@@ -414,34 +479,34 @@ def test_no_camera_error_keeps_image(spx, scene):
 
 
 def test_live_rerender_after_debounce(spx):
-    from bl_ext.user_default.volsample.addon.volume import preview
+    from bl_ext.user_default.volsample.addon.volume import live
 
     s = spx.volsample_volume
     first = _render(spx)
     s.live = True
     s.opacity_scale = 3.0  # the update callback queues a request
-    assert spx.name in preview._pending
-    t = preview._pending[spx.name]
-    preview.live_step(bpy.context, now=t + 0.01)  # inside the debounce: nothing yet
-    assert spx.name in preview._pending
-    preview.live_step(bpy.context, now=t + preview.DEBOUNCE_S + 0.01)
+    assert spx.name in live._pending
+    t = live._pending[spx.name]
+    live.live_step(bpy.context, now=t + 0.01)  # inside the debounce: nothing yet
+    assert spx.name in live._pending
+    live.live_step(bpy.context, now=t + live.DEBOUNCE_S + 0.01)
     from bl_ext.user_default.volsample.addon import bridge
 
-    live = bridge.array_from_image(bpy.data.images[spx.name])
-    assert np.abs(live - first).max() > 0.05
+    rendered = bridge.array_from_image(bpy.data.images[spx.name])
+    assert np.abs(rendered - first).max() > 0.05
     core = _core()
     tf = core.volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=3.0)
-    np.testing.assert_allclose(live, _expected_image(spx, tf), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(rendered, _expected_image(spx, tf), rtol=0, atol=1e-5)
     assert s.last_frame_ms > 0
     # unchanged inputs: further requests (e.g. from the depsgraph handler reacting to the new
     # image) render nothing new, and the queue drains
     ms = s.last_frame_ms
-    preview.request_live_render(spx)
+    live.request_live_render(spx)
     for _ in range(5):
-        if spx.name not in preview._pending:
+        if spx.name not in live._pending:
             break
-        preview.live_step(bpy.context, now=max(preview._pending.values()) + 1.0)
-    assert spx.name not in preview._pending
+        live.live_step(bpy.context, now=max(live._pending.values()) + 1.0)
+    assert spx.name not in live._pending
     assert s.last_frame_ms == ms
     s.live = False
 
@@ -507,14 +572,18 @@ def test_time_series_follows_frame(scene, tmp_path):
 
 
 # ---------------------------------------------------------------------- persistence
+def _save_and_reopen(blend) -> None:
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+
+
 def test_save_and_reopen_keeps_the_link(spx, scene, tmp_path):
     from bl_ext.user_default.volsample.addon.volume import data_cache
 
     first = _render(spx)
     name = spx.name
     blend = tmp_path / "volume.blend"
-    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
-    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+    _save_and_reopen(blend)
     obj = bpy.data.objects[name]
     assert obj.volsample_volume.is_volume and obj.volsample_volume.filepath.endswith("spx.vtk")
     assert not data_cache.is_loaded(obj)  # reloaded lazily from the stored path
@@ -523,6 +592,62 @@ def test_save_and_reopen_keeps_the_link(spx, scene, tmp_path):
     again = _render(obj)
     assert data_cache.is_loaded(obj)
     np.testing.assert_allclose(again, first, rtol=0, atol=1e-6)
+
+
+def test_the_preview_survives_save_and_reopen(spx, scene, tmp_path):
+    """Saving packs the float preview into the .blend (OpenEXR, 32-bit float): the reopened file
+    shows exactly the last preview, Non-Color and premultiplied; the next render writes into the
+    same image, and a second save keeps that one."""
+    from bl_ext.user_default.volsample.addon import bridge
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    first = _render(spx)
+    name = spx.name
+    blend = tmp_path / "preview.blend"
+    _save_and_reopen(blend)
+    obj = bpy.data.objects[name]
+    img = obj.volsample_volume.image
+    assert img is not None and img.name == name and img.packed_file is not None
+    assert img.is_float and img.colorspace_settings.name == "Non-Color" and img.alpha_mode == "PREMUL"
+    np.testing.assert_array_equal(bridge.array_from_image(img), first)
+    assert not preview.pack_preview(img)  # unchanged since it was packed: not packed again
+
+    bpy.context.view_layer.objects.active = obj
+    ramp = obj.volsample_volume.tf_texture.color_ramp
+    ramp.elements[0].color = (0.0, 1.0, 0.0, 0.8)
+    second = _render(obj)
+    assert np.abs(second - first).max() > 0.01
+    assert obj.volsample_volume.image.name == name and name + ".old" not in bpy.data.images
+    _save_and_reopen(blend)
+    np.testing.assert_array_equal(bridge.array_from_image(bpy.data.objects[name].volsample_volume.image),
+                                  second)
+
+
+def test_render_animation_cancel_cleans_up(spx, scene, tmp_path):
+    """When Blender aborts the modal Render Animation (a file loaded, the window closed) its
+    cancel() removes the timer, ends the progress bar and puts the frame back; unregistering the
+    add-on does the same for a run still going."""
+    import types
+
+    from bl_ext.user_default.volsample.addon.volume import animation
+
+    wm = bpy.context.window_manager
+    window = wm.windows[0] if len(wm.windows) else None
+    run = animation.AnimationRun(bpy.context, spx.name, [1, 2, 3], str(tmp_path / "f_"), "PNG")
+    run.start(bpy.context, timer_window=window)
+    assert run in animation._RUNS and (window is None or run.timer is not None)
+    assert run.step(bpy.context) and run.step(bpy.context)
+    assert scene.frame_current == 2 and len(run.written) == 2
+    operator = types.SimpleNamespace(_run=run)  # the operator's state as Blender holds it
+    animation.VOLSAMPLE_OT_preview_render_animation.cancel(operator, bpy.context)
+    assert operator._run is None and run.ended and run.timer is None
+    assert run not in animation._RUNS and scene.frame_current == 1
+    assert sorted(os.listdir(tmp_path)) == ["f_0001.png", "f_0002.png"]
+    run.end(bpy.context)  # a second end (Esc, then an abort) does nothing
+    other = animation.AnimationRun(bpy.context, spx.name, [1], str(tmp_path / "g_"), "PNG")
+    other.start(bpy.context, timer_window=window)
+    animation.on_unregister()
+    assert other.ended and other.timer is None and not animation._RUNS
 
 
 # ---------------------------------------------------------------------- algorithms
