@@ -86,7 +86,8 @@ def view_projection(context, obj):
                 raise PreviewError("The scene has no active camera: add one, or set the preview's "
                                    "camera to Viewport")
             if cam.type != "CAMERA":
-                raise PreviewError(f"The scene camera {cam.name!r} is not a camera object")
+                raise PreviewError(f"The scene camera {cam.name!r} is a {cam.type.lower()} object, not "
+                                   "a camera: make a camera the scene's camera, or use Viewport")
             r = scene.render
             aspect = core_view.render_aspect(r.resolution_x, r.resolution_y, r.pixel_aspect_x,
                                              r.pixel_aspect_y)
