@@ -2,7 +2,7 @@
 vertices; one scale parameterised in 0.01 s, propagated to 57 scales in 0.26 s; detail transfer
 0.29 s; issue 11: the same on a 134K-vertex scan, and the saved space <= 40 MB there).
 
-Meshes: ../shared/data/meshes/bumpy-cube.obj subdivided once (about 80K vertices, the thesis's
+Meshes: sample_data/bumpy-cube.obj subdivided once (about 80K vertices, the thesis's
 size) and the 134K scan of ``bench/lib/sample_meshes.py``.  The exemplar is the vertex with the
 largest heightmap relief among 4,000 random vertices (a bump top on the cube), k = 50 regions.
 Medians (seconds) of 20 queries and 5 propagations, process CPU time beside them; the first
@@ -22,6 +22,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(HERE, "lib"))
+sys.path.insert(0, HERE)
+
+from bench_common import data_file  # noqa: E402
 
 from core.sample.detail import propagate_crater  # noqa: E402
 from core.sample.dual_space import DualSpace  # noqa: E402
@@ -95,10 +98,8 @@ def main():
 
     runs = []
     load = [round(os.getloadavg()[0], 2)]
-    cube = os.path.join(sample_meshes.MESHES, "bumpy-cube.obj")
-    if os.path.isfile(cube):
-        v, f = load_mesh(cube)
-        runs.append(measure("bumpy-cube x4", *trimesh.remesh.subdivide(v, f)))
+    v, f = load_mesh(str(data_file("bumpy-cube.obj", "meshes")))
+    runs.append(measure("bumpy-cube x4", *trimesh.remesh.subdivide(v, f)))
     runs.append(measure("scan_134k", *sample_meshes.scan_134k()))
     load.append(round(os.getloadavg()[0], 2))
     print(json.dumps({

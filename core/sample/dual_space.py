@@ -59,7 +59,7 @@ import numpy as np
 
 from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_normals
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
-from .mesh import clean_mesh
+from .mesh import clean_mesh, local_frame
 from .query import dual_distances as query_dual_distances
 from .region import pair_bound, region_descriptors
 from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
@@ -89,6 +89,35 @@ AUTO_VERTEX_LIMIT = 50_000
 #: (measured: 212 on the planted sheet, 475 on the Armadillo, 757 on the Armadillo with two
 #: levels of refined spots, 3,486 with three)
 AUTO_PAIRS_PER_VERTEX = 1000
+#: Largest heightmap grid and Zernike order accepted (the add-on offers 64 and 16): a 64 x 64
+#: float32 heightmap is 16 KiB per vertex; equation 4.2's alternating sums lose digits in float64
+#: beyond order ~24.
+MAX_GRID = 64
+MAX_ORDER = 24
+
+
+def _validated(name, radius, grid, order, threads):
+    """Checked build parameters (radius, grid, order, threads); ValueError naming the parameter."""
+    try:
+        radius = float(radius)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: radius must be a number, got {radius!r}") from None
+    if not 0 < radius < 1:  # also rejects NaN
+        raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
+                         f"got {radius}")
+    out = []
+    for label, value, lo, hi in (("grid", grid, 2, MAX_GRID), ("order", order, 0, MAX_ORDER),
+                                 ("threads", threads, 1, 256)):
+        if isinstance(value, (float, np.floating)) and not float(value).is_integer():
+            raise ValueError(f"{name}: {label} must be an integer, got {value!r}")
+        try:
+            value = int(value)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"{name}: {label} must be an integer, got {value!r}") from None
+        if not lo <= value <= hi:
+            raise ValueError(f"{name}: {label} must be in [{lo}, {hi}], got {value}")
+        out.append(value)
+    return (radius, *out)
 
 
 def orient_frames(tangent_u, tangent_v, heightmaps):
@@ -250,21 +279,19 @@ class DualSpace:
         the surface sample spacing in units of eps.  ``report`` records the mesh cleaning, the
         sampling used and the sample count.
         """
-        if not 0 < float(radius) < 1:
-            raise ValueError(f"{name}: radius must be a fraction of the diagonal in (0, 1), "
-                             f"got {radius}")
-        if int(grid) < 2 or int(order) < 0:
-            raise ValueError(f"{name}: need grid >= 2 and order >= 0, got {grid}, {order}")
-        grid, order = int(grid), int(order)
+        radius, grid, order, threads = _validated(name, radius, grid, order, threads)
         if normal_weighting not in NORMAL_WEIGHTINGS:
             raise ValueError(f"{name}: unknown normal_weighting {normal_weighting!r} "
                              f"(use one of {', '.join(NORMAL_WEIGHTINGS)})")
         if sampling not in SAMPLINGS:
             raise ValueError(f"{name}: unknown sampling {sampling!r} (use one of "
                              f"{', '.join(SAMPLINGS)})")
-        if not (np.isfinite(spacing) and 0 < float(spacing) <= 1):
+        try:
+            spacing = float(spacing)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: spacing must be a number, got {spacing!r}") from None
+        if not 0 < spacing <= 1:  # also rejects NaN
             raise ValueError(f"{name}: spacing must be in (0, 1] (units of eps), got {spacing}")
-        spacing = float(spacing)
 
         def report(fraction, stage):
             if progress is not None and progress(float(fraction), stage) is False:
@@ -274,9 +301,11 @@ class DualSpace:
         report(0.0, "clean")
         digest = mesh_hash(vertices, faces)
         mesh = stages.run("clean", clean_mesh, vertices, faces, name=name)
-        V, F = mesh.vertices, mesh.faces
-        diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
-        eps = float(radius) * diag
+        # every stage computes in local coordinates (mesh.local_frame: bbox centre, power-of-two
+        # scale); results with units (eps) are mapped back below
+        origin, scale = local_frame(mesh.vertices, name=name)
+        V, F = (mesh.vertices - origin) / scale, mesh.faces
+        eps = float(radius) * float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
         areas = face_areas(V, F)
         if sampling == "auto":
             sampling = _auto_sampling(V, F, eps, spacing, areas)
@@ -351,16 +380,16 @@ class DualSpace:
         info["mean_hit_cells"] = hit_cells / max(m, 1)
         if sampling == "surface":
             info["vertex_samples"] = int(np.count_nonzero(samples.vertex >= 0))
-        space = cls(vertices=V, faces=F, vertex_map=mesh.vertex_map,
+        space = cls(vertices=mesh.vertices, faces=F, vertex_map=mesh.vertex_map,
                     source_vertex=mesh.source_vertex, normals=normals.astype(np.float32),
                     tangent_u=tu.astype(np.float32), tangent_v=tv.astype(np.float32),
-                    descriptors=np.ascontiguousarray(desc, dtype=np.float32), eps=eps,
+                    descriptors=np.ascontiguousarray(desc, dtype=np.float32), eps=eps * scale,
                     radius=float(radius), grid=grid, order=order, sampling=sampling,
                     spacing=spacing, mesh_hash=digest,
                     timings=stages.timings(("clean", "frames", "samples", "heightmap", "zernike",
                                             "region")),
                     report=info)
-        space._intersector = scene
+        space._intersector = (origin, scale, scene)
         return space
 
     # ------------------------------------------------------------------ index helpers
@@ -390,22 +419,29 @@ class DualSpace:
         return out
 
     # ------------------------------------------------------------------ heightmaps on demand
-    def intersector(self) -> EmbreeIntersector:
-        """The Embree scene of the cleaned mesh (built once, kept with the space, never saved)."""
+    def intersector(self):
+        """(origin, scale, Embree scene) of the cleaned mesh in its local coordinates
+        ``(vertices - origin) / scale`` (``mesh.local_frame``; built once, kept with the space,
+        never saved)."""
         if self._intersector is None:
-            self._intersector = EmbreeIntersector(self.vertices, self.faces)
+            origin, scale = local_frame(self.vertices)
+            local = (np.asarray(self.vertices, dtype=np.float64) - origin) / scale
+            self._intersector = (origin, scale, EmbreeIntersector(local, self.faces))
         return self._intersector
 
     def heightmaps_at(self, vertices, threads: int = 2) -> np.ndarray:
-        """Heightmaps (n, G, G) float32 of the given cleaned vertices in their stored frames
-        (thesis 4.1, Figure 4.2; NaN = miss or outside the disc), cast now (``heightmap``)."""
+        """Heightmaps (n, G, G) float32, in the mesh's units, of the given cleaned vertices in
+        their stored frames (thesis 4.1, Figure 4.2; NaN = miss or outside the disc), cast now
+        (``heightmap``) in local coordinates."""
         ids = np.asarray(vertices, dtype=np.int64).ravel()
         if ids.size and (ids.min() < 0 or ids.max() >= self.n_vertices):
             raise IndexError(f"heightmaps_at: vertex index out of range [0, {self.n_vertices})")
-        return compute_heightmaps(self.vertices, self.faces, self.vertices[ids],
-                                  self.normals[ids], self.tangent_u[ids], self.tangent_v[ids],
-                                  self.eps, grid=self.grid, intersector=self.intersector(),
-                                  threads=threads)
+        origin, scale, scene = self.intersector()
+        local = (np.asarray(self.vertices, dtype=np.float64) - origin) / scale
+        hm = compute_heightmaps(local, self.faces, local[ids], self.normals[ids],
+                                self.tangent_u[ids], self.tangent_v[ids], self.eps / scale,
+                                grid=self.grid, intersector=scene, threads=threads)
+        return hm * np.float32(scale)  # exact: a power of two
 
     # ------------------------------------------------------------------ dual distances
     def descriptor_sq_norms(self) -> np.ndarray:

@@ -1,7 +1,10 @@
 """``python -m core.volume`` -- volume command line (thesis 3.4, 5).
 
 Subcommands here: ``info PATH`` (one JSON object: vertices, tetrahedra, degenerate_removed,
-reoriented, scalar_range, bbox, boundary_faces, grid_dims for grids) and ``convert IN OUT``
+reoriented, scalar_range, bbox, boundary_faces, grid_dims for grids, reduced_cells and
+dropped_nodes when higher-order cells were reduced to their corners; a regular grid is not
+tetrahedralized: its ``cells``, ``tetrahedra`` (5 per cell) and ``boundary_faces`` (the box's 6
+quads) are computed, with ``spacing`` and ``origin``) and ``convert IN OUT``
 (``.off`` / ``.npz`` / ``.vtu`` / ``.vtk`` out). Other modules add subcommands through the hook
 ``core.volume.cli_render.register(subparsers)``: each added parser sets
 ``set_defaults(func=handler)`` where ``handler(args) -> int`` returns the exit code; they may use
@@ -16,25 +19,23 @@ import json
 import sys
 import warnings
 
-from .io.cli import add_load_arguments, load_from_args
+from .io import as_tet_volume
+from .io.cli import add_load_arguments, join_option_values, load_from_args
 from .model import CurvilinearVolume, RegularVolume, TetVolume, VolumeError
 
 
 def _info(args) -> int:
     vol = load_from_args(args)
-    kind = "tetrahedral"
-    extra = {}
-    if isinstance(vol, RegularVolume):
-        kind = "regular"
-        extra = {"spacing": list(vol.spacing), "origin": list(vol.origin)}
-    elif isinstance(vol, CurvilinearVolume):
-        kind = "curvilinear"
-    tv = vol if isinstance(vol, TetVolume) else vol.to_tets()
-    d = {"path": str(args.path), "kind": kind}
-    d.update(tv.info())
-    if not isinstance(vol, TetVolume):
-        d["grid_dims"] = list(vol.dims)
-        d.update(extra)
+    d = {"path": str(args.path)}
+    if isinstance(vol, RegularVolume):  # a grid stays a grid: counts computed, nothing split
+        d["kind"] = "regular"
+        d.update(vol.info())
+    else:
+        d["kind"] = "curvilinear" if isinstance(vol, CurvilinearVolume) else "tetrahedral"
+        tv = vol if isinstance(vol, TetVolume) else as_tet_volume(vol, source=str(args.path))
+        d.update(tv.info())
+        if not isinstance(vol, TetVolume):
+            d["grid_dims"] = list(vol.dims)
     print(json.dumps(d))
     return 0
 
@@ -49,7 +50,13 @@ def _convert(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: Subcommands of this module; any other (or ``--help``) also loads the render commands.
+OWN_COMMANDS = ("info", "convert")
+
+
+def build_parser(render_commands: bool = True) -> argparse.ArgumentParser:
+    """The parser; ``render_commands=False`` leaves out ``cli_render``'s commands (and the renderer
+    modules they import), which ``info`` and ``convert`` do not need."""
     parser = argparse.ArgumentParser(prog="python -m core.volume", description="VolSample volume tools")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -61,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("output", metavar="OUT", help="output file (.off, .npz, .vtu, .vtk)")
     p.set_defaults(func=_convert)
     # render / compare live in cli_render.py (the renderer engineers' module), when present
-    if importlib.util.find_spec(f"{__package__}.cli_render") is not None:
+    if render_commands and importlib.util.find_spec(f"{__package__}.cli_render") is not None:
         try:
             from . import cli_render
         except ImportError as exc:
@@ -72,8 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = join_option_values(sys.argv[1:] if argv is None else argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    own = first in OWN_COMMANDS and not any(a in ("-h", "--help") for a in argv[:argv.index(first)])
+    args = build_parser(render_commands=not own).parse_args(argv)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")

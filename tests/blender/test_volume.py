@@ -1,12 +1,14 @@
 """Volume import and preview in background Blender (issue 8), through the installed extension.
 
-Expectations are computed independently of the add-on's camera/TF plumbing: the camera from
-Blender's own matrices composed here by hand (object transform, normalisation, the scale moved
-into the projection), the transfer function from the colour-ramp stops by linear interpolation,
+Expectations are computed independently of the add-on's camera/TF plumbing: the camera composed
+here by hand (object transform, normalisation, the scale moved into the projection) from the
+scene camera's matrices (core.volume.view's camera model, itself checked against Blender's own
+``calc_matrix_camera``), the transfer function from the colour-ramp stops by linear interpolation,
 and the image by calling the installed core renderer directly.
 """
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
 
@@ -70,13 +72,25 @@ def _look_at_camera(scene, target, offset, *, ortho_scale=None, lens=50.0, name=
     return cam
 
 
-def _expected_camera(scene, obj, volume, w=SIZE, h=SIZE):
-    """Blender camera -> core Camera for the normalised volume, composed by hand."""
+def _camera_matrices(cam, w, h):
+    """The scene camera's view and projection: Blender's camera model as core.volume.view restates
+    it (test_camera_settings_give_blenders_own_projection checks it against Blender's own
+    ``calc_matrix_camera`` to float32 precision; the images here need the same rounding)."""
+    view_mod = importlib.import_module(f"{PKG}.core.volume.view")
+    d = cam.data
+    params = view_mod.CameraParameters(
+        perspective=d.type == "PERSP", lens=d.lens, sensor_width=d.sensor_width,
+        sensor_height=d.sensor_height, sensor_fit=d.sensor_fit, ortho_scale=d.ortho_scale,
+        shift_x=d.shift_x, shift_y=d.shift_y, clip_start=d.clip_start, clip_end=d.clip_end)
+    return view_mod.camera_view(np.array(cam.matrix_world)), view_mod.camera_projection(params, w, h)
+
+
+def _expected_camera(scene, obj, volume, w=SIZE, h=SIZE, matrices=None):
+    """Blender camera -> core Camera for the normalised volume, composed by hand (``matrices``:
+    the camera's (view, projection) to use instead of :func:`_camera_matrices`)."""
     Camera = _core().volume.camera.Camera
     cam = scene.camera
-    dg = bpy.context.evaluated_depsgraph_get()
-    proj = np.array(cam.calc_matrix_camera(dg, x=w, y=h, scale_x=1.0, scale_y=1.0))
-    view = np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64))
+    view, proj = matrices if matrices is not None else _camera_matrices(cam, w, h)
     model = np.array(obj.matrix_world) @ np.block(
         [[np.eye(3) * volume.scale, np.asarray(volume.center).reshape(3, 1)], [np.zeros((1, 3)), np.ones((1, 1))]])
     k = abs(np.linalg.det(model[:3, :3])) ** (1.0 / 3.0)
@@ -97,11 +111,11 @@ def _render(obj):
     return bridge.array_from_image(img)
 
 
-def _expected_image(obj, tf=None, **kw):
+def _expected_image(obj, tf=None, matrices=None, **kw):
     core = _core()
     s = obj.volsample_volume
     vol = core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
-    cam = _expected_camera(bpy.context.scene, obj, vol)
+    cam = _expected_camera(bpy.context.scene, obj, vol, matrices=matrices)
     if tf is None:
         tf = core.volume.transfer_function.TransferFunction.preset("hapt")
     img, _ = core.render.hapt.render_hapt(vol, cam, tf, **kw)
@@ -208,6 +222,114 @@ def test_corrupted_file_reports_error_and_creates_nothing(scene, tmp_path):
     assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj, n_mesh)
 
 
+def _write_grid(tmp_path, dims=(9, 7, 5), spacing=(0.5, 1.0, 2.0), origin=(1.0, -2.0, 3.0)):
+    """A detached NRRD of a linear ramp (uint16, x fastest); returns its path."""
+    nx, ny, nz = dims
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    (tmp_path / "ramp.raw").write_bytes((3 * x + 5 * y + 7 * z).astype("<u2").tobytes())
+    f = tmp_path / "ramp.nhdr"
+    f.write_text(f"NRRD0004\ntype: ushort\ndimension: 3\nsizes: {nx} {ny} {nz}\n"
+                 f"space dimension: 3\nspace directions: ({spacing[0]},0,0) (0,{spacing[1]},0) (0,0,{spacing[2]})\n"
+                 f"space origin: ({origin[0]},{origin[1]},{origin[2]})\nendian: little\nencoding: raw\n"
+                 "data file: ramp.raw\n")
+    return f
+
+
+def test_import_grid_stays_a_grid_until_a_tet_renderer_asks(scene, tmp_path):
+    """A regular grid imports as its box (8 corners, 6 outward quads) without tetrahedra; the
+    first render with a tetrahedral renderer builds them once, and the image is the core's."""
+    from bl_ext.user_default.volsample.addon.volume import data_cache
+
+    core = _core()
+    dims, spacing, origin = (9, 7, 5), np.array([0.5, 1.0, 2.0]), np.array([1.0, -2.0, 3.0])
+    obj = _import(_write_grid(tmp_path, dims, tuple(spacing), tuple(origin)))
+    s = obj.volsample_volume
+    assert (s.n_vertices, s.n_tets) == (9 * 7 * 5, 5 * 8 * 6 * 4)
+    assert s.scalar_min == 0 and s.scalar_max == 3 * 8 + 5 * 6 + 7 * 4
+    mesh = obj.data
+    assert len(mesh.vertices) == 8 and len(mesh.polygons) == 6
+    assert all(p.loop_total == 4 for p in mesh.polygons)
+    co = np.array([v.co for v in mesh.vertices])
+    far = origin + spacing * (np.array(dims) - 1)
+    np.testing.assert_allclose(co.min(0), origin, atol=1e-6)
+    np.testing.assert_allclose(co.max(0), far, atol=1e-6)
+    centre = (origin + far) / 2
+    for p in mesh.polygons:  # outward
+        assert np.dot(np.array(p.center) - centre, np.array(p.normal)) > 0
+    entry = data_cache.entry_for(obj)
+    assert isinstance(entry.first, core.volume.model.RegularVolume) and not entry._normalized
+    grid = entry.grid()
+    assert grid.dims == dims and np.abs(grid.bbox).max() == pytest.approx(1.0)
+    s.resolution = SIZE
+    _look_at_camera(scene, centre, (far - origin).max() * np.array([1.3, -1.7, 1.1]), lens=35.0)
+    got = _render(obj)
+    assert got[..., 3].max() > 0.05
+    np.testing.assert_allclose(got, _expected_image(obj), rtol=0, atol=1e-6)
+    tets = entry.normalized(0)
+    assert tets.n_tets == s.n_tets and entry.normalized(0) is tets  # built once, kept
+    _render(obj)
+    assert entry.normalized(0) is tets
+
+
+def _tetra10_vtk(path):
+    """Two tetra10 cells sharing the face (1, 2, 3): 5 corners, 9 distinct edge nodes."""
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    edges_a = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]  # VTK's tetra10 edge order
+    edges_b = [(1, 2), (2, 4), (1, 4), (1, 3), (2, 3), (4, 3)]  # cell (1, 2, 4, 3)
+    mids = {}
+    for a, b in edges_a + edges_b:
+        mids.setdefault(frozenset((a, b)), 5 + len(mids))
+    pts = np.vstack([corners] + [[(corners[a] + corners[b]) / 2] for a, b in
+                                 sorted((tuple(sorted(k)) for k in mids), key=lambda e: mids[frozenset(e)])])
+    cells = [[0, 1, 2, 3] + [mids[frozenset(e)] for e in edges_a], [1, 2, 4, 3] + [mids[frozenset(e)] for e in edges_b]]
+    lines = ["# vtk DataFile Version 4.2", "tetra10", "ASCII", "DATASET UNSTRUCTURED_GRID",
+             f"POINTS {len(pts)} double"] + [" ".join(map(repr, p.tolist())) for p in pts]
+    lines += [f"CELLS 2 {2 * 11}"] + [" ".join(map(str, [10] + c)) for c in cells]
+    lines += ["CELL_TYPES 2", "24", "24", f"POINT_DATA {len(pts)}", "SCALARS s double 1", "LOOKUP_TABLE default"]
+    lines += [repr(float(v)) for v in pts.sum(axis=1)]
+    path.write_text("\n".join(lines) + "\n")
+    return len(mids)
+
+
+def test_quadratic_cells_are_reported(scene, tmp_path, capfd):
+    f = tmp_path / "quad.vtk"
+    n_mid = _tetra10_vtk(f)
+    assert n_mid == 9
+    capfd.readouterr()
+    obj = _import(f)
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert "2 tetra10 cells reduced to their corner vertices (9 nodes dropped" in text
+    assert "Imported quad: 5 vertices, 2 tetrahedra" in text
+    assert obj.volsample_volume.n_vertices == 5
+
+
+def test_drop_on_the_3d_view_imports(scene, tmp_path):
+    """The FileHandler (Blender 4.1+) accepts the volume formats on the 3D View and calls the
+    importer with the dropped path, which imports without a file browser."""
+    fh = getattr(bpy.types, "VOLSAMPLE_FH_volume", None)
+    assert fh is not None and issubclass(fh, bpy.types.FileHandler)
+    assert fh.bl_import_operator == "volsample.volume_import"
+    exts = set(fh.bl_file_extensions.split(";"))
+    assert {".vtu", ".nrrd", ".nhdr", ".vti", ".vtk", ".off", ".bin", ".xyz", ".raw"} <= exts
+    assert ".q" not in exts  # a PLOT3D solution file is not a grid
+    areas = [(w, a) for w in bpy.context.window_manager.windows for a in w.screen.areas]
+    view3d = next(((w, a) for w, a in areas if a.type == "VIEW_3D"), None)
+    other = next(((w, a) for w, a in areas if a.type != "VIEW_3D"), None)
+    if view3d is None:
+        pytest.skip("no 3D viewport in this session")
+    with bpy.context.temp_override(window=view3d[0], area=view3d[1]):
+        assert fh.poll_drop(bpy.context)
+        before = set(bpy.data.objects)
+        result = bpy.ops.volsample.volume_import("INVOKE_DEFAULT", filepath=str(_data("tetraMesh.vtk")))
+    assert result == {"FINISHED"}
+    new = set(bpy.data.objects) - before
+    assert len(new) == 1 and new.pop().volsample_volume.n_tets == 160
+    if other is not None:
+        with bpy.context.temp_override(window=other[0], area=other[1]):
+            assert not fh.poll_drop(bpy.context)
+
+
 # ---------------------------------------------------------------------- render preview
 def test_render_preview_equals_core(spx):
     got = _render(spx)
@@ -215,6 +337,12 @@ def test_render_preview_equals_core(spx):
     expected = _expected_image(spx)
     assert expected[..., 3].max() > 0.2  # the volume is in view
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+    # with Blender's own (float32) camera matrices: the same picture up to their rounding
+    cam = bpy.context.scene.camera
+    dg = bpy.context.evaluated_depsgraph_get()
+    blender = (np.linalg.inv(np.array(cam.matrix_world, dtype=np.float64)),
+               np.array(cam.calc_matrix_camera(dg, x=SIZE, y=SIZE, scale_x=1.0, scale_y=1.0)))
+    np.testing.assert_allclose(got, _expected_image(spx, matrices=blender), rtol=0, atol=1e-3)
 
 
 def test_object_transform_and_orthographic_camera(spx, scene):
@@ -243,6 +371,51 @@ def test_object_transform_and_orthographic_camera(spx, scene):
     ortho = _render(spx)
     np.testing.assert_allclose(ortho, _expected_image(spx), rtol=0, atol=1e-6)
     assert ortho[..., 3].max() > 0.2
+
+
+def test_camera_settings_give_blenders_own_projection(spx, scene):
+    """The preview's camera (gathered here, composed by core.volume.view) is the projection Blender
+    renders the scene with (``calc_matrix_camera`` at the render size and pixel aspect) for
+    perspective and orthographic cameras, every sensor fit, lens shift, portrait and landscape
+    frames and non-square pixels; the view ignores a scale on the camera object, as Blender does."""
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    cam = scene.camera
+    cam.scale = (2.0, 0.5, 3.0)
+    r = scene.render
+    cases = 0
+    for typ in ("PERSP", "ORTHO"):
+        for fit in ("AUTO", "HORIZONTAL", "VERTICAL"):
+            for (rx, ry, pax), shift in (((200, 100, 1.0), (0.0, 0.0)), ((100, 160, 1.0), (0.2, -0.1)),
+                                         ((100, 100, 2.0), (-0.05, 0.3))):
+                cam.data.type, cam.data.sensor_fit = typ, fit
+                cam.data.lens, cam.data.sensor_width, cam.data.sensor_height = 28.0, 36.0, 20.0
+                cam.data.ortho_scale, (cam.data.shift_x, cam.data.shift_y) = 12.0, shift
+                r.resolution_x, r.resolution_y, r.pixel_aspect_x = rx, ry, pax
+                bpy.context.view_layer.update()
+                view, proj, w, h = preview.view_projection(bpy.context, spx)
+                assert w / h == pytest.approx(rx * pax / ry)
+                dg = bpy.context.evaluated_depsgraph_get()
+                blender = np.array(cam.calc_matrix_camera(dg, x=rx, y=ry, scale_x=pax, scale_y=1.0))
+                np.testing.assert_allclose(proj, blender, rtol=1e-6, atol=1e-6 * np.abs(blender).max())
+                np.testing.assert_allclose(view, np.array(cam.matrix_world.normalized().inverted()),
+                                           atol=1e-4)
+                cases += 1
+    assert cases == 18
+    r.pixel_aspect_x = 1.0
+    cam.data.type = "PANO"
+    with pytest.raises(preview.PreviewError, match="panoramic"):
+        preview.view_projection(bpy.context, spx)
+
+
+def test_a_scaled_camera_object_sees_the_same_picture(spx, scene):
+    """(up to the float32 rounding of the camera's scaled axes: 1e-4, where the volume's pixels
+    reach 0.5)"""
+    first = _render(spx)
+    scene.camera.scale = (3.0, 3.0, 0.25)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(_render(spx), first, rtol=0, atol=1e-4)
+    assert first[..., 3].max() > 0.2
 
 
 def test_colour_ramp_edit_changes_image_as_core_predicts(spx):
@@ -306,34 +479,34 @@ def test_no_camera_error_keeps_image(spx, scene):
 
 
 def test_live_rerender_after_debounce(spx):
-    from bl_ext.user_default.volsample.addon.volume import preview
+    from bl_ext.user_default.volsample.addon.volume import live
 
     s = spx.volsample_volume
     first = _render(spx)
     s.live = True
     s.opacity_scale = 3.0  # the update callback queues a request
-    assert spx.name in preview._pending
-    t = preview._pending[spx.name]
-    preview.live_step(bpy.context, now=t + 0.01)  # inside the debounce: nothing yet
-    assert spx.name in preview._pending
-    preview.live_step(bpy.context, now=t + preview.DEBOUNCE_S + 0.01)
+    assert spx.name in live._pending
+    t = live._pending[spx.name]
+    live.live_step(bpy.context, now=t + 0.01)  # inside the debounce: nothing yet
+    assert spx.name in live._pending
+    live.live_step(bpy.context, now=t + live.DEBOUNCE_S + 0.01)
     from bl_ext.user_default.volsample.addon import bridge
 
-    live = bridge.array_from_image(bpy.data.images[spx.name])
-    assert np.abs(live - first).max() > 0.05
+    rendered = bridge.array_from_image(bpy.data.images[spx.name])
+    assert np.abs(rendered - first).max() > 0.05
     core = _core()
     tf = core.volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=3.0)
-    np.testing.assert_allclose(live, _expected_image(spx, tf), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(rendered, _expected_image(spx, tf), rtol=0, atol=1e-5)
     assert s.last_frame_ms > 0
     # unchanged inputs: further requests (e.g. from the depsgraph handler reacting to the new
     # image) render nothing new, and the queue drains
     ms = s.last_frame_ms
-    preview.request_live_render(spx)
+    live.request_live_render(spx)
     for _ in range(5):
-        if spx.name not in preview._pending:
+        if spx.name not in live._pending:
             break
-        preview.live_step(bpy.context, now=max(preview._pending.values()) + 1.0)
-    assert spx.name not in preview._pending
+        live.live_step(bpy.context, now=max(live._pending.values()) + 1.0)
+    assert spx.name not in live._pending
     assert s.last_frame_ms == ms
     s.live = False
 
@@ -399,14 +572,18 @@ def test_time_series_follows_frame(scene, tmp_path):
 
 
 # ---------------------------------------------------------------------- persistence
+def _save_and_reopen(blend) -> None:
+    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
+    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+
+
 def test_save_and_reopen_keeps_the_link(spx, scene, tmp_path):
     from bl_ext.user_default.volsample.addon.volume import data_cache
 
     first = _render(spx)
     name = spx.name
     blend = tmp_path / "volume.blend"
-    assert bpy.ops.wm.save_as_mainfile(filepath=str(blend)) == {"FINISHED"}
-    assert bpy.ops.wm.open_mainfile(filepath=str(blend)) == {"FINISHED"}
+    _save_and_reopen(blend)
     obj = bpy.data.objects[name]
     assert obj.volsample_volume.is_volume and obj.volsample_volume.filepath.endswith("spx.vtk")
     assert not data_cache.is_loaded(obj)  # reloaded lazily from the stored path
@@ -415,6 +592,62 @@ def test_save_and_reopen_keeps_the_link(spx, scene, tmp_path):
     again = _render(obj)
     assert data_cache.is_loaded(obj)
     np.testing.assert_allclose(again, first, rtol=0, atol=1e-6)
+
+
+def test_the_preview_survives_save_and_reopen(spx, scene, tmp_path):
+    """Saving packs the float preview into the .blend (OpenEXR, 32-bit float): the reopened file
+    shows exactly the last preview, Non-Color and premultiplied; the next render writes into the
+    same image, and a second save keeps that one."""
+    from bl_ext.user_default.volsample.addon import bridge
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    first = _render(spx)
+    name = spx.name
+    blend = tmp_path / "preview.blend"
+    _save_and_reopen(blend)
+    obj = bpy.data.objects[name]
+    img = obj.volsample_volume.image
+    assert img is not None and img.name == name and img.packed_file is not None
+    assert img.is_float and img.colorspace_settings.name == "Non-Color" and img.alpha_mode == "PREMUL"
+    np.testing.assert_array_equal(bridge.array_from_image(img), first)
+    assert not preview.pack_preview(img)  # unchanged since it was packed: not packed again
+
+    bpy.context.view_layer.objects.active = obj
+    ramp = obj.volsample_volume.tf_texture.color_ramp
+    ramp.elements[0].color = (0.0, 1.0, 0.0, 0.8)
+    second = _render(obj)
+    assert np.abs(second - first).max() > 0.01
+    assert obj.volsample_volume.image.name == name and name + ".old" not in bpy.data.images
+    _save_and_reopen(blend)
+    np.testing.assert_array_equal(bridge.array_from_image(bpy.data.objects[name].volsample_volume.image),
+                                  second)
+
+
+def test_render_animation_cancel_cleans_up(spx, scene, tmp_path):
+    """When Blender aborts the modal Render Animation (a file loaded, the window closed) its
+    cancel() removes the timer, ends the progress bar and puts the frame back; unregistering the
+    add-on does the same for a run still going."""
+    import types
+
+    from bl_ext.user_default.volsample.addon.volume import animation
+
+    wm = bpy.context.window_manager
+    window = wm.windows[0] if len(wm.windows) else None
+    run = animation.AnimationRun(bpy.context, spx.name, [1, 2, 3], str(tmp_path / "f_"), "PNG")
+    run.start(bpy.context, timer_window=window)
+    assert run in animation._RUNS and (window is None or run.timer is not None)
+    assert run.step(bpy.context) and run.step(bpy.context)
+    assert scene.frame_current == 2 and len(run.written) == 2
+    operator = types.SimpleNamespace(_run=run)  # the operator's state as Blender holds it
+    animation.VOLSAMPLE_OT_preview_render_animation.cancel(operator, bpy.context)
+    assert operator._run is None and run.ended and run.timer is None
+    assert run not in animation._RUNS and scene.frame_current == 1
+    assert sorted(os.listdir(tmp_path)) == ["f_0001.png", "f_0002.png"]
+    run.end(bpy.context)  # a second end (Esc, then an abort) does nothing
+    other = animation.AnimationRun(bpy.context, spx.name, [1], str(tmp_path / "g_"), "PNG")
+    other.start(bpy.context, timer_window=window)
+    animation.on_unregister()
+    assert other.ended and other.timer is None and not animation._RUNS
 
 
 # ---------------------------------------------------------------------- algorithms
@@ -433,14 +666,49 @@ def test_algorithm_menu_lists_what_core_has(spx):
             ok = False
         if ok:
             expected += ids
-    items = [i[0] for i in renderers.ENUM_ITEMS]
+    items = [i[0] for i in renderers.enum_items()]  # this context (llvmpipe 4.5) runs them all
     assert sorted(items) == sorted(expected)
+    assert all(reason is None for _, reason in renderers.availability())
     for ident in items:  # each is a valid value of the property
         spx.volsample_volume.algorithm = ident
         assert spx.volsample_volume.algorithm == ident
     with pytest.raises(TypeError):
         spx.volsample_volume.algorithm = "NO_SUCH_RENDERER"
     assert "HAPT" in expected and "REFERENCE" in expected
+
+
+def test_algorithms_the_context_cannot_run_are_left_out_with_the_reason(spx, monkeypatch):
+    """On a context without what a renderer needs (judged from capabilities: a GL 3.3 one here),
+    the menu leaves it out, the panel says why, and rendering with it fails with that reason;
+    a 4.1 context (macOS) runs every renderer the add-on has today."""
+    from bl_ext.user_default.volsample.addon.volume import panels, renderers
+    from bl_ext.user_default.volsample.core.gpu import GLCapabilities
+
+    def caps(version):
+        return GLCapabilities(version=version, glsl_version=version, backend="test",
+                              renderer="Old GL", vendor="test", version_string="",
+                              max_texture_size=16384, max_geometry_output_vertices=1024)
+
+    assert [i[0] for i in renderers.enum_items(caps(410))] == [a.id for a in renderers.ALGORITHMS]
+    assert [i[0] for i in renderers.enum_items(caps(330))] == ["REFERENCE"]
+    numbers = {i[0]: i[3] for i in renderers.enum_items(caps(410))}
+    assert numbers["REFERENCE"] == renderers.enum_items(caps(330))[0][3]  # stable saved value
+    why = dict((a.id, r) for a, r in renderers.availability(caps(330)))
+    assert "needs OpenGL 4.1" in why["HAPT"] and "geometry shaders" in why["HAPT"]
+    assert "Old GL" in why["PTINT"] and why["REFERENCE"] is None
+
+    monkeypatch.setattr(renderers, "_CONTEXT_STATE", [(caps(330), None)])
+    s = spx.volsample_volume
+    s.algorithm = "REFERENCE"
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    labels = [n for kind, n in log if kind == "label"]
+    assert any("Not available" in t for t in labels)
+    for label in ("HAPT", "PTINT", "IPTINT", "PT"):
+        assert any(t.startswith(f"{label}: needs OpenGL 4.1") for t in labels), labels
+    with pytest.raises(ValueError, match="HAPT cannot run here: it needs OpenGL 4.1"):
+        renderers.render("HAPT", None, None, None)
 
 
 def test_reference_and_ptint_algorithms_equal_core(spx):
@@ -497,7 +765,7 @@ def test_out_of_memory_is_reported_and_creates_nothing(scene, monkeypatch):
     def too_big(*a, **k):
         raise MemoryError()
 
-    monkeypatch.setattr(core.volume.io, "load_tet_volume", too_big)
+    monkeypatch.setattr(core.volume.io, "load_volume", too_big)
     n = len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.textures)
     with pytest.raises(RuntimeError, match="Out of memory"):
         bpy.ops.volsample.volume_import(filepath=str(_data("spx.vtk")))
@@ -536,6 +804,40 @@ def test_viewport_camera_source(spx):
     exp, _ = core.render.hapt.render_hapt(vol, cam, tf)
     assert exp[..., 3].max() > 0.2
     np.testing.assert_allclose(got, exp, rtol=0, atol=1e-6)
+
+
+def test_scene_camera_inside_the_volume(scene):
+    """Issue 16: a scene camera placed inside an imported volume (the blunt fin, a PLOT3D grid),
+    rendered through the Volume Preview panel's operator: the part of the volume in front of the
+    camera's clip start is drawn (as ParaView does), finite everywhere, and HAPT and PTINT agree
+    with the exact reference renderer on the same camera over the pixels it covers."""
+    core = _core()
+    obj = _import(_data("bluntfinxyz.bin"))
+    s = obj.volsample_volume
+    s.resolution = 48
+    vol = core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
+    # the eye: a cell centre near the middle of the data, in world space
+    mid = int(np.argmin(np.linalg.norm(vol.centroids - np.array([0.2, 0.0, 0.0]), axis=1)))
+    local = vol.centroids[mid].astype(np.float64) * vol.scale + vol.center
+    eye = np.array(obj.matrix_world) @ np.append(local, 1.0)
+    cam = _look_at_camera(scene, tuple(eye[:3] + np.array([-2.0, 0.4, 0.6])), (2.0, -0.4, -0.6), lens=18.0)
+    cam.data.clip_start = 0.01
+    bpy.context.view_layer.update()
+    assert np.allclose(np.array(cam.location), eye[:3], atol=1e-5)
+    expected_cam = _expected_camera(scene, obj, vol, 48, 48)
+    assert core.volume.reference._eye_cells(vol, *core.volume.reference.tet_planes(vol),
+                                            core.volume.reference.flat_cells(vol), expected_cam.eye,
+                                            1e-9).size  # the eye is in a cell of the mesh
+    tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    ref = core.volume.reference.render_reference(vol, expected_cam, tf)
+    covered = ref[..., 3] > 0
+    assert covered.mean() > 0.9  # inside: the volume is all around
+    for algorithm in ("HAPT", "PTINT", "REFERENCE"):
+        s.algorithm = algorithm
+        got = _render(obj)
+        assert got.shape == (48, 48, 4) and np.isfinite(got).all(), algorithm
+        mse = float(np.mean((got[covered] - ref[covered]) ** 2))
+        assert mse == 0 or 10 * np.log10(1 / mse) >= 50.0, (algorithm, mse)
 
 
 # ---------------------------------------------------------------------- panels

@@ -304,10 +304,9 @@ def _surface_vertex(space, x, y):
     return int(np.argmin(np.linalg.norm(space.vertices - p, axis=1)))
 
 
-@pytest.mark.skipif(not os.path.isdir(MESHES), reason="real meshes not available")
-def test_real_meshes_bumpy_cube_and_armadillo_eyes():
-    # bumpy cube: six identical protrusions, tips at +-x, +-y, +-z
-    v, f = load_mesh(os.path.join(MESHES, "bumpy-cube.obj"))
+def test_real_mesh_bumpy_cube():
+    # bumpy cube (sample_data/): six identical protrusions, tips at +-x, +-y, +-z
+    v, f = load_mesh(os.path.join(ROOT, "sample_data", "bumpy-cube.obj"))
     space = DualSpace.build(v, f)
     p = space.vertices
     tips = [int(np.argmax(s * p[:, a])) for a in range(3) for s in (1, -1)]
@@ -318,6 +317,10 @@ def test_real_meshes_bumpy_cube_and_armadillo_eyes():
         assert np.all(found[tips])
         # everything under the threshold lies on a protrusion (within 2 eps of a tip)
         assert np.max(near_tip[found]) < 2 * space.eps
+
+
+@pytest.mark.skipif(not os.path.isdir(MESHES), reason="real meshes not available")
+def test_real_mesh_armadillo_eyes():
     # armadillo (thesis k = 1 case): the nearest dual neighbour outside a vertex's own region
     # (primal distance > eps) of the vertices around one eye lies on the other eye, for most of
     # them (measured 65-75%; a random vertex would land there with probability ~ 1e-3).  Eye
@@ -360,8 +363,7 @@ def test_frames_on_cylinder_and_plane():
     # maximal curvature: around the circumference (u perpendicular to the axis)
     assert np.all(np.abs(u[inner, 2]) < 0.01)
     assert used[inner].all()
-    # pymeshlab's quadric fitting (the default) gives valid right-handed tangent frames; its
-    # directions are not the principal ones here (measured 25 degrees off the axis)
+    # the default method gives valid right-handed tangent frames
     n2, u2, w2, _ = vertex_frames(v, f)
     assert np.allclose(np.cross(u2, w2), n2, atol=1e-9)
     assert np.allclose(np.einsum("ij,ij->i", u2, n2), 0, atol=1e-9)
