@@ -18,7 +18,7 @@ JSON line.  The measurements behind the design choice (docs/benchmarks.md):
   test_propagate_frames.py``'s mapping error, seeds 0-19, both normal weightings) and how far
   the k-query's target centres lie from the true copy centres (what "auto" is decided by).
 
-    python bench/sample_accuracy.py [--seeds 1-8] [--no-scan] [--no-1m]
+    python bench/sample_accuracy.py [--seeds 1-8] [--propagation-seeds 0-19] [--no-scan] [--no-1m]
 """
 from __future__ import annotations
 
@@ -202,15 +202,21 @@ def main():
     ap.add_argument("--seeds", default="1-8")
     ap.add_argument("--no-scan", action="store_true")
     ap.add_argument("--no-1m", action="store_true")
+    ap.add_argument("--propagation-seeds", default="0-19")
     args = ap.parse_args()
-    lo, _, hi = args.seeds.partition("-")
-    seeds = list(range(int(lo), int(hi or lo) + 1))
+
+    def seed_range(text):
+        lo, _, hi = text.partition("-")
+        return list(range(int(lo), int(hi or lo) + 1))
+
+    seeds = seed_range(args.seeds)
     load = [round(os.getloadavg()[0], 2)]
     out = {"bench": "sample_accuracy", "machine": platform.processor() or platform.machine(),
            "cpus": os.cpu_count(),
            "descriptor_error": descriptor_errors([1 / 3, 1 / 4, 1 / 6]),
            "planted_queries": planted_queries(seeds, not args.no_1m)}
-    out["propagation_retriangulated"] = {m: propagation_errors(m) for m in ("surface", "vertex")}
+    out["propagation_retriangulated"] = {
+        m: propagation_errors(m, seed_range(args.propagation_seeds)) for m in ("surface", "vertex")}
     if not args.no_scan:
         out["scan_134k"] = scan_agreement()
     load.append(round(os.getloadavg()[0], 2))

@@ -32,7 +32,10 @@ def crater_displacement(vertices, normals, centre_position, radius, depth, sigma
     those vertices can move (the exemplar region, so a crater never leaks onto another sheet).
     """
     V = np.asarray(vertices, dtype=np.float64)
-    Nrm = np.asarray(normals, dtype=np.float64)
+    Nrm = np.array(normals, dtype=np.float64)
+    # unit in float64 (the space stores float32 normals: |n| = 1 only to ~6e-8)
+    length = np.linalg.norm(Nrm, axis=1, keepdims=True)
+    np.divide(Nrm, length, out=Nrm, where=length > 0)
     r = float(radius)
     if not np.isfinite(r) or r <= 0:
         raise PropagationError(f"crater radius must be positive, got {radius!r}")

@@ -82,3 +82,31 @@ def test_update_refuses_other_topology_and_keeps_unmoved(cratered):
         updated_space(space, new, ps.faces[:-1])
     with pytest.raises(StaleDualSpaceError, match="topology"):
         updated_space(space, new[:-1], ps.faces[ps.faces.max(axis=1) < len(new) - 1])
+
+
+def test_surface_sampled_space_updated_around_the_edit():
+    """A surface-sampled space (no per-vertex heightmaps kept) follows a crater: around the edit
+    its descriptors are those of a fresh build of the edited mesh, the stored ones were not, and
+    the next query finds what a fresh build finds."""
+    ps = planted_surface(copies=4, distractors=2, seed=3, spacing=0.4)
+    space = DualSpace.build(ps.vertices, ps.faces, sampling="surface")
+    ex = int(space.vertex_map[ps.centre_vertices[0]])
+    r = ps.feature_radius
+    found = similar_regions(space, ex, k=3, region_radius=r)
+    region = exemplar_region(space, ex, radius=r)
+    new, disp, _ = propagate_crater(space, region, found.centres, radius=0.75 * r, depth=-0.3 * r)
+    moved = np.linalg.norm(disp, axis=1) > 0
+    up = updated_space(space, new, ps.faces)
+    assert up.sampling == "surface" and up.eps == space.eps
+    assert 0 < up.timings["heightmaps_updated"] < space.report["heightmaps"]
+    diag = float(np.linalg.norm(np.ptp(new, axis=0)))
+    fresh = DualSpace.build(new, ps.faces, radius=space.eps / diag, sampling="surface")
+    scale = np.abs(fresh.descriptors).max()
+    near = np.min(np.linalg.norm(new[:, None] - new[moved][None], axis=2), axis=1) < 3 * space.eps
+    err = np.linalg.norm(up.descriptors - fresh.descriptors, axis=1)[near]
+    stale = np.linalg.norm(space.descriptors - fresh.descriptors, axis=1)[near]
+    assert np.max(err) < 1e-3 * scale < np.max(stale)
+    np.testing.assert_allclose(up.normals[near], fresh.normals[near], atol=1e-6)
+    again = similar_regions(up, ex, k=3, region_radius=r)
+    expected = similar_regions(fresh, ex, k=3, region_radius=r)
+    np.testing.assert_array_equal(np.sort(again.centres), np.sort(expected.centres))
