@@ -35,7 +35,8 @@ def _build(args) -> int:
     try:
         vertices, faces = load_mesh(args.mesh)
         space = DualSpace.build(vertices, faces, radius=args.radius, grid=args.grid,
-                                order=args.order, threads=args.threads, name=args.mesh)
+                                order=args.order, threads=args.threads, name=args.mesh,
+                                sampling=args.sampling)
     except (MeshError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -47,6 +48,7 @@ def _build(args) -> int:
         return 2
     t = space.timings
     print(json.dumps({"vertices": space.n_vertices, "faces": int(len(space.faces)),
+                      "sampling": space.sampling, "heightmaps": space.report["heightmaps"],
                       "heightmap_s": round(t["heightmap_s"], 4),
                       "zernike_s": round(t["zernike_s"], 4),
                       "region_s": round(t["region_s"], 4), "total_s": round(t["total_s"], 4),
@@ -66,6 +68,10 @@ def main(argv=None) -> int:
     build.add_argument("--grid", type=int, default=16, help="heightmap cells per side")
     build.add_argument("--order", type=int, default=8, help="Zernike order")
     build.add_argument("--threads", type=int, default=2, help="ray-casting threads")
+    build.add_argument("--sampling", choices=("auto", "surface", "vertex"), default="auto",
+                       help="heightmaps at surface samples a quarter of eps apart, at every "
+                            "vertex (the thesis), or auto (default: per vertex up to 50,000 "
+                            "evenly spread vertices)")
     build.set_defaults(func=_build)
     cli_edit.register(sub)
     args = parser.parse_args(argv)

@@ -32,6 +32,11 @@ The sign of the tangent u is fixed intrinsically (``orient_frames``): u points w
 rise (first moment of the heightmap along u positive); in surface mode the samples' first moments
 are region-averaged to the vertices like the magnitudes and give u itself.
 
+Every stage computes in local coordinates (``mesh.local_frame``: origin the bounding-box centre,
+scale a power of two near the diagonal), so a mesh far from the origin or at 1e-30 / 1e30 scale
+gets the descriptors of the same mesh at unit size; eps, heights and the stored vertices are in
+the mesh's units.
+
 Heightmaps are not kept: propagation needs them only at a few region centres
 (``DualSpace.heightmaps_at`` casts them in the stored frames on demand).  The saved space
 (``save``/``load``, format 2) keeps what queries and propagation read: vertices (float64), faces
@@ -647,7 +652,7 @@ def _check_meta(meta, path):
     except (KeyError, TypeError, ValueError) as exc:
         raise DualSpaceFileError(f"{path}: the 'meta' record is incomplete ({exc})") from None
     if not (np.isfinite(out["eps"]) and out["eps"] > 0 and 0 < out["radius"] < 1
-            and 2 <= out["grid"] <= 1024 and 0 <= out["order"] <= 64
+            and 2 <= out["grid"] <= MAX_GRID and 0 <= out["order"] <= MAX_ORDER
             and out["sampling"] in ("surface", "vertex") and 0 < out["spacing"] <= 1):
         raise DualSpaceFileError(f"{path}: the 'meta' record has invalid parameters (eps "
                                  f"{out['eps']}, radius {out['radius']}, grid {out['grid']}, "

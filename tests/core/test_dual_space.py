@@ -284,6 +284,7 @@ def test_cli_build(tmp_path):
     assert run.returncode == 0, run.stderr
     line = json.loads(run.stdout.strip().splitlines()[-1])
     assert line["vertices"] == len(v) == 642 and line["faces"] == len(f) == 1280
+    assert line["sampling"] == "vertex" and line["heightmaps"] == 642
     for key in ("heightmap_s", "zernike_s", "region_s", "total_s", "peak_memory_mb"):
         assert line[key] >= 0
     assert DualSpace.load(out).descriptors.shape == (642, 25)
