@@ -132,8 +132,9 @@ def non_overlapping_centres(positions, order, region_radius, exclude=(), limit=N
 
     Vectorised as non-maximum suppression: the excluded centres remove their candidates in one
     matrix product per 256 of them; then each accepted centre removes the remaining candidates
-    within its 2 * radius ball in one pass over the candidates' contiguous coordinates (an alive
-    mask, no gathers), so the Python loop runs once per accepted region, not per candidate.
+    within its 2 * radius ball in one pass over the live candidates after it (contiguous
+    coordinates that shrink with every acceptance), so the Python loop runs once per accepted
+    region, not per candidate, and each pass is shorter than the last.
     """
     positions = np.asarray(positions, dtype=np.float64)
     order = np.asarray(order, dtype=np.int64)
@@ -151,28 +152,18 @@ def non_overlapping_centres(positions, order, region_radius, exclude=(), limit=N
         e = positions[ex[block:block + 256]] - centre
         d2 = pp[:, None] - 2.0 * (pts @ e.T) + np.einsum("ij,ij->i", e, e)[None, :]
         alive &= np.all(d2 >= r2, axis=1)
-    # accepted centres one by one, each suppressing the candidates within its ball: in place on
-    # contiguous coordinates with an alive mask (no gathers of the candidate list)
-    x, y, z = (np.ascontiguousarray(pts[:, a]) for a in range(3))
-    d2 = np.empty(order.shape[0])
-    tmp = np.empty(order.shape[0])
+    # accepted centres one by one, each suppressing the candidates after it within its ball:
+    # the live candidates' coordinates are kept contiguous and shrink with every acceptance
+    live = np.flatnonzero(alive)
+    x, y, z = (np.ascontiguousarray(pts[live, a]) for a in range(3))
     accepted = []
-    start = 0
-    n = order.shape[0]
-    while start < n and (limit is None or len(accepted) < limit):
-        start += int(np.argmax(alive[start:]))
-        if not alive[start]:
-            break
-        i = start
-        accepted.append(i)
-        np.subtract(x, x[i], out=d2)
-        np.multiply(d2, d2, out=d2)
-        for axis in (y, z):
-            np.subtract(axis, axis[i], out=tmp)
-            np.multiply(tmp, tmp, out=tmp)
-            np.add(d2, tmp, out=d2)
-        alive[d2 < r2] = False
-        start = i + 1
+    while live.shape[0] and (limit is None or len(accepted) < limit):
+        accepted.append(live[0])
+        d2 = np.square(x[1:] - x[0])
+        d2 += np.square(y[1:] - y[0])
+        d2 += np.square(z[1:] - z[0])
+        keep = np.flatnonzero(d2 >= r2) + 1
+        live, x, y, z = live[keep], x[keep], y[keep], z[keep]
     return order[np.asarray(accepted, dtype=np.int64)]
 
 
