@@ -266,6 +266,7 @@ class DualSpace:
     report: dict = field(default_factory=dict)
     _intersector: object = field(default=None, init=False, repr=False, compare=False)
     _sq_norms: object = field(default=None, init=False, repr=False, compare=False)
+    _vector_areas: object = field(default=None, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -447,6 +448,18 @@ class DualSpace:
                                 self.tangent_u[ids], self.tangent_v[ids], self.eps / scale,
                                 grid=self.grid, intersector=scene, threads=threads)
         return hm * np.float32(scale)  # exact: a power of two
+
+    def vertex_vector_areas(self) -> np.ndarray:
+        """(N, 3) float64: ``exemplar.vertex_vector_areas`` of the cleaned mesh, in its local
+        coordinates (``intersector``'s frame: lengths / scale, a power of two), computed once.
+        Propagation only takes their region sums' directions (``exemplar.region_normals``)."""
+        if self._vector_areas is None:
+            from .exemplar import vertex_vector_areas
+
+            origin, scale, _ = self.intersector()
+            local = (np.asarray(self.vertices, dtype=np.float64) - origin) / scale
+            self._vector_areas = vertex_vector_areas(local, self.faces)
+        return self._vector_areas
 
     # ------------------------------------------------------------------ dual distances
     def descriptor_sq_norms(self) -> np.ndarray:

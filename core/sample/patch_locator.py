@@ -82,11 +82,20 @@ class PatchLocator:
             l0 = 1.0 - l12[:, 0] - l12[:, 1]
             score = np.minimum(l0, np.minimum(l12[:, 0], l12[:, 1]))
             score = np.where(self.valid[pair_tri], score, -np.inf)
-            # best triangle per point: sort pairs by (point, -score), keep the first of each point
-            order = np.lexsort((-score, pair_pt))
-            first = np.ones(order.shape[0], dtype=bool)
-            first[1:] = pair_pt[order][1:] != pair_pt[order][:-1]
-            sel = order[first]
+            # best triangle per point (the first of the highest score): the pairs of a point are
+            # contiguous (pair_pt is sorted), so a maximum per group, no sort
+            busy = cnt > 0
+            group_size = cnt[busy]
+            if group_size.shape[0]:
+                starts = np.cumsum(group_size) - group_size
+                best = np.maximum.reduceat(score, starts)
+                top = np.flatnonzero(score == np.repeat(best, group_size))
+                group = np.repeat(np.arange(group_size.shape[0]), group_size)[top]
+                first = np.ones(top.shape[0], dtype=bool)
+                first[1:] = group[1:] != group[:-1]
+                sel = top[first]
+            else:
+                sel = np.zeros(0, dtype=np.int64)
             ok = score[sel] >= -self.tolerance
             sel = sel[ok]
             q = pair_pt[sel]

@@ -150,7 +150,9 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     R = exemplar.radius / unit
     e_origin, e_axes = V[exemplar.centre], local_frame(space, exemplar.centre)[1]
     if frame == "region":
-        vector_areas = vertex_vector_areas(V, F)
+        # directions only (region_normals): the space's own, computed once, when it keeps them
+        cached = getattr(space, "vertex_vector_areas", None)
+        vector_areas = cached() if callable(cached) else vertex_vector_areas(V, F)
         e_axes = transport_frames(e_axes[None], region_normals(
             vector_areas, exemplar.vertices, np.zeros(exemplar.vertices.shape[0], np.int64), 1))[0]
     e_uvw = local_coordinates(V[exemplar.vertices], e_origin, e_axes)
