@@ -244,3 +244,9 @@ if __name__ == "__main__":
         scenario_storage(args[0], args[1])
     else:
         raise SystemExit(f"unknown scenario {scenario}")
+    if tuple(bpy.app.version) < (4, 3, 0):
+        # bpy 4.2 LTS crashes in its own interpreter teardown once the extension has been enabled
+        # (tests/conftest.py); the scenario has finished and reported by then
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
