@@ -9,3 +9,11 @@ from __future__ import annotations
 
 class RenderError(ValueError):
     """Bad renderer arguments; the message says which and why."""
+
+
+class HaptError(RenderError):
+    """Bad HAPT arguments (mode, iso-values, budget...)."""
+
+
+class PtintError(RenderError):
+    """Bad PTINT/IPTINT arguments (variant, iso-values, sort, light...)."""

@@ -16,21 +16,15 @@ and surface exactly inside the cell; the crossings are visited front to back fro
 sb - sf in an unrolled loop, without local arrays or sorting; the iso-surface's coverage is that
 of the crossing segments).
 
-Data paths for the four vertices (``fetch``): ``'attributes'`` (four vec4 attributes per point,
-64 bytes per cell) or ``'ssbo'`` (the vertices resident in a storage buffer, a per-cell ivec4 of
-indices, 16 bytes per cell; the GL 4.3 analogue of buffer textures). When the mesh fits the
-GPU buffer budget (``budget_bytes``, default 256 MB, covering everything allocated here: cell
-records, resident vertices for 'ssbo', psi and TF textures, the render target reserved for
-``max_image_pixels``) the per-cell records are **resident** (uploaded once, again only when the
-scalars change) and a frame uploads only the visibility order as a 4-byte index buffer drawn
-with ``glDrawElements(GL_POINTS)``. Otherwise the sorted records **stream** through ONE
-fixed-size buffer (orphaned and refilled per chunk), so GPU memory does not grow with the mesh.
-On llvmpipe the two fetch paths measure the same (docs/benchmarks.md, "HAPT"); 'attributes' is
-the default.
-
-Sorting (thesis Fig. 3.13, decoupled): centroid depths in float32 ordered by a two-pass 16-bit
-radix sort (:func:`depth_order`), or MPVONC (``sort='exact'``); the order is reused while the
-view does not change (``timings['sort_cached']``).
+Stages, one module each: the visibility sort (:mod:`core.render.hapt_sort`: centroid depths
+in float32 by a two-pass radix sort, or MPVONC; the order is reused while the view does not
+change, ``timings['sort_cached']``), the geometry upload (:mod:`core.render.hapt_upload`: the
+cell records, resident on the GPU with a per-frame 4-byte index buffer when the mesh fits
+``budget_bytes``, else streamed through one fixed-size buffer; ``fetch='attributes'`` or
+``'ssbo'``, which measure the same on llvmpipe, docs/benchmarks.md "HAPT") and the draw, this
+module (programs, uniforms, the blended pass). The budget (default 256 MB) covers everything
+allocated: cell records, resident vertices for 'ssbo', psi and TF textures, the render target
+reserved for ``max_image_pixels``.
 
 Early discard is a CPU pre-filter per transfer function (numpy over the cells' scalar intervals,
 skipped when the TF has no zero-attenuation entry): a discarded cell costs neither upload nor a
@@ -67,66 +61,21 @@ from ..volume.model import TetVolume
 from .classification import COLLINEAR_PX, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, set_viewport_uniform,
                      stage_timings, tf_texture, sized_target, transfer_table)
-from .errors import RenderError
+from .errors import HaptError
+from .hapt_sort import SORTS, centroid_order_fast, depth_order, sort_cells
+from .hapt_upload import RECORD_BYTES, CellRecords
 from .iso import MAX_ISO, parse_iso
 from .near_clip import SplitCache, expanded_order
 
+__all__ = ["HaptRenderer", "HaptError", "render_hapt", "render_time_series", "image_reserve",
+           "depth_order", "centroid_order_fast", "sort_cells", "MODES", "INTEGRATIONS", "SORTS", "FETCHES",
+           "GL_REQUIRES", "DEFAULT_LIGHTING"]
+
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
-SORTS = ("centroid", "exact")
 FETCHES = ("attributes", "ssbo")
 #: ambient, diffuse, specular, shininess of the head light on iso-surfaces
 DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
-
-
-class HaptError(RenderError):
-    """Bad HAPT arguments (mode, iso-values, budget...)."""
-
-
-def _sort(volume: TetVolume, camera, sort: str) -> np.ndarray:
-    from ..volume import visibility
-
-    if sort == "centroid":
-        order = visibility.centroid_order(volume, camera)
-    elif sort == "exact":
-        order = visibility.mpvonc_order(volume, camera)
-        if isinstance(order, tuple):
-            order = order[0]
-    else:
-        raise HaptError(f"sort must be one of {SORTS}, got {sort!r}")
-    return np.asarray(order, dtype=np.int64)
-
-
-def depth_order(key: np.ndarray) -> np.ndarray:
-    """Indices sorting the float32 ``key`` ascending, stable: an LSD radix sort on the key's
-    bits (the IEEE trick: flip the sign bit of non-negative values, all bits of negative ones,
-    and the uint32 patterns order like the floats), two stable 16-bit passes, each a numpy
-    radix sort. Same result as ``np.argsort(key, kind='stable')`` (keys must not be NaN),
-    2-4x faster on 187K keys."""
-    key = np.ascontiguousarray(key, dtype=np.float32) + np.float32(0.0)  # -0.0 -> +0.0
-    if len(key) == 0:
-        return np.zeros(0, dtype=np.int32)
-    raw = key.view(np.uint32)
-    bits = np.where(raw >> 31 != 0, ~raw, raw | np.uint32(0x80000000))
-    lo = (bits & 0xFFFF).astype(np.uint16)
-    hi = (bits >> 16).astype(np.uint16)
-    first = np.argsort(lo, kind="stable")
-    second = np.argsort(hi[first], kind="stable")
-    return first[second].astype(np.int32)
-
-
-def centroid_order_fast(centroids: np.ndarray, camera) -> np.ndarray:
-    """Back-to-front centroid order (thesis 3.4, Fig. 3.13: the decoupled sort): the depth of
-    ``visibility.centroid_order`` (``Camera.depth``: along the view direction, or the eye
-    distance in perspective), computed in float32 from the float32 centroids and sorted by
-    :func:`depth_order` (farthest first, ties in index order)."""
-    c = np.asarray(centroids, dtype=np.float32)
-    if camera.is_perspective:
-        d = c - camera.eye.astype(np.float32)
-        key = -np.einsum("ij,ij->i", d, d)  # - squared eye distance
-    else:
-        key = c @ (-camera.view_direction).astype(np.float32)  # - depth, up to a constant
-    return depth_order(key)
 
 
 #: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
@@ -146,11 +95,8 @@ class HaptRenderer:
                  psi_resolution: int = 512, chunk_cells: int | None = None,
                  max_image_pixels: int = 1024 * 1024, resident: bool | None = None, ctx=None):
         # GPU objects made before a failure (e.g. the budget check) are released, not leaked
-        self._vaos, self._programs = {}, {}
-        self._stream = self._index = self._vertex_ssbo = self._tf_tex = self._psi_tex = None
-        self._target = self._cells_buffer = None
-        self._piece_room = 0  # piece records the resident buffers hold beyond the mesh's cells
-        self._vertex_room = 0  # 'ssbo': pieces whose vertices fit after the mesh's
+        self._programs = {}
+        self._tf_tex = self._psi_tex = self._target = self.records = None
         try:
             self._setup(volume, fetch, budget_bytes, psi_resolution, chunk_cells, max_image_pixels,
                         resident, ctx)
@@ -171,143 +117,43 @@ class HaptRenderer:
             raise HaptError(f"HAPT fetch={fetch!r} {exc}") from None
         self.volume = volume
         self.fetch = fetch
-        self.budget_bytes = int(budget_bytes)
-        self._programs: dict = {}
         #: extra GLSL defines for every program (bench probes), set before the first render
         self.extra_defines: dict = {}
-        self._vaos: dict = {}
-        self._tf_tex = None
         self._psi_tex = psi_texture(self.ctx, psi_resolution)
         self.psi_resolution = psi_resolution
         self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
-        self._target = None
-        self._vertex_ssbo = None
-        self._cells_buffer = None
-        self._index = None
         self._order_key = None
         self._order = None
         #: the near-plane split of the current camera (core.render.near_clip)
         self.near_split = SplitCache(volume.positions, volume.tets)
-        self.set_scalars(volume.normalized_scalars)
-        per_cell = 64 if fetch == "attributes" else 16
-        resident_vertices = self._allocated.get("vertex_ssbo", 0)
         # the budget covers everything allocated here: resident vertices, psi and TF textures,
-        # the RGBA32F target (reserved for up to max_image_pixels) and the streaming buffer
+        # the RGBA32F target (reserved for up to max_image_pixels) and the cell records
         self._target_reserve = int(max_image_pixels) * 16
-        room = (self.budget_bytes - resident_vertices - self._allocated["psi_texture"] - 256 * 16
-                - self._target_reserve)
-        if room < per_cell * 1024:
-            raise HaptError(
-                f"budget of {self.budget_bytes} bytes leaves no room to stream cells "
-                f"({resident_vertices} bytes of resident vertices)"
-            )
-        m = volume.n_tets
-        # Resident: the per-cell records stay on the GPU (uploaded once, again only when the
-        # scalars change) and a frame uploads just the visibility order as a 4-byte index
-        # buffer. Otherwise (mesh over the budget, or a fixed chunk asked for) the sorted
-        # records stream through one orphaned buffer of chunk_cells records.
-        fits = m * (per_cell + 4) <= room
-        if resident is None:
-            resident = fits and chunk_cells is None
-        elif resident and not fits:
-            raise HaptError(f"a resident mesh needs {m * (per_cell + 4)} bytes, the budget leaves {room}")
-        self.resident = bool(resident)
-        self.per_cell_bytes = per_cell
-        if self.resident:
-            self.chunk_cells = m
-            self._allocate_resident(0)
-        else:
-            self.chunk_cells = int(min(m, room // per_cell))
-            if chunk_cells is not None:  # a smaller fixed chunk (tests of the streaming path)
-                self.chunk_cells = max(1, min(self.chunk_cells, int(chunk_cells)))
-            self._stream = self.ctx.buffer(reserve=self.chunk_cells * per_cell, dynamic=True)
-            self._allocated["stream_buffer"] = self.chunk_cells * per_cell
+        reserved = self._allocated["psi_texture"] + 256 * 16 + self._target_reserve
+        self.records = CellRecords(self.ctx, volume, fetch, budget_bytes, reserved, self._allocated,
+                                   chunk_cells=chunk_cells, resident=resident)
 
-    def _allocate_resident(self, piece_room: int) -> None:
-        """(Re)allocate the resident cell records and index buffer with room for ``piece_room``
-        near-plane pieces after the mesh's cells; the vertex arrays are rebuilt on next use."""
-        m = self.volume.n_tets
-        for vao in self._vaos.values():
-            vao.release()
-        self._vaos.clear()
-        for old in (self._cells_buffer, self._index):
-            if old is not None:
-                old.release()
-        cells = m + piece_room
-        self._cells_buffer = self.ctx.buffer(reserve=cells * self.per_cell_bytes)
-        self._cells_buffer.write(self._cells.tobytes())
-        self._index = self.ctx.buffer(reserve=cells * 4, dynamic=True)
-        self._allocated["cell_buffer"] = cells * self.per_cell_bytes
-        self._allocated["index_buffer"] = cells * 4
-        self._stream = self._cells_buffer
-        self._piece_room = piece_room
+    @property
+    def budget_bytes(self) -> int:
+        return self.records.budget_bytes
 
-    def _allocate_vertices(self, piece_room: int) -> None:
-        """The 'ssbo' vertex buffer with room for 4 vertices per near-plane piece."""
-        n = self.volume.n_vertices
-        if self._vertex_ssbo is not None:
-            self._vertex_ssbo.release()
-        self._vertex_ssbo = self.ctx.buffer(reserve=(n + 4 * piece_room) * 16)
-        self._vertex_ssbo.write(self._verts.tobytes())
-        self._allocated["vertex_ssbo"] = (n + 4 * piece_room) * 16
-        self._vertex_room = piece_room
+    @property
+    def resident(self) -> bool:
+        """Whether the cell records stay on the GPU (:mod:`core.render.hapt_upload`)."""
+        return self.records.resident
 
-    def _room_for_pieces(self, count: int) -> None:
-        """Grow the resident buffers (and the 'ssbo' vertices) to hold ``count`` pieces."""
-        grow = max(2 * count, 1024)
-        extra = 0
-        if self.resident and count > self._piece_room:
-            extra += (grow - self._piece_room) * (self.per_cell_bytes + 4)
-        if self.fetch == "ssbo" and count > self._vertex_room:
-            extra += (grow - self._vertex_room) * 64
-        if not extra:
-            return
-        if self.gpu_bytes + extra > self.budget_bytes:
-            raise HaptError(
-                f"the {count} cells the near plane cuts need {extra} more bytes than the budget "
-                f"of {self.budget_bytes} leaves; move the camera's near plane (clip start) or "
-                "raise budget_bytes")
-        if self.resident and count > self._piece_room:
-            self._allocate_resident(grow)
-        if self.fetch == "ssbo" and count > self._vertex_room:
-            self._allocate_vertices(grow)
+    @property
+    def chunk_cells(self) -> int:
+        return self.records.chunk_cells
+
+    @property
+    def per_cell_bytes(self) -> int:
+        return RECORD_BYTES[self.fetch]
 
     # ------------------------------------------------------------------ data
     def set_scalars(self, normalized_scalars: np.ndarray):
         """Replace the per-vertex normalised scalars (one frame of a time series)."""
-        s = np.asarray(normalized_scalars, dtype=np.float32)
-        if s.shape != (self.volume.n_vertices,):
-            raise HaptError(f"expected {self.volume.n_vertices} scalars, got {s.shape}")
-        verts = np.empty((self.volume.n_vertices, 4), dtype=np.float32)
-        verts[:, :3] = self.volume.positions
-        verts[:, 3] = s
-        self._scalars = s
-        self._verts = verts
-        if self.fetch == "attributes":
-            self._cells = verts[self.volume.tets]  # (M, 4, 4): the per-cell records
-            if self._cells_buffer is not None:
-                self._cells_buffer.write(self._cells.tobytes())
-        else:
-            self._cells = np.ascontiguousarray(self.volume.tets, dtype=np.int32)
-            if self._vertex_ssbo is None:
-                self._allocate_vertices(0)
-            else:
-                self._vertex_ssbo.write(verts.tobytes())
-        self._smin = self._scalars[self.volume.tets].min(axis=1)
-        self._smax = self._scalars[self.volume.tets].max(axis=1)
-
-    def _piece_records(self, split) -> np.ndarray:
-        """The records of all near-plane pieces of ``split``: (S, 4, 4) float32 vertices
-        ('attributes'), or, for 'ssbo', (S, 4) int32 indices of their vertices, which are written
-        to the vertex buffer after the mesh's."""
-        n = len(split.parent)
-        verts = np.empty((n, 4, 4), dtype=np.float32)
-        verts[..., :3] = split.piece_positions(self.volume.positions, self.volume.tets)
-        verts[..., 3] = split.interpolate(self._scalars, self.volume.tets)
-        if self.fetch == "attributes":
-            return verts
-        self._vertex_ssbo.write(verts.tobytes(), offset=self.volume.n_vertices * 16)
-        return (self.volume.n_vertices + np.arange(4 * n, dtype=np.int32)).reshape(n, 4)
+        self.records.set_scalars(normalized_scalars)
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
@@ -341,19 +187,6 @@ class HaptRenderer:
                                            defines=defines)
         return self._programs[key], key
 
-    def _vao(self, key):
-        """The vertex array of program ``key`` over the current cell buffer (made on first use
-        and again after the resident buffers grow)."""
-        if key not in self._vaos:
-            prog = self._programs[key]
-            idx = dict(index_buffer=self._index, index_element_size=4) if self.resident else {}
-            if self.fetch == "attributes":
-                self._vaos[key] = self.ctx.vertex_array(
-                    prog, [(self._stream, "4f 4f 4f 4f", "in_v0", "in_v1", "in_v2", "in_v3")], **idx)
-            else:
-                self._vaos[key] = self.ctx.vertex_array(prog, [(self._stream, "4i", "in_index")], **idx)
-        return self._vaos[key]
-
     def _target_for(self, camera) -> RenderTarget:
         if camera.width * camera.height * 16 > self._target_reserve:
             raise HaptError(
@@ -374,7 +207,7 @@ class HaptRenderer:
         """Early discard on the CPU (thesis 3.4): drop cells that cannot contribute -- in DVR a
         scalar interval with zero attenuation and no iso-value; in 'iso' mode a cell crossing no
         iso-value."""
-        smin, smax = self._smin[order], self._smax[order]
+        smin, smax = self.records.smin[order], self.records.smax[order]
         if mode == "iso":
             keep = np.zeros(len(order), dtype=bool)
             for v in iso_values:
@@ -414,7 +247,7 @@ class HaptRenderer:
                 if sort == "centroid":
                     order = centroid_order_fast(self.volume.centroids, camera)
                 else:
-                    order = _sort(self.volume, camera, sort)
+                    order = sort_cells(self.volume, camera, sort)
                 self._order_key, self._order = key, order
         else:
             order = np.asarray(sort, dtype=np.int64).ravel()
@@ -428,18 +261,13 @@ class HaptRenderer:
         # (not for surfaces alone: the GL clipper cuts those exactly)
         split = self.near_split(camera) if mode != "iso" else None
         ids = expanded_order(order, split)
-        records = None
-        if split is not None and len(split.parent):
-            self._room_for_pieces(len(split.parent))
-            records = self._piece_records(split)
-            if self.resident:
-                self._cells_buffer.write(records.tobytes(), offset=self.volume.n_tets * self.per_cell_bytes)
+        records = self.records.upload_pieces(split)
         t2 = time.perf_counter()
 
         ctx = self.ctx
         persp = bool(camera.is_perspective)
         prog, key = self._program(mode, integration, null, persp, len(iso_values))
-        vao = self._vao(key)
+        vao = self.records.vertex_array(key, prog)
         self._tf_tex = tf_texture(ctx, table, self._tf_tex)
         self._allocated["tf_texture"] = table.nbytes
         prog["view"].write(camera.gl_matrix(camera.view))
@@ -465,39 +293,9 @@ class HaptRenderer:
                 if name in prog:
                     prog[name].write(data[:prog[name].array_length].tobytes())
             prog["lighting"].value = tuple(float(x) for x in lighting)
-        if self.fetch == "ssbo":
-            self._vertex_ssbo.bind_to_storage_buffer(0)
-
-        import moderngl
-
-        m = self.volume.n_tets
-
-        def gather(part):  # the records of cells and pieces, in draw order
-            if records is None:
-                return self._cells[part]
-            out = np.empty((len(part),) + self._cells.shape[1:], dtype=self._cells.dtype)
-            whole = part < m
-            out[whole] = self._cells[part[whole]]
-            out[~whole] = records[part[~whole] - m]
-            return out
-
-        def draw():  # -> number of draw calls (chunks)
-            if self.resident:
-                if len(ids):
-                    self._index.orphan()
-                    self._index.write(np.ascontiguousarray(ids, dtype=np.int32))
-                    vao.render(moderngl.POINTS, vertices=len(ids))
-                return 1
-            chunks = 0
-            for a in range(0, len(ids), self.chunk_cells):
-                part = ids[a:a + self.chunk_cells]
-                self._stream.orphan()
-                self._stream.write(np.ascontiguousarray(gather(part)))
-                vao.render(moderngl.POINTS, vertices=len(part))
-                chunks += 1
-            return chunks
-
-        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
+        self.records.bind()
+        frame = draw_back_to_front(ctx, self._target_for(camera),
+                                   lambda: self.records.draw(vao, ids, records), background)
         timings = stage_timings(("sort_ms", "filter_ms", "draw_ms", "readback_ms"),
                                 (t0, t1, t2, frame.drawn, frame.read))
         timings.update({
@@ -512,19 +310,15 @@ class HaptRenderer:
         return image, timings
 
     def release(self):
-        for vao in self._vaos.values():
-            vao.release()
+        if self.records is not None:  # its vertex arrays go before the programs
+            self.records.release()
         for prog in self._programs.values():
             prog.release()
-        self._vaos.clear()
         self._programs.clear()
-        for obj in (self._stream, self._index, self._vertex_ssbo, self._tf_tex, self._psi_tex):
+        for obj in (self._tf_tex, self._psi_tex, self._target):
             if obj is not None:
                 obj.release()
-        if self._target is not None:
-            self._target.release()
-        self._stream = self._vertex_ssbo = self._tf_tex = self._psi_tex = self._target = None
-        self._index = self._cells_buffer = None
+        self._tf_tex = self._psi_tex = self._target = None
 
 
 def image_reserve(camera) -> int:
@@ -567,7 +361,7 @@ def render_time_series(series, camera, tf, **kw):
         r = HaptRenderer(first, fetch=fetch, budget_bytes=budget, max_image_pixels=image_reserve(camera))
         try:
             sort = kw.pop("sort", "centroid")
-            order = _sort(first, camera, sort) if isinstance(sort, str) else np.asarray(sort)
+            order = sort_cells(first, camera, sort) if isinstance(sort, str) else np.asarray(sort)
             for i in range(len(series)):
                 if i:
                     r.set_scalars(series.frame(i).normalized_scalars)

@@ -13,15 +13,13 @@ Pipeline per frame:
    :mod:`core.render.classification`, the same as HAPT's), computes the thick vertex, its
    (scalar_front, scalar_back, thickness), the centroid depth and, for IPTINT, the front and back
    gradients, into 2 (PTINT) or 4 (IPTINT) RGBA32F render targets (MRT).
-2. **CPU**: the targets are read back; the tetrahedra are sorted by the step-1 centroid depth
-   (``sort='centroid'``: a full sort, the thesis's merge sort for still frames; ``'slices'``: the
-   thesis's cheap bucket sort for rotation -- the depth range cut into ``slices`` intervals,
-   tetrahedra unsorted inside each) and, as in HAPT, cells that cannot contribute are dropped
-   (:func:`core.render.common.transparent_tets`). The thick vertices are written after the mesh
-   vertices in the vertex buffers and the index buffer of triangle fans is built (vectorised):
-   per tetrahedron up to 6 indices (thick vertex first, 3-6 vertices for classes 4-1/2) padded
-   with primitive-restart indices to 7 -- the primitive-restart equivalent of the thesis's
-   ``glMultiDrawElements`` with its indices and count arrays.
+2. **CPU** (:mod:`core.render.ptint_arrays`, "Preparing the Arrays"): the targets are read back;
+   the tetrahedra are sorted by the step-1 centroid depth (``sort='centroid'``: a full sort, the
+   thesis's merge sort for still frames; ``'slices'``: the thesis's cheap bucket sort for
+   rotation), cells that cannot contribute are dropped
+   (:func:`core.render.common.transparent_tets`), the thick vertices are written after the mesh
+   vertices in the vertex buffers and the index buffer of triangle fans is built (vectorised,
+   padded with primitive restarts: the equivalent of the thesis's ``glMultiDrawElements``).
 3. **Step 2** (``ptint_step2.vert|frag``): the fans are drawn back to front, blended
    (ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target; the fragment stage integrates each segment
    and, for IPTINT, detects the iso-values between scalar_front and scalar_back and Phong-shades
@@ -45,7 +43,6 @@ cell's place in the index buffer.
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -53,137 +50,25 @@ import numpy as np
 from ..gpu import RenderTarget, get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import TetVolume
-from .classification import COLLINEAR_PX, classify, fan_triangles, glsl_table, packed_table, thick_vertex
+from .classification import COLLINEAR_PX, glsl_table
 from .common import (bind_tables, draw_back_to_front, psi_texture, set_viewport_uniform, stage_timings,
                      tf_texture, sized_target, transfer_table, transparent_tets)
-from .errors import RenderError
+from .errors import PtintError
 from .iso import parse_iso
-from .near_clip import SplitCache, expanded_order
+from .near_clip import SplitCache
+from .ptint_arrays import (CODE_TABLE, DEFAULT_SLICES, FAN_SLOTS, FAN_TEMPLATE, LONE_BACK, PIECE_VERTICES,
+                           RESTART, cell_order, extended_cells, fan_index_buffer, fan_indices,
+                           piece_vertices, slices_order)
+from .ptint_shading import Light, set_iso_uniforms
+
+__all__ = ["PtintRenderer", "PtintError", "Light", "render_ptint", "slices_order", "fan_indices",
+           "extended_cells", "VARIANTS", "SORTS", "TEXTURE_WIDTH", "FAN_SLOTS", "FAN_TEMPLATE",
+           "CODE_TABLE", "RESTART", "DEFAULT_SLICES", "LONE_BACK", "PIECE_VERTICES", "GL_REQUIRES"]
 
 VARIANTS = ("pt", "ptint", "iptint")
 SORTS = ("centroid", "slices", "exact")
 #: Texels per row of the Tetrahedra / Vertices textures and of the step-1 targets.
 TEXTURE_WIDTH = 2048
-#: Indices per tetrahedron in the fan index buffer (at most 6 fan vertices + a restart).
-FAN_SLOTS = 7
-RESTART = 0xFFFFFFFF
-DEFAULT_SLICES = 256
-#: Added to the TTT code of a thick vertex stored at its lone vertex as the segment's back end.
-LONE_BACK = 4096
-#: Vertices per near-plane piece in the vertex buffers: its 4 thin vertices and its thick vertex.
-PIECE_VERTICES = 5
-
-
-class PtintError(RenderError):
-    """Bad PTINT/IPTINT arguments (variant, iso-values, sort, light...)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Light:
-    """Phong lighting of the iso-surfaces (thesis 3.3): ``colour = rgb (ambient + diffuse
-    max(n.L, 0)) + specular max(R.V, 0)^shininess`` with the normal turned towards the viewer
-    (two-sided), ``R`` the reflection of ``L`` about ``n``. ``direction``: world-space direction
-    *towards* the light (a directional light); None = a head light (``L = V``)."""
-
-    ambient: float = 0.25
-    diffuse: float = 0.75
-    specular: float = 0.3
-    shininess: float = 32.0
-    direction: tuple | None = None
-
-    @classmethod
-    def coerce(cls, light) -> "Light":
-        """A :class:`Light` from a Light, None (default), a dict of its fields or HAPT's
-        ``(ambient, diffuse, specular, shininess)`` tuple."""
-        if light is None:
-            return cls()
-        if isinstance(light, cls):
-            out = light
-        elif isinstance(light, dict):
-            out = cls(**light)
-        else:
-            vals = tuple(float(x) for x in light)
-            if len(vals) != 4:
-                raise PtintError(f"light must be (ambient, diffuse, specular, shininess), got {light!r}")
-            out = cls(*vals)
-        if out.direction is not None:
-            d = np.asarray(out.direction, dtype=np.float64).reshape(-1)
-            if d.size != 3 or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-                raise PtintError(f"light direction must be a non-zero 3-vector, got {out.direction!r}")
-        if min(out.ambient, out.diffuse, out.specular) < 0 or not out.shininess > 0:
-            raise PtintError(f"light coefficients must be >= 0 and shininess > 0, got {out}")
-        return out
-
-
-def _fan_template() -> np.ndarray:
-    """(5, FAN_SLOTS) int64 per class: the triangle fan as positions in the TTT permutation
-    (0-3), 4 = the thick vertex, -1 = primitive restart; derived from
-    :func:`core.render.classification.fan_triangles` (consecutive triangles share the edge from
-    the thick vertex, so they form one fan)."""
-    out = np.full((5, FAN_SLOTS), -1, dtype=np.int64)
-    for cls in range(1, 5):
-        tris = fan_triangles(cls, (0, 1, 2, 3))
-        fan = [4, tris[0][1], tris[0][2]]
-        for a, b, c in tris[1:]:
-            assert a == 4 and b == fan[-1], (cls, tris)
-            fan.append(c)
-        out[cls, :len(fan)] = fan
-    return out
-
-
-FAN_TEMPLATE = _fan_template()
-
-
-def _code_table() -> np.ndarray:
-    """(4096, FAN_SLOTS) int64: for every packed TTT code (``class | perm << 4 ..``) its fan as
-    columns of the extended cell table of :func:`extended_cells` (0-3 the tetrahedron's
-    vertices, 4 its thick vertex, 5 a primitive restart)."""
-    codes = np.arange(4096)
-    cls = codes & 15
-    perm = np.stack([(codes >> (4 + 2 * k)) & 3 for k in range(4)], axis=1)
-    tmpl = FAN_TEMPLATE[np.where(cls <= 4, cls, 0)]
-    local = np.take_along_axis(perm, np.clip(tmpl, 0, 3), axis=1)
-    return np.where(tmpl == 4, 4, np.where(tmpl < 0, 5, local))
-
-
-CODE_TABLE = _code_table()
-
-
-def extended_cells(tets: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(M, 6) uint32 per tetrahedron: its 4 mesh vertex ids, its thick vertex id
-    ``n_vertices + t`` and the restart index -- the rows the fan indices are gathered from."""
-    m = len(tets)
-    ext = np.empty((m, 6), dtype=np.uint32)
-    ext[:, :4] = tets
-    ext[:, 4] = n_vertices + np.arange(m, dtype=np.uint32)
-    ext[:, 5] = RESTART
-    return ext
-
-
-def fan_indices(codes: np.ndarray, cells: np.ndarray, tets: np.ndarray, n_vertices: int,
-                extended: np.ndarray | None = None) -> np.ndarray:
-    """uint32 index buffer (len(cells) * FAN_SLOTS) of the triangle fans of ``cells`` (in draw
-    order) from their packed TTT codes (``class | perm0 << 4 | ...``): thin vertices are mesh
-    vertex ids ``tets[cell, perm[k]]``, the thick vertex of cell ``t`` is vertex
-    ``n_vertices + t``, unused slots are primitive restarts. One gather per index
-    (``extended``: :func:`extended_cells`, cached by the renderer)."""
-    ext = extended_cells(tets, n_vertices) if extended is None else extended
-    cells = np.asarray(cells, dtype=np.int64)
-    flat = CODE_TABLE[np.asarray(codes, dtype=np.int64)] + (cells * 6)[:, None]
-    return ext.reshape(-1)[flat.reshape(-1)]
-
-
-def slices_order(depth: np.ndarray, slices: int = DEFAULT_SLICES) -> np.ndarray:
-    """The thesis's sorting by slices (3.3 "Preparing the Arrays"): the depth range is cut into
-    ``slices`` equal intervals, ordered far to near; inside an interval the tetrahedra keep their
-    index order (bucket sort: a stable radix sort of 16-bit keys, O(M))."""
-    if not 1 <= int(slices) <= 32767:
-        raise PtintError(f"slices must be in 1..32767, got {slices}")
-    d = np.asarray(depth, dtype=np.float64)
-    lo, hi = float(d.min()), float(d.max())
-    span = hi - lo if hi > lo else 1.0
-    key = np.minimum(((hi - d) / span * slices).astype(np.int64), slices - 1).astype(np.int16)
-    return np.argsort(key, kind="stable")
 
 
 def _grid(n: int, width: int = TEXTURE_WIDTH) -> tuple[int, int]:
@@ -464,47 +349,14 @@ class PtintRenderer:
 
     # ------------------------------------------------------------------ near plane
     def _piece_fans(self, split, camera, gradients: bool) -> np.ndarray:
-        """Step 1 for the near-plane pieces, on the CPU (float64, the same classification and
-        thick vertex as ``ptint_step1.frag``): their 4 thin vertices and thick vertex are written
-        after the step-1 slots of the vertex buffers; returns their fans, (S, FAN_SLOTS) uint32."""
-        n = len(split.parent)  # (render() made room for them)
-        tets = self.volume.tets
-        world = split.piece_positions(self.volume.positions, tets)  # float32: bit-identical corners
-        s = split.interpolate(self._scalars, tets)
-        flat = world.reshape(-1, 3).astype(np.float64)
-        ndc, w = camera.project(flat)
-        ndc, w = ndc[:, :2].reshape(n, 4, 2), w.reshape(n, 4)
-        view = camera.to_view(flat).reshape(n, 4, 3)
-        half = (camera.width / 2.0, camera.height / 2.0)
-        extra = world.astype(np.float64)
-        g = None
-        if gradients:
-            g = split.interpolate(self._gradients, tets)
-            extra = np.concatenate([extra, g], axis=2)
-        idx, cls, perm = classify(ndc, half_viewport=half)
-        t = thick_vertex(view, w, ndc, s, half_viewport=half, extra=extra)
-        lone = perm[:, 0]
-        lone_back = t["lone_is_back"] & (cls != 2) & (cls > 0)
-        code = packed_table()[idx].astype(np.int64) + LONE_BACK * lone_back
-        verts = np.zeros((4, n, PIECE_VERTICES, 4), dtype=np.float32)  # position, segment, g_f, g_b
-        verts[0, :, :4, :3] = world
-        verts[0, :, 4, :3] = np.where((cls == 2)[:, None], t["extra_front"][:, :3], world[np.arange(n), lone])
-        verts[0, :, 4, 3] = code
-        verts[1, :, :4, 0] = verts[1, :, :4, 1] = s
-        verts[1, :, 4, :3] = np.stack([t["scalar_front"], t["scalar_back"], t["thickness"]], axis=1)
-        names = ["position", "segment"]
-        if gradients:
-            verts[2, :, :4, :3] = verts[3, :, :4, :3] = g
-            verts[2, :, 4, :3] = t["extra_front"][:, 3:]
-            verts[3, :, 4, :3] = t["extra_back"][:, 3:]
-            names += ["gradient_front", "gradient_back"]
-        base = self.n_vertices + self.n_slots
-        for k, name in enumerate(names):
+        """Step 1 for the near-plane pieces on the CPU (:func:`piece_vertices`): their vertices
+        go after the step-1 slots of the vertex buffers; returns their fans, (S, FAN_SLOTS)."""
+        base = self.n_vertices + self.n_slots  # (render() made room for them)
+        verts, fans = piece_vertices(split, camera, self.volume, self._scalars,
+                                     self._gradients if gradients else None, base)
+        for k, name in enumerate(("position", "segment", "gradient_front", "gradient_back")[:len(verts)]):
             self._buffers[name].write(verts[k].tobytes(), offset=16 * base)
-        ext = np.empty((n, 6), dtype=np.uint32)
-        ext[:, :5] = base + PIECE_VERTICES * np.arange(n, dtype=np.uint32)[:, None] + np.arange(5, dtype=np.uint32)
-        ext[:, 5] = RESTART
-        return fan_indices(code & (LONE_BACK - 1), np.arange(n), None, None, ext).reshape(n, FAN_SLOTS)
+        return fans
 
     # ------------------------------------------------------------------ rendering
     def render(self, camera, tf, *, variant: str = "ptint", iso=(), iso_units: str = "data",
@@ -556,49 +408,19 @@ class PtintRenderer:
         t2 = time.perf_counter()
         codes = data["thick"][:, 3]
         depth = data["segment"][:, 3]
-        if isinstance(sort, str):
-            if sort == "centroid":
-                order = np.argsort(-depth, kind="stable")
-            elif sort == "slices":
-                order = slices_order(depth, slices)
-            else:  # MPVONC (Williams 1992), the exact order, for comparisons
-                from ..volume.visibility import mpvonc_order
-
-                order = mpvonc_order(self.volume, camera)
-                order = np.asarray(order[0] if isinstance(order, tuple) else order, dtype=np.int64)
-        else:
-            order = np.asarray(sort, dtype=np.int64)
-            if order.ndim != 1 or (len(order) and (order.min() < 0 or order.max() >= self.n_tets)):
-                raise PtintError(f"sort order must be tetrahedron indices in 0..{self.n_tets - 1}")
+        order = cell_order(sort, depth, slices, self.volume, camera)
         t3 = time.perf_counter()
-        code_sorted = codes[order].astype(np.int64)
-        keep = (code_sorted & 15) > 0
-        if split is not None:  # cut cells: drawn as pieces (whatever step 1 made of them)
-            keep |= split.cut[order]
+        visible = None  # early discard, in draw order
         if discard:
-            table = transfer_table(tf)
             smin, smax = self._smin[order], self._smax[order]
             if iso_only:
-                cross = np.zeros(len(order), dtype=bool)
+                visible = np.zeros(len(order), dtype=bool)
                 for v in iso_values:
-                    cross |= (smin <= v) & (v <= smax)
-                keep &= cross
+                    visible |= (smin <= v) & (v <= smax)
             else:
-                keep &= ~transparent_tets(smin, smax, table, iso_values)
-        cells = order[keep]
-        if split is None:
-            indices = fan_indices(code_sorted[keep] & (LONE_BACK - 1), cells, self.volume.tets,
-                                  self.n_vertices, self._extended)
-        else:
-            ids = expanded_order(cells, split)
-            whole = ids < self.n_tets
-            rows = np.empty((len(ids), FAN_SLOTS), dtype=np.uint32)
-            rows[whole] = fan_indices(codes[ids[whole]].astype(np.int64) & (LONE_BACK - 1), ids[whole],
-                                      self.volume.tets, self.n_vertices, self._extended).reshape(-1, FAN_SLOTS)
-            if not whole.all():
-                rows[~whole] = self._piece_fans(split, camera, gradients)[ids[~whole] - self.n_tets]
-            indices = rows.reshape(-1)
-            cells = ids
+                visible = ~transparent_tets(smin, smax, transfer_table(tf), iso_values)
+        cells, indices = fan_index_buffer(order, codes, visible, split, self.volume.tets, self.n_vertices,
+                                          self._extended, lambda: self._piece_fans(split, camera, gradients))
         if len(indices):
             self._index.write(indices.tobytes())
         t4 = time.perf_counter()
@@ -611,20 +433,8 @@ class PtintRenderer:
         prog["proj"].write(camera.gl_matrix(camera.projection))
         bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
         if gradients:
-            rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
-            normal_matrix = np.linalg.inv(rot).T
-            prog["normal_matrix"].write(np.ascontiguousarray(normal_matrix.T, dtype=np.float32).tobytes())
-            prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
-            prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
-            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
-            if lt.direction is None:
-                prog["head_light"].value = 1
-                prog["light_direction"].value = (0.0, 0.0, 1.0)
-            else:
-                d = rot @ np.asarray(lt.direction, dtype=np.float64)
-                d /= np.linalg.norm(d)
-                prog["head_light"].value = 0
-                prog["light_direction"].value = tuple(float(x) for x in d)
+            set_iso_uniforms(prog, camera, iso_values, iso_colours, lt)
+
         def draw():
             if len(indices):
                 vao.render(moderngl.TRIANGLE_FAN, vertices=len(indices))
