@@ -97,6 +97,43 @@ def cube_check(tf_cls, size=128):
     return out
 
 
+def scene(bench: str, args):
+    """What the HAPT-vs-VTK benches share: the volume of ``args.path`` (default the blunt fin,
+    density) normalised, HAPT's default TF, the ``args.frames``-view rotation and the warm-up
+    view (azimuth 12, not one of them), the JSON line's header and, unless ``args.no_vtk``, the
+    VTK PT child process (``SetMultiSamples(0)``). Returns ``(vol, tf, cams, warm_cam, out,
+    vtk_proc)``."""
+    from core.volume.camera import Camera
+    from core.volume.io import load_tet_volume
+    from core.volume.transfer_function import TransferFunction
+
+    path = args.path or str(data_file("bluntfinxyz.bin"))
+    opts = {}
+    if args.q:
+        opts["q"] = args.q
+    if args.field or "bluntfinxyz" in path:
+        opts["field"] = args.field or "density"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vol = load_tet_volume(path, **opts).normalized()
+    tf = TransferFunction.preset("hapt")
+    cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
+    warm_cam = Camera.orbit(12.0, 20.0, size=args.size)  # not one of the timed views
+    out = {"bench": bench, "dataset": Path(path).name, "tetrahedra": vol.n_tets,
+           "size": args.size, "frames": args.frames, "rounds": args.rounds,
+           "machine": f"{platform.machine()}, {os.cpu_count()} cpus",
+           "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
+    vtk_proc = None
+    if not args.no_vtk:
+        from vtk_scene import VtkProcess
+
+        vtk_proc = VtkProcess(vol, tf, "pt", (args.size, args.size))
+        out["vtk_version"] = vtk_proc.version
+        out["vtk_gl_renderer"] = vtk_proc.gl_renderer
+        out["vtk_multisamples"] = vtk_proc.multisamples
+    return vol, tf, cams, warm_cam, out, vtk_proc
+
+
 def _median_row(ts: list) -> dict:
     keys = [k for k in ("sort_ms", "filter_ms", "draw_ms", "render_ms", "finish_ms", "readback_ms",
                         "frame_ms", "cpu_ms") if k in ts[0]]
@@ -127,37 +164,10 @@ def main(argv=None):
 
     from core.gpu import gl_info
     from core.render.hapt import HaptRenderer
-    from core.volume.camera import Camera
-    from core.volume.io import load_tet_volume
     from core.volume.transfer_function import TransferFunction
 
-    path = args.path or str(data_file("bluntfinxyz.bin"))
-    opts = {}
-    if args.q:
-        opts["q"] = args.q
-    if args.field or "bluntfinxyz" in path:
-        opts["field"] = args.field or "density"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        vol = load_tet_volume(path, **opts).normalized()
-    tf = TransferFunction.preset("hapt")
-    cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
-    warm_cam = Camera.orbit(12.0, 20.0, size=args.size)  # not one of the timed views
+    vol, tf, cams, warm_cam, out, vtk_proc = scene("hapt_vs_vtk", args)
     load = LoadMonitor()
-    out = {"bench": "hapt_vs_vtk", "dataset": Path(path).name, "tetrahedra": vol.n_tets,
-           "size": args.size, "frames": args.frames, "rounds": args.rounds,
-           "machine": f"{platform.machine()}, {os.cpu_count()} cpus",
-           "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
-
-    vtk_proc = None
-    if not args.no_vtk:
-        from vtk_scene import VtkProcess
-
-        vtk_proc = VtkProcess(vol, tf, "pt", (args.size, args.size))
-        out["vtk_version"] = vtk_proc.version
-        out["vtk_gl_renderer"] = vtk_proc.gl_renderer
-        out["vtk_multisamples"] = vtk_proc.multisamples
-
     hapt = HaptRenderer(vol)  # resident cell records (the default when the mesh fits the budget)
     configs = {"hapt": (hapt, {})}
     if not args.no_extras:

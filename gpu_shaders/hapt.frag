@@ -13,8 +13,18 @@
 // (constant indices only) and composites pieces and surfaces front to back inside the fragment.
 // The pieces' inner ends lie on iso-values, whose TF samples are uniforms (iso_transfer): the
 // whole split costs the two TF lookups of a plain segment plus one psi lookup per piece.
+// SILHOUETTE (orthographic DVR, hapt_silhouette.geom): the segment comes from the four face
+// planes' depths at this pixel instead: front = the deepest front-facing plane, back = the
+// shallowest back-facing one, the scalar linear in depth along the ray.
 // Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
+#ifdef SILHOUETTE
+in vec4 f_planes;
+in float f_scalar0;
+flat in vec4 f_side;
+flat in float f_gz;
+#else
 in vec3 f_segment;
+#endif
 #ifdef PERSPECTIVE
 in vec3 f_front;  // view-space front point
 in vec2 f_back;   // (scalar_back, 1) * w_front / w_back (hapt_dvr.geom)
@@ -52,7 +62,15 @@ vec4 integrate(vec4 F, vec4 B, float l) {
 vec4 segment(float sf, float sb, float l) { return integrate(transfer(sf), transfer(sb), l); }
 
 void main() {
+#ifdef SILHOUETTE
+    float zf = min(min(f_side.x > 0.0 ? f_planes.x : 1e30, f_side.y > 0.0 ? f_planes.y : 1e30),
+                   min(f_side.z > 0.0 ? f_planes.z : 1e30, f_side.w > 0.0 ? f_planes.w : 1e30));
+    float zb = max(max(f_side.x < 0.0 ? f_planes.x : -1e30, f_side.y < 0.0 ? f_planes.y : -1e30),
+                   max(f_side.z < 0.0 ? f_planes.z : -1e30, f_side.w < 0.0 ? f_planes.w : -1e30));
+    float sf = f_scalar0 + f_gz * zf, sb = f_scalar0 + f_gz * zb, l = max(zf - zb, 0.0);
+#else
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
+#endif
 #ifdef PERSPECTIVE
     // exact along this pixel's eye ray (see hapt_dvr.geom): the back point is the front point
     // scaled by w_back / w_front = 1 / q; orthographic: the interpolated values are exact
@@ -90,7 +108,7 @@ void main() {
     vec4 last = integrate(front, B, (1.0 - prev) * l);
     frag_colour = acc + (1.0 - acc.a) * last;
 #elif defined(FRAGMENT_FLOOR)
-    frag_colour = vec4(0.001 * f_segment, 0.001);  // bench probe: raster + blend, no shading
+    frag_colour = vec4(0.001 * vec3(sf, sb, l), 0.001);  // bench probe: raster + blend, no shading
 #else
     frag_colour = segment(sf, sb, l);
 #endif

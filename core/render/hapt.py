@@ -5,7 +5,10 @@ each; the vertex stage (``hapt.vert``) transforms the four vertices; the geometr
 classifies the projection with the four cross products and the Ternary Truth Table
 (:mod:`core.render.classification`), computes the thick vertex and its
 (scalar_front, scalar_back, thickness) and emits 1-4 triangles (``hapt_dvr.geom``), or marching
-tetrahedra iso-surface triangles (``hapt_iso.geom``); the fragment stage integrates the segment
+tetrahedra iso-surface triangles (``hapt_iso.geom``); orthographic DVR emits the projection's
+silhouette alone instead, 1 triangle or 1 quad, with the face planes' depths, from which each
+fragment takes its segment exactly (``hapt_silhouette.geom``: half the triangles of the fan for
+the same fragments, the faster path on llvmpipe, docs/benchmarks.md); the fragment stage integrates the segment
 by partial pre-integration or PT averaging (``hapt.frag``), blended back to front
 (ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target.
 
@@ -119,6 +122,10 @@ class HaptRenderer:
         self.fetch = fetch
         #: extra GLSL defines for every program (bench probes), set before the first render
         self.extra_defines: dict = {}
+        #: orthographic DVR emits each cell's silhouette (hapt_silhouette.geom, 1-2 triangles);
+        #: False: the thick-vertex fan of hapt_dvr.geom (3-4 triangles), kept for perspective,
+        #: 'dvr+iso' and comparisons (bench/hapt_variants.py)
+        self.silhouette = True
         self._psi_tex = psi_texture(self.ctx, psi_resolution)
         self.psi_resolution = psi_resolution
         self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
@@ -158,7 +165,9 @@ class HaptRenderer:
     # ------------------------------------------------------------------ GL objects
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
                  n_iso: int = MAX_ISO):
-        key = (mode, integration, null, perspective) + ((n_iso,) if mode != "dvr" and not null else ())
+        silhouette = self.silhouette and mode == "dvr" and not perspective and not null
+        key = (mode, integration, null, perspective, silhouette) + (
+            (n_iso,) if mode != "dvr" and not null else ())
         if key in self._programs:
             return self._programs[key], key
         defines = {"TTT_TABLE": glsl_table(), "COLLINEAR_PX": repr(float(COLLINEAR_PX)),
@@ -181,6 +190,9 @@ class HaptRenderer:
             geom, frag = "hapt_null.geom", "hapt.frag"
         elif mode == "iso":
             geom, frag = "hapt_iso.geom", "hapt_iso.frag"
+        elif silhouette:
+            geom, frag = "hapt_silhouette.geom", "hapt.frag"
+            defines["SILHOUETTE"] = 1
         else:
             geom, frag = "hapt_dvr.geom", "hapt.frag"
         self._programs[key] = load_program(self.ctx, vertex="hapt.vert", geometry=geom, fragment=frag,

@@ -228,6 +228,7 @@ def test_dvr_plus_iso_splits_the_ray_integral_at_the_surface():
     cam = Camera.orbit(35, 15, size=96)
     iso_rgb = np.array([1.0, 0.0, 0.5])
     r = HaptRenderer(vol)
+    r.silhouette = False  # DVR by the thick-vertex fan, the geometry 'dvr+iso' draws (to float rounding)
     dvr, _ = r.render(cam, tf, mode="dvr")
     clear, _ = r.render(cam, tf, mode="dvr+iso", iso=[(x0, (1, 0, 0.5, 0.0))])
     both, _ = r.render(cam, tf, mode="dvr+iso", iso=[(x0, (1, 0, 0.5, 1.0))], lighting=(1.0, 0, 0, 1))
@@ -485,3 +486,69 @@ def test_resident_cells_match_streamed_and_view_order_is_reused():
         res.render(cam, tf, sort=np.array([0, vol.n_tets]))
     res.release()
     streamed.release()
+
+
+# ------------------------------------------------------------------ silhouette geometry
+def test_orthographic_silhouette_draws_the_fan_s_segments():
+    """Orthographic DVR emits each cell's silhouette (hapt_silhouette.geom) and takes the segment
+    from the face planes per pixel, where the thick-vertex fan (hapt_dvr.geom) interpolates it
+    from a thick vertex the rasteriser snaps to its sub-pixel grid. On a real curvilinear CFD
+    mesh (sample_data blunt fin, slivers at the fin) the silhouette is at least as close to the
+    exact reference as the fan (measured: 69.3 vs 68.5 dB footprint PSNR at 96^2) and the two
+    agree to the fan's snapping error in both integrations."""
+    import warnings
+    from pathlib import Path
+
+    from core.volume.io import load_tet_volume
+    from core.volume.reference import render_reference
+
+    root = Path(__file__).resolve().parents[2] / "sample_data"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reader reports the 77 zero-volume cells it dropped
+        vol = load_tet_volume(root / "bluntfinxyz.bin", q=root / "bluntfinq.bin", field="density").normalized()
+    tf = TransferFunction.preset("hapt")
+    r = HaptRenderer(vol)
+    images = {}
+    for cam, integration in ((Camera.orbit(30, 20, size=96), "psi"), (Camera.orbit(100, -35, size=80), "average")):
+        sil, _ = r.render(cam, tf, integration=integration)
+        r.silhouette = False
+        fan, _ = r.render(cam, tf, integration=integration)
+        r.silhouette = True
+        assert np.isfinite(sil).all()
+        assert sil[..., 3].max() > 0.5
+        assert np.abs(sil - fan).max() < 6e-3, integration
+        images[integration] = (cam, sil, fan)
+    r.release()
+    cam, sil, fan = images["psi"]
+    ref = render_reference(vol, cam, tf)
+    mask = ref[..., 3] > 0
+
+    def psnr(img):
+        return 10 * np.log10(1.0 / np.mean((img[..., :3] - ref[..., :3])[mask] ** 2))
+
+    assert psnr(sil) >= max(psnr(fan), 65.0)
+
+
+def test_silhouette_leaves_out_zero_volume_cells():
+    """A flat cell seen face-on (its four vertices in one plane, its projection a square) has no
+    thickness: the silhouette path draws nothing for it (no NaN from its singular scalar
+    gradient), and the cube beside it renders as with the fan."""
+    cube = RegularVolume(dims=(2, 2, 2), spacing=(1.0,) * 3, origin=(-1.2, -0.5, -0.5),
+                         scalars=np.linspace(0, 1, 8), scalar_range=(0.0, 1.0)).to_tets()
+    flat = np.array([[0.4, -0.5, 0.0], [1.2, -0.5, 0.0], [0.4, 0.5, 0.0], [1.2, 0.5, 0.0]])
+    n = cube.n_vertices
+    vol = TetVolume(positions=np.vstack([cube.positions, flat]),
+                    tets=np.vstack([cube.tets, [[n, n + 1, n + 3, n + 2]]]),
+                    scalars=np.concatenate([cube.scalars, [0.2, 0.4, 0.6, 0.8]]), scalar_range=(0.0, 1.0))
+    cam = Camera.orbit(0, 0, size=64)  # from +z: the flat cell (z = 0) is seen face-on
+    tf = constant_tf()
+    r = HaptRenderer(vol)
+    sil, _ = r.render(cam, tf)
+    r.silhouette = False
+    fan, _ = r.render(cam, tf)
+    r.release()
+    assert np.isfinite(sil).all()
+    flat_px = (np.arange(64) > 44)  # x > 0.4 of the [-sqrt 3, sqrt 3] view: only the flat cell
+    assert np.abs(sil[:, flat_px]).max() == 0.0
+    assert sil[..., 3].max() > 0.3
+    assert np.abs(sil - fan).max() < 1e-4

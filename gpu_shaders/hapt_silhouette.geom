@@ -1,0 +1,99 @@
+#version 410
+// HAPT geometry stage, orthographic direct volume rendering by silhouette (thesis 3.4
+// "Projection"; the classification of appendix D as in hapt_dvr.geom, pt_classify.glsl).
+// Instead of the 3-4 triangles of the thick-vertex fan, the cell's projected silhouette alone is
+// emitted: one triangle (classes 1, 3, 4) or one quad (class 2, a 4-vertex strip), half the
+// triangles of the fan for the same fragments. In an orthographic view every face plane's view
+// depth and the linear scalar along a pixel's ray are affine in screen space, so each vertex
+// carries the depths of the four face planes (relative to vertex 0's depth) and the scalar at
+// that reference depth; the fragment stage (hapt.frag, SILHOUETTE) takes the front point on the
+// nearest-to-the-back of the front-facing planes and the back point on the nearest-to-the-front
+// of the back-facing ones: the same segment (scalar_front, scalar_back, thickness) as the fan
+// interpolates, exactly. Faces whose projection the classification snapped to a line
+// (COLLINEAR_PX: a zero test) are edge-on and bound nothing. Cells of (near) zero volume are
+// dropped (their segments have no length). Orthographic only: in perspective the plane depths
+// are not affine in screen space (hapt_dvr.geom serves perspective and 'dvr+iso').
+layout(points) in;
+layout(triangle_strip, max_vertices = 4) out;
+
+uniform mat4 proj;
+
+in Tet {
+    vec4 view_s[4];
+} tet[];
+
+out vec4 f_planes;     // view depth of each face plane (face i opposite vertex i), minus z0
+out float f_scalar0;   // the scalar where this pixel's ray is at depth z0
+flat out vec4 f_side;  // +1: front-facing face, -1: back-facing, 0: edge-on
+flat out float f_gz;   // d scalar / d depth
+
+#include "pt_classify.glsl"
+
+vec4 c[4];
+float z[4];     // view depths minus z0
+float s0[4];    // each vertex's scalar moved along the ray to depth z0
+vec4 ext;       // each face plane's depth at its opposite vertex
+vec4 side;
+float gz;
+
+void put(int k) {
+    gl_Position = vec4(c[k].xy, 0.0, 1.0);
+    vec4 d = vec4(z[k]);
+    d[k] = ext[k];
+    f_planes = d;
+    f_scalar0 = s0[k];
+    f_side = side;
+    f_gz = gz;
+    EmitVertex();
+}
+
+void main() {
+    vec3 v[4];
+    vec2 p[4];
+    float s[4];
+    for (int i = 0; i < 4; ++i) {
+        v[i] = tet[0].view_s[i].xyz;
+        s[i] = tet[0].view_s[i].w;
+        c[i] = proj * vec4(v[i], 1.0);
+        p[i] = c[i].xy;  // orthographic: w = 1
+    }
+    vec4 tests = projection_tests(p);
+    int code = ttt_code(tests);
+    int cls = code & 15;
+    if (cls == 0) return;
+    int q0 = (code >> 4) & 3, q1 = (code >> 6) & 3, q2 = (code >> 8) & 3, q3 = (code >> 10) & 3;
+    // depths relative to vertex 0 (the cell's size, not its distance, sets the rounding)
+    vec3 e1 = v[1] - v[0], e2 = v[2] - v[0], e3 = v[3] - v[0];
+    vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
+    float det = dot(e1, c23);  // 6 x signed volume
+    if (abs(det) <= 1e-6 * length(e1) * length(e2) * length(e3)) return;
+    // the scalar's gradient: [e1 e2 e3]^T g = (s1 - s0, s2 - s0, s3 - s0)
+    vec3 g = ((s[1] - s[0]) * c23 + (s[2] - s[0]) * c31 + (s[3] - s[0]) * c12) / det;
+    gz = g.z;
+    for (int i = 0; i < 4; ++i) {
+        z[i] = v[i].z - v[0].z;
+        s0[i] = s[i] - gz * z[i];
+    }
+    // face i (opposite vertex i): its normal's z and its plane depth above vertex i; test 3 - i
+    // of projection_tests is the projected area of face i (zero: snapped edge-on)
+    vec4 area = tests.wzyx;
+    for (int i = 0; i < 4; ++i) {
+        int a = (i + 1) & 3, b = (i + 2) & 3, cc = (i + 3) & 3;
+        vec3 n = cross(v[b] - v[a], v[cc] - v[a]);
+        if (dot(n, v[i] - v[a]) > 0.0) n = -n;  // outward
+        bool edge_on = area[i] == 0.0 || n.z == 0.0;
+        side[i] = edge_on ? 0.0 : sign(n.z);
+        // the plane through a with normal n at vertex i's (x, y)
+        ext[i] = edge_on ? z[i] : z[a] - dot(n.xy, v[i].xy - v[a].xy) / n.z;
+    }
+    if (cls == 1) {         // (t; a, b, c): the triangle a b c
+        put(q1); put(q2); put(q3);
+    } else if (cls == 2) {  // edges ab x cd: the quad a c b d
+        put(q0); put(q2); put(q3); put(q1);
+    } else if (cls == 3) {  // t on edge uw, z off: the triangle u w z
+        put(q1); put(q2); put(q3);
+    } else {                // t over t2: the triangle t z1 z2
+        put(q0); put(q2); put(q3);
+    }
+    EndPrimitive();
+}
