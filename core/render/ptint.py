@@ -36,10 +36,8 @@ Orthographic and perspective cameras, the same conventions as HAPT: float32 (H, 
 premultiplied RGBA, row 0 bottom; in perspective the segment is measured along each pixel's
 eye ray (front surface perspective-correct, the back surface from perspective-correct
 attributes too, see ``ptint_step2.vert``). Any camera, as HAPT: the volume is drawn from the
-near plane on; the cells the plane cuts are split on the CPU (:mod:`core.render.near_clip`) and
-their pieces go through the CPU twin of step 1 (:func:`core.render.classification.thick_vertex`,
-float64), their vertices after the thick vertices in the vertex buffers, their fans in their
-cell's place in the index buffer.
+near plane on; the cells the plane cuts are split on the CPU (:mod:`core.render.near_clip`),
+their pieces go through the CPU twin of step 1 (:func:`core.render.ptint_arrays.piece_vertices`).
 """
 from __future__ import annotations
 
@@ -57,8 +55,8 @@ from .errors import PtintError
 from .iso import parse_iso
 from .near_clip import SplitCache
 from .ptint_arrays import (CODE_TABLE, DEFAULT_SLICES, FAN_SLOTS, FAN_TEMPLATE, LONE_BACK, PIECE_VERTICES,
-                           RESTART, cell_order, extended_cells, fan_index_buffer, fan_indices,
-                           piece_vertices, slices_order)
+                           RESTART, TEXTURE_WIDTH, cell_order, extended_cells, fan_index_buffer,
+                           fan_indices, grid, padded, piece_vertices, slices_order)
 from .ptint_shading import Light, set_iso_uniforms
 
 __all__ = ["PtintRenderer", "PtintError", "Light", "render_ptint", "slices_order", "fan_indices",
@@ -67,19 +65,6 @@ __all__ = ["PtintRenderer", "PtintError", "Light", "render_ptint", "slices_order
 
 VARIANTS = ("pt", "ptint", "iptint")
 SORTS = ("centroid", "slices", "exact")
-#: Texels per row of the Tetrahedra / Vertices textures and of the step-1 targets.
-TEXTURE_WIDTH = 2048
-
-
-def _grid(n: int, width: int = TEXTURE_WIDTH) -> tuple[int, int]:
-    w = max(1, min(width, n))
-    return w, max(1, -(-n // w))
-
-
-def _padded(a: np.ndarray, rows: int, width: int) -> np.ndarray:
-    out = np.zeros((rows * width,) + a.shape[1:], dtype=a.dtype)
-    out[:len(a)] = a
-    return out
 
 
 #: GL needed by PT, PTINT and IPTINT (core.gpu.requirements): runs on macOS's 4.1 core profile
@@ -105,8 +90,8 @@ class PtintRenderer:
         self.volume = volume
         self.n_vertices = int(volume.n_vertices)
         self.n_tets = int(volume.n_tets)
-        self.tet_grid = _grid(self.n_tets)
-        self.vertex_grid = _grid(self.n_vertices)
+        self.tet_grid = grid(self.n_tets)
+        self.vertex_grid = grid(self.n_vertices)
         for what, (w, h) in (("tetrahedra", self.tet_grid), ("vertices", self.vertex_grid)):
             if h > max_tex:
                 raise PtintError(f"{volume.source or volume.name}: too many {what} for a "
@@ -127,7 +112,7 @@ class PtintRenderer:
         import moderngl
 
         tw, th = self.tet_grid
-        tets = _padded(np.ascontiguousarray(volume.tets, dtype=np.int32), th, tw)
+        tets = padded(np.ascontiguousarray(volume.tets, dtype=np.int32), th, tw)
         self._tets_tex = self.ctx.texture((tw, th), 4, data=tets.tobytes(), dtype="i4")
         self._tets_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._allocated["tets_texture"] = tets.nbytes
@@ -189,7 +174,7 @@ class PtintRenderer:
         verts[:, :3] = self.volume.positions
         verts[:, 3] = s
         vw, vh = self.vertex_grid
-        self._vert_tex.write(_padded(verts, vh, vw).tobytes())
+        self._vert_tex.write(padded(verts, vh, vw).tobytes())
         # thin vertices: position, and (s, s, 0) as their segment
         pos = verts.copy()
         pos[:, 3] = 0.0
@@ -231,7 +216,7 @@ class PtintRenderer:
             self._allocated["gradients_texture"] = vw * vh * 16
             for name in ("gradient_front", "gradient_back"):
                 self._make_buffer(name)
-        self._grad_tex.write(_padded(g4, vh, vw).tobytes())
+        self._grad_tex.write(padded(g4, vh, vw).tobytes())
         self._buffers["gradient_front"].write(g4.tobytes())
         self._buffers["gradient_back"].write(g4.tobytes())
 

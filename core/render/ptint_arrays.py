@@ -15,6 +15,8 @@ from .classification import classify, fan_triangles, packed_table, thick_vertex
 from .errors import PtintError
 from .near_clip import expanded_order
 
+#: Texels per row of the Tetrahedra / Vertices textures and of the step-1 targets.
+TEXTURE_WIDTH = 2048
 #: Indices per tetrahedron in the fan index buffer (at most 6 fan vertices + a restart).
 FAN_SLOTS = 7
 RESTART = 0xFFFFFFFF
@@ -68,6 +70,19 @@ def extended_cells(tets: np.ndarray, n_vertices: int) -> np.ndarray:
     ext[:, 4] = n_vertices + np.arange(m, dtype=np.uint32)
     ext[:, 5] = RESTART
     return ext
+
+
+def grid(n: int, width: int = TEXTURE_WIDTH) -> tuple[int, int]:
+    """(width, rows) of a texture holding ``n`` texels, ``width`` per row."""
+    w = max(1, min(width, n))
+    return w, max(1, -(-n // w))
+
+
+def padded(a: np.ndarray, rows: int, width: int) -> np.ndarray:
+    """``a`` padded with zero rows to ``rows * width`` texels (a texture's upload)."""
+    out = np.zeros((rows * width,) + a.shape[1:], dtype=a.dtype)
+    out[:len(a)] = a
+    return out
 
 
 def fan_indices(codes: np.ndarray, cells: np.ndarray, tets: np.ndarray, n_vertices: int,
