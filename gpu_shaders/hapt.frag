@@ -15,7 +15,9 @@
 // whole split costs the two TF lookups of a plain segment plus one psi lookup per piece.
 // SILHOUETTE (orthographic DVR, hapt_silhouette.geom): the segment comes from the four face
 // planes' depths at this pixel instead: front = the deepest front-facing plane, back = the
-// shallowest back-facing one, the scalar linear in depth along the ray.
+// shallowest back-facing one, the scalar linear in depth along the ray; a fragment whose front
+// is not above its back lies outside the cell's projection (its triangle encloses the cell's
+// quad) and is discarded before any lookup.
 // Output: premultiplied RGBA, blended with (ONE, ONE_MINUS_SRC_ALPHA) back to front.
 #ifdef SILHOUETTE
 in vec4 f_planes;
@@ -67,7 +69,8 @@ void main() {
                    min(f_side.z > 0.0 ? f_planes.z : 1e30, f_side.w > 0.0 ? f_planes.w : 1e30));
     float zb = max(max(f_side.x < 0.0 ? f_planes.x : -1e30, f_side.y < 0.0 ? f_planes.y : -1e30),
                    max(f_side.z < 0.0 ? f_planes.z : -1e30, f_side.w < 0.0 ? f_planes.w : -1e30));
-    float sf = f_scalar0 + f_gz * zf, sb = f_scalar0 + f_gz * zb, l = max(zf - zb, 0.0);
+    if (zf <= zb) discard;
+    float sf = f_scalar0 + f_gz * zf, sb = f_scalar0 + f_gz * zb, l = zf - zb;
 #else
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
 #endif

@@ -1,9 +1,13 @@
 #version 410
 // HAPT geometry stage, orthographic direct volume rendering by silhouette (thesis 3.4
 // "Projection"; the classification of appendix D as in hapt_dvr.geom, pt_classify.glsl).
-// Instead of the 3-4 triangles of the thick-vertex fan, the cell's projected silhouette alone is
-// emitted: one triangle (classes 1, 3, 4) or one quad (class 2, a 4-vertex strip), half the
-// triangles of the fan for the same fragments. In an orthographic view every face plane's view
+// Instead of the 3-4 triangles of the thick-vertex fan, ONE triangle covering the cell's
+// projection is emitted: its silhouette for classes 1, 3, 4; for class 2 (a quad a c b d, the
+// diagonals ab and cd crossing at X) the triangle with apex at the vertex farthest from X (by
+// the Radon weights, relative to its diagonal), its sides along the apex's two quad edges and its
+// base through the opposite vertex, parallel to the other diagonal: at most twice the quad's
+// area. The fragments outside the cell's projection find no segment (front above back: the ray
+// misses the cell) and are discarded (hapt.frag). In an orthographic view every face plane's view
 // depth and the linear scalar along a pixel's ray are affine in screen space, so each vertex
 // carries the depths of the four face planes (relative to vertex 0's depth) and the scalar at
 // that reference depth; the fragment stage (hapt.frag, SILHOUETTE) takes the front point on the
@@ -14,7 +18,7 @@
 // dropped (their segments have no length). Orthographic only: in perspective the plane depths
 // are not affine in screen space (hapt_dvr.geom serves perspective and 'dvr+iso').
 layout(points) in;
-layout(triangle_strip, max_vertices = 4) out;
+layout(triangle_strip, max_vertices = 3) out;
 
 uniform mat4 proj;
 
@@ -42,6 +46,20 @@ void put(int k) {
     d[k] = ext[k];
     f_planes = d;
     f_scalar0 = s0[k];
+    f_side = side;
+    f_gz = gz;
+    EmitVertex();
+}
+
+// the point at parameter t on the line from vertex k towards vertex m (t = 1: vertex m); every
+// attribute is affine in screen space, so it is the same mix of the two vertices' values
+void put_on(int k, int m, float t) {
+    gl_Position = vec4(mix(c[k].xy, c[m].xy, t), 0.0, 1.0);
+    vec4 dk = vec4(z[k]), dm = vec4(z[m]);
+    dk[k] = ext[k];
+    dm[m] = ext[m];
+    f_planes = mix(dk, dm, t);
+    f_scalar0 = mix(s0[k], s0[m], t);
     f_side = side;
     f_gz = gz;
     EmitVertex();
@@ -88,8 +106,19 @@ void main() {
     }
     if (cls == 1) {         // (t; a, b, c): the triangle a b c
         put(q1); put(q2); put(q3);
-    } else if (cls == 2) {  // edges ab x cd: the quad a c b d
-        put(q0); put(q2); put(q3); put(q1);
+    } else if (cls == 2) {  // edges ab x cd: the quad a c b d, in one triangle
+        // X = (w_a a + w_b b) / (w_a + w_b) = (w_c c + w_d d) / (w_c + w_d), w = |Radon weight|;
+        // mu = |apex X| / |apex opposite|; scaling by 1 / mu about the apex takes X to the
+        // opposite vertex and the other diagonal's line through it
+        float lam[4] = float[4](tests.w, -tests.z, tests.y, -tests.x);
+        float wa = abs(lam[q0]), wb = abs(lam[q1]), wc = abs(lam[q2]), wd = abs(lam[q3]);
+        float mu_a = wb / (wa + wb), mu_c = wd / (wc + wd);
+        int apex = q0, u = q2, w = q3;
+        float mu = mu_a;
+        if (1.0 - mu_a > mu) { apex = q1; mu = 1.0 - mu_a; }
+        if (mu_c > mu) { apex = q2; u = q0; w = q1; mu = mu_c; }
+        if (1.0 - mu_c > mu) { apex = q3; u = q0; w = q1; mu = 1.0 - mu_c; }
+        put(apex); put_on(apex, u, 1.0 / mu); put_on(apex, w, 1.0 / mu);
     } else if (cls == 3) {  // t on edge uw, z off: the triangle u w z
         put(q1); put(q2); put(q3);
     } else {                // t over t2: the triangle t z1 z2
