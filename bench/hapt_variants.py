@@ -8,7 +8,8 @@ with VTK PT, so that each one's ratio to VTK is measured under the same load:
 
 A variant's KEY=VALUE pairs are GLSL defines handed to the renderer's ``extra_defines`` (bench
 probes and switches of the shaders), except ``integration`` / ``null`` (render arguments) and
-``silhouette=0|1`` (the renderer's attribute: orthographic DVR by silhouette or by the fan).
+``silhouette=0|1`` (the renderer's attribute: orthographic DVR by silhouette or by the fan) and
+``psi_resolution=N`` (a constructor argument).
 Environment variables (``LP_NUM_THREADS``) are per process: run the bench once per setting.
 ``--variant hapt`` (no pairs) is the renderer as shipped. Image error of each variant against
 ``core.volume.reference`` on the first view (footprint PSNR, RGB over black); ``--reference-cache
@@ -35,20 +36,24 @@ from hapt_vs_vtk import _median_row, _timed, psnr, scene  # noqa: E402
 RENDER_KEYS = ("integration", "null")
 #: renderer attributes a variant may set (0 / 1)
 ATTRIBUTES = ("silhouette",)
+#: HaptRenderer constructor arguments a variant may set (integers)
+CONSTRUCTOR = ("psi_resolution",)
 
 
 def parse_variant(text: str):
     name, _, rest = text.partition(":")
-    defines, render_kw, attributes = {}, {}, {}
+    defines, render_kw, attributes, constructor = {}, {}, {}, {}
     for pair in filter(None, rest.split(",")):
         key, _, value = pair.partition("=")
         if key in RENDER_KEYS:
             render_kw[key] = value
         elif key in ATTRIBUTES:
             attributes[key] = bool(int(value))
+        elif key in CONSTRUCTOR:
+            constructor[key] = int(value)
         else:
             defines[key] = value or 1
-    return name, defines, render_kw, attributes
+    return name, defines, render_kw, attributes, constructor
 
 
 def main(argv=None):
@@ -71,8 +76,8 @@ def main(argv=None):
     load = LoadMonitor()
     variants = {}
     for text in args.variant or ["hapt"]:
-        name, defines, render_kw, attributes = parse_variant(text)
-        r = HaptRenderer(vol)
+        name, defines, render_kw, attributes, constructor = parse_variant(text)
+        r = HaptRenderer(vol, **constructor)
         r.extra_defines = defines
         for key, value in attributes.items():
             setattr(r, key, value)

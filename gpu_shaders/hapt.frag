@@ -42,6 +42,8 @@ uniform float tf_size;
 uniform float psi_size;
 out vec4 frag_colour;
 
+// tf_texture: the TF finely resampled and unfiltered (core.render.common.fine_tf_texture), or
+// the table itself, linearly filtered; the same lookup serves both
 vec4 transfer(float s) {
     return texture(tf_texture, vec2(clamp(s, 0.0, 1.0) * (tf_size - 1.0) / tf_size + 0.5 / tf_size, 0.5));
 }

@@ -26,6 +26,9 @@ import functools
 import numpy as np
 
 TF_SIZE = 256
+#: samples of the finely resampled transfer function HAPT looks up without filtering
+#: (:func:`fine_tf_texture`; GL 4.1 guarantees textures this wide)
+TF_FINE_SAMPLES = 16384
 
 
 def transfer_table(tf) -> np.ndarray:
@@ -56,6 +59,34 @@ def tf_texture(ctx, tf, texture=None):
         texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
         texture.repeat_x = texture.repeat_y = False
     texture.write(table.tobytes())
+    return texture
+
+
+def fine_tf_texture(ctx, tf, texture=None, samples: int = TF_FINE_SAMPLES):
+    """The transfer function's piecewise-linear interpolation (what :func:`tf_texture`'s linear
+    filter returns) sampled at ``samples`` equally spaced scalars, as a ``samples x 1`` RGBA32F
+    texture with NEAREST filtering: the same lookup, ``s * (M-1)/M + .5/M``, returns the nearest
+    sample, off the filtered value by at most half a fine step (for 256 entries and 16384
+    samples, 1/128 of the difference between two neighbouring entries; hardware filters weigh
+    texels to 1/256). On llvmpipe an unfiltered lookup costs a quarter of the texel fetches
+    and none of the weighting (docs/benchmarks.md, "Making HAPT faster"). A table of ``samples``
+    entries or more, or a context whose textures are narrower, gets :func:`tf_texture`."""
+    table = transfer_table(tf)
+    samples = min(int(samples), int(ctx.info.get("GL_MAX_TEXTURE_SIZE", samples)))
+    if len(table) >= samples:
+        return tf_texture(ctx, table, texture)
+    grid = np.linspace(0.0, 1.0, len(table))
+    at = np.linspace(0.0, 1.0, samples)
+    fine = np.stack([np.interp(at, grid, table[:, c]) for c in range(4)], axis=1).astype(np.float32)
+    import moderngl
+
+    if texture is None or texture.size != (samples, 1) or texture.filter[0] != moderngl.NEAREST:
+        if texture is not None:
+            texture.release()
+        texture = ctx.texture((samples, 1), 4, dtype="f4")
+        texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        texture.repeat_x = texture.repeat_y = False
+    texture.write(fine.tobytes())
     return texture
 
 

@@ -62,8 +62,8 @@ from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import COLLINEAR_PX, glsl_table
-from .common import (bind_tables, draw_back_to_front, psi_texture, set_viewport_uniform,
-                     stage_timings, tf_texture, sized_target, transfer_table)
+from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
+                     set_viewport_uniform, sized_target, stage_timings, transfer_table)
 from .errors import HaptError
 from .hapt_sort import SORTS, centroid_order_fast, depth_order, sort_cells
 from .hapt_upload import RECORD_BYTES, CellRecords
@@ -136,7 +136,7 @@ class HaptRenderer:
         # the budget covers everything allocated here: resident vertices, psi and TF textures,
         # the RGBA32F target (reserved for up to max_image_pixels) and the cell records
         self._target_reserve = int(max_image_pixels) * 16
-        reserved = self._allocated["psi_texture"] + 256 * 16 + self._target_reserve
+        reserved = self._allocated["psi_texture"] + TF_FINE_SAMPLES * 16 + self._target_reserve
         self.records = CellRecords(self.ctx, volume, fetch, budget_bytes, reserved, self._allocated,
                                    chunk_cells=chunk_cells, resident=resident)
 
@@ -280,14 +280,15 @@ class HaptRenderer:
         persp = bool(camera.is_perspective)
         prog, key = self._program(mode, integration, null, persp, len(iso_values))
         vao = self.records.vertex_array(key, prog)
-        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
-        self._allocated["tf_texture"] = table.nbytes
+        self._tf_tex = fine_tf_texture(ctx, table, self._tf_tex)
+        tf_samples = self._tf_tex.size[0]
+        self._allocated["tf_texture"] = tf_samples * 16
         prog["view"].write(camera.gl_matrix(camera.view))
         if "proj" in prog:
             proj = camera.without_far_plane() if mode == "iso" else camera.projection
             prog["proj"].write(camera.gl_matrix(proj))
         set_viewport_uniform(prog, camera)
-        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
+        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
         if mode != "dvr" and not null:
             n = len(iso_values)
             vals = np.zeros(MAX_ISO, dtype=np.float32)

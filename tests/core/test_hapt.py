@@ -552,3 +552,25 @@ def test_silhouette_leaves_out_zero_volume_cells():
     assert np.abs(sil[:, flat_px]).max() == 0.0
     assert sil[..., 3].max() > 0.3
     assert np.abs(sil - fan).max() < 1e-4
+
+
+def test_fine_transfer_function_is_the_linear_filter_to_half_a_fine_step():
+    """HAPT looks the TF up unfiltered in a 16384-sample resampling of its piecewise-linear
+    interpolation (core.render.common.fine_tf_texture): every nearest lookup is within half a
+    fine step of the linear filter's value, for a TF with steep and flat parts."""
+    from core.render.common import TF_FINE_SAMPLES, fine_tf_texture
+
+    rng = np.random.default_rng(3)
+    table = np.cumsum(rng.uniform(-0.05, 0.05, (256, 4)), axis=0).astype(np.float32)
+    table[:, 3] = np.abs(table[:, 3]) * 4.0
+    table[100:110] = table[100]  # a flat stretch
+    tex = fine_tf_texture(get_context(), table)
+    fine = np.frombuffer(tex.read(), dtype=np.float32).reshape(-1, 4)
+    assert len(fine) == TF_FINE_SAMPLES
+    s = rng.uniform(0.0, 1.0, 20000)
+    looked_up = fine[np.floor(s * (TF_FINE_SAMPLES - 1) + 0.5).astype(int)]  # the shader's texel
+    grid = np.linspace(0.0, 1.0, 256)
+    exact = np.stack([np.interp(s, grid, table[:, c]) for c in range(4)], axis=1)
+    step = np.abs(np.diff(table, axis=0)).max(axis=0) * 255.0 / (TF_FINE_SAMPLES - 1)
+    assert np.all(np.abs(looked_up - exact) <= 0.5 * step + 1e-6)
+    tex.release()
