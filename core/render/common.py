@@ -48,17 +48,22 @@ def tf_texture(ctx, tf, texture=None):
     Reuses ``texture`` when it has the right size. Sample it at ``s * (N-1)/N + .5/N`` so that
     s = 0 and s = 1 hit the first and last entries' centres.
     """
-    table = transfer_table(tf)
-    n = len(table)
-    if texture is None or texture.size != (n, 1):
+    import moderngl
+
+    return _row_texture(ctx, transfer_table(tf), texture, moderngl.LINEAR)
+
+
+def _row_texture(ctx, rows: np.ndarray, texture, filter_mode):
+    """``rows`` (M, 4) float32 written into an ``M x 1`` RGBA32F clamped texture filtered by
+    ``filter_mode``: ``texture`` when it has that size and filter, else a new one (the old one
+    released)."""
+    if texture is None or texture.size != (len(rows), 1) or texture.filter[0] != filter_mode:
         if texture is not None:
             texture.release()
-        import moderngl
-
-        texture = ctx.texture((n, 1), 4, dtype="f4")
-        texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        texture = ctx.texture((len(rows), 1), 4, dtype="f4")
+        texture.filter = (filter_mode, filter_mode)
         texture.repeat_x = texture.repeat_y = False
-    texture.write(table.tobytes())
+    texture.write(np.ascontiguousarray(rows, dtype=np.float32).tobytes())
     return texture
 
 
@@ -77,17 +82,10 @@ def fine_tf_texture(ctx, tf, texture=None, samples: int = TF_FINE_SAMPLES):
         return tf_texture(ctx, table, texture)
     grid = np.linspace(0.0, 1.0, len(table))
     at = np.linspace(0.0, 1.0, samples)
-    fine = np.stack([np.interp(at, grid, table[:, c]) for c in range(4)], axis=1).astype(np.float32)
+    fine = np.stack([np.interp(at, grid, table[:, c]) for c in range(4)], axis=1)
     import moderngl
 
-    if texture is None or texture.size != (samples, 1) or texture.filter[0] != moderngl.NEAREST:
-        if texture is not None:
-            texture.release()
-        texture = ctx.texture((samples, 1), 4, dtype="f4")
-        texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        texture.repeat_x = texture.repeat_y = False
-    texture.write(fine.tobytes())
-    return texture
+    return _row_texture(ctx, fine, texture, moderngl.NEAREST)
 
 
 @functools.lru_cache(maxsize=4)
