@@ -99,14 +99,16 @@ def psi_values(resolution: int = 512) -> np.ndarray:
     return table
 
 
-def psi_texture(ctx, resolution: int = 512, table: np.ndarray | None = None):
-    """The psi table as an R x R R32F texture with linear filtering, clamped to edge."""
+def psi_texture(ctx, resolution: int = 512, table: np.ndarray | None = None, nearest: bool = False):
+    """The psi table as an R x R R32F texture with linear filtering (``nearest``: unfiltered, the
+    same lookup ``gamma + .5 / R`` then returns the entry nearest to gamma), clamped to edge."""
     import moderngl
 
     table = psi_values(resolution) if table is None else np.ascontiguousarray(table, dtype=np.float32)
     r = table.shape[0]
     tex = ctx.texture((r, r), 1, data=table.tobytes(), dtype="f4")
-    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    mode = moderngl.NEAREST if nearest else moderngl.LINEAR
+    tex.filter = (mode, mode)
     tex.repeat_x = tex.repeat_y = False
     return tex
 

@@ -95,7 +95,7 @@ class HaptRenderer:
     """
 
     def __init__(self, volume: TetVolume, *, fetch: str = "attributes", budget_bytes: int = 256 << 20,
-                 psi_resolution: int = 512, chunk_cells: int | None = None,
+                 psi_resolution: int = 1024, chunk_cells: int | None = None,
                  max_image_pixels: int = 1024 * 1024, resident: bool | None = None, ctx=None):
         # GPU objects made before a failure (e.g. the budget check) are released, not leaked
         self._programs = {}
@@ -126,7 +126,10 @@ class HaptRenderer:
         #: False: the thick-vertex fan of hapt_dvr.geom (3-4 triangles), kept for perspective,
         #: 'dvr+iso' and comparisons (bench/hapt_variants.py)
         self.silhouette = True
-        self._psi_tex = psi_texture(self.ctx, psi_resolution)
+        # psi looked up unfiltered: its error is weighted by the colour change along the segment
+        # (C = F (1 - zeta) + (B - F)(psi - zeta)), so the nearest of 1024^2 entries images as
+        # well as the filtered 512^2 table (docs/benchmarks.md, "Making HAPT faster")
+        self._psi_tex = psi_texture(self.ctx, psi_resolution, nearest=True)
         self.psi_resolution = psi_resolution
         self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
         self._order_key = None
