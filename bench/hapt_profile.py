@@ -13,7 +13,8 @@ with a child at the default count). Per variant: frame, sort, draw, readback and
   draw) and the shaded fragments per second of draw time;
 * ``target_rgba16f`` -- the same render into an RGBA16F target instead of RGBA32F (bench-only:
   ``RenderTarget``'s texture dtype patched; half the bytes per blend, coarser image);
-* ``psi_128`` -- a 128^2 psi table instead of 512^2 (texture cache footprint of the psi fetch);
+* ``psi_128`` -- a 128^2 psi table instead of the default 1024^2, both looked up unfiltered
+  (texture cache footprint of the psi fetch; 128^2 costs image quality);
 * ``threads`` -- ``LP_NUM_THREADS`` = 1, 2, 4 (llvmpipe's rasteriser threads), children.
 
     python bench/hapt_profile.py [--frames 6] [--threads 1,2,4] [--no-threads]
