@@ -26,6 +26,9 @@ import functools
 import numpy as np
 
 TF_SIZE = 256
+#: samples of the finely resampled transfer function HAPT looks up without filtering
+#: (:func:`fine_tf_texture`; GL 4.1 guarantees textures this wide)
+TF_FINE_SAMPLES = 16384
 
 
 def transfer_table(tf) -> np.ndarray:
@@ -45,18 +48,44 @@ def tf_texture(ctx, tf, texture=None):
     Reuses ``texture`` when it has the right size. Sample it at ``s * (N-1)/N + .5/N`` so that
     s = 0 and s = 1 hit the first and last entries' centres.
     """
-    table = transfer_table(tf)
-    n = len(table)
-    if texture is None or texture.size != (n, 1):
+    import moderngl
+
+    return _row_texture(ctx, transfer_table(tf), texture, moderngl.LINEAR)
+
+
+def _row_texture(ctx, rows: np.ndarray, texture, filter_mode):
+    """``rows`` (M, 4) float32 written into an ``M x 1`` RGBA32F clamped texture filtered by
+    ``filter_mode``: ``texture`` when it has that size and filter, else a new one (the old one
+    released)."""
+    if texture is None or texture.size != (len(rows), 1) or texture.filter[0] != filter_mode:
         if texture is not None:
             texture.release()
-        import moderngl
-
-        texture = ctx.texture((n, 1), 4, dtype="f4")
-        texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        texture = ctx.texture((len(rows), 1), 4, dtype="f4")
+        texture.filter = (filter_mode, filter_mode)
         texture.repeat_x = texture.repeat_y = False
-    texture.write(table.tobytes())
+    texture.write(np.ascontiguousarray(rows, dtype=np.float32).tobytes())
     return texture
+
+
+def fine_tf_texture(ctx, tf, texture=None, samples: int = TF_FINE_SAMPLES):
+    """The transfer function's piecewise-linear interpolation (what :func:`tf_texture`'s linear
+    filter returns) sampled at ``samples`` equally spaced scalars, as a ``samples x 1`` RGBA32F
+    texture with NEAREST filtering: the same lookup, ``s * (M-1)/M + .5/M``, returns the nearest
+    sample, off the filtered value by at most half a fine step (for 256 entries and 16384
+    samples, 1/128 of the difference between two neighbouring entries; hardware filters weigh
+    texels to 1/256). On llvmpipe an unfiltered lookup costs a quarter of the texel fetches
+    and none of the weighting (docs/benchmarks.md, "Making HAPT faster"). A table of ``samples``
+    entries or more, or a context whose textures are narrower, gets :func:`tf_texture`."""
+    table = transfer_table(tf)
+    samples = min(int(samples), int(ctx.info.get("GL_MAX_TEXTURE_SIZE", samples)))
+    if len(table) >= samples:
+        return tf_texture(ctx, table, texture)
+    grid = np.linspace(0.0, 1.0, len(table))
+    at = np.linspace(0.0, 1.0, samples)
+    fine = np.stack([np.interp(at, grid, table[:, c]) for c in range(4)], axis=1)
+    import moderngl
+
+    return _row_texture(ctx, fine, texture, moderngl.NEAREST)
 
 
 @functools.lru_cache(maxsize=4)
@@ -70,14 +99,16 @@ def psi_values(resolution: int = 512) -> np.ndarray:
     return table
 
 
-def psi_texture(ctx, resolution: int = 512, table: np.ndarray | None = None):
-    """The psi table as an R x R R32F texture with linear filtering, clamped to edge."""
+def psi_texture(ctx, resolution: int = 512, table: np.ndarray | None = None, nearest: bool = False):
+    """The psi table as an R x R R32F texture with linear filtering (``nearest``: unfiltered, the
+    same lookup ``gamma + .5 / R`` then returns the entry nearest to gamma), clamped to edge."""
     import moderngl
 
     table = psi_values(resolution) if table is None else np.ascontiguousarray(table, dtype=np.float32)
     r = table.shape[0]
     tex = ctx.texture((r, r), 1, data=table.tobytes(), dtype="f4")
-    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    mode = moderngl.NEAREST if nearest else moderngl.LINEAR
+    tex.filter = (mode, mode)
     tex.repeat_x = tex.repeat_y = False
     return tex
 
