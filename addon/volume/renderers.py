@@ -11,6 +11,8 @@ offers only what an algorithm renders. Each entry renders a normalised
   (thesis 3.3, appendices C, D): volume; IPTINT iso-surfaces alone or in the volume.
 * Reference -- ``core.volume.reference.render_reference``: the exact CPU ray caster (thesis 3.1,
   appendix B), DVR only.
+* VF-Ray -- ``core.render.vfray`` (thesis 3.1): exact ray casting in GL compute shaders, DVR; needs
+  OpenGL 4.3 compute and storage buffers (``vfray.capability_problem`` says what is missing).
 """
 from __future__ import annotations
 
@@ -69,6 +71,7 @@ def release_session(session: dict) -> None:
     session.pop("hapt_pixels", None)
     if r is not None:
         r.release()
+    _vfray_release(session)
 
 
 def _ptint_adapter(render_ptint, variant):
@@ -79,6 +82,26 @@ def _ptint_adapter(render_ptint, variant):
         return render_ptint(volume, camera, tf, variant=variant, sort=sort, **kw)
 
     return render
+
+
+def _vfray_adapter(vfray):
+    def render(volume, camera, tf, *, mode, iso, integration, sort, session=None):
+        problem = vfray.capability_problem()
+        if problem:
+            raise ValueError(problem)
+        if session is None:
+            return vfray.render_vfray(volume, camera, tf)
+        # one renderer per loaded volume: a time step on the same mesh replaces only the scalars
+        session["vfray"] = vfray.reuse_renderer(session.get("vfray"), volume, camera)
+        return session["vfray"].render(camera, tf)
+
+    return render
+
+
+def _vfray_release(session: dict) -> None:
+    r = session.pop("vfray", None)
+    if r is not None:
+        r.release()
 
 
 def _reference_adapter(render_reference):
@@ -108,6 +131,9 @@ def _algorithms() -> list[Algorithm]:
                   "thesis's Basic)", _ptint_adapter(render_ptint, "pt"), ("dvr",), ()),
         Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
                   "volume only", _reference_adapter(render_reference), ("dvr",), ()),
+        Algorithm("VFRAY", "VF-Ray", "Visible-Face Driven Ray Casting on the GPU (thesis 3.1): exact, "
+                  "volume only; needs OpenGL 4.3 compute shaders", _vfray_adapter(_core("render.vfray")),
+                  ("dvr",), ()),
     ]
 
 

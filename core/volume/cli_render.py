@@ -33,7 +33,7 @@ RENDERERS: dict[str, Callable] = {}
 #: name -> add_arguments(parser) adding that renderer's own flags to ``render``
 ARGUMENT_HOOKS: dict[str, Callable] = {}
 #: Modules (relative to ``core``) asked to register renderers through ``register_cli``.
-PLUGIN_MODULES = ("render.hapt", "render.ptint")
+PLUGIN_MODULES = ("render.hapt", "render.ptint", "render.vfray")
 
 
 def register_renderer(name: str, fn: Callable, add_arguments: Callable | None = None) -> None:

@@ -1,0 +1,505 @@
+"""VF-Ray-GPU: Visible-Face Driven Ray Casting as GL compute shaders (thesis 3.1, Figs. 3.2-3.5,
+appendix B; tables 5.2-5.4).
+
+Data (resident SSBOs, thesis Fig. 3.3): ``vertList`` (positions, and the normalised scalars in
+their own buffer so a time step uploads only them), ``tetList`` (the vertex indices of each
+tetrahedron, whose order defines its faces: face ``fi`` = ``(v_i, v_{i+1}, v_{i+2})``),
+``conTet`` (the neighbour across each face, the tetrahedron itself on the boundary) and
+``extFaces`` (``t * 4 + fi``), built by :mod:`core.render.vfray_mesh`.
+
+Per frame (one compute dispatch each, ``gpu_shaders/vfray_*.comp``):
+
+0. ``vfray_transform``: the vertices in view space (every predicate then reads the same floats).
+1. ``vfray_faces`` (first kernel): the visible external faces and their z and scalar plane
+   equations (face creation), appended to ``visFaces``.
+2. ``vfray_project`` (second kernel): each visible face projected and its pixel bounding box cut
+   into tiles (``projVisFaces`` work items).
+3. ``vfray_cast`` (third kernel, dispatched indirectly, one workgroup per tile): the visible set
+   by the point-inside-triangle test, then one ray per visible-face pixel through ``conTet``,
+   internal faces created on the way and reused through the per-invocation ``computedFaces``
+   hash keyed by the face centroid's z; every cell segment (sf, sb, l) integrated by partial
+   pre-integration with the psi table of HAPT (:func:`core.render.common.psi_texture`), split
+   where the transfer function's slope changes so each piece is exact.
+   With a perspective eye inside the mesh, ``vfray_eye`` casts one ray per pixel from the
+   tetrahedron containing the eye.
+4. ``vfray_resolve``: the runs of each pixel (one per entry of its ray into the mesh: non-convex
+   meshes enter several times) composited front to back by entry depth.
+
+Degenerate hits (rays through vertices and edges) are decided by exact orientation predicates
+with Simulation of Simplicity instead of the thesis's ray perturbation: the decision for an edge
+is a function of the edge and the ray only, so every cell around it agrees, no ray is lost or
+counted twice (``vfray_common.glsl``). Early ray termination: a ray stops once its opacity
+reaches ``max_opacity`` (default 0.995; 1.0 turns it off). The output is the house image:
+premultiplied RGBA float32 (H, W, 4), row 0 at the bottom, rays through pixel centres.
+
+GPU memory: the resident mesh (:attr:`VFRayRenderer.mesh_bytes`, about 38-40 bytes per
+tetrahedron as in thesis table 5.2) plus per-frame lists whose size follows the image (visible
+faces, tiles, ray runs, the image); everything allocated is counted in :attr:`gpu_bytes` and kept
+within ``budget_bytes``. A mesh whose data does not fit is refused with a :class:`VFRayError`
+naming the budget; the lists grow (within the budget) when a frame needs more, and a frame that
+cannot fit is refused the same way.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..gpu import ShaderError, get_context, shader_source
+from .common import composite_background, psi_texture, tf_texture, transfer_table
+from .vfray_mesh import MAX_TETS, CameraError, TetLocator, gpu_mesh, ray_frame, transfer_kinks
+
+REQUIRED_GL = 430
+#: shader storage buffer bindings used (``vfray_common.glsl``) and the most one kernel reads
+N_BINDINGS, N_ACTIVE_BLOCKS = 14, 8
+#: SSBO binding of each buffer (``vfray_common.glsl``)
+BINDINGS = ("positions", "scalars", "view_vertices", "tet_list", "con_tet", "ext_faces", "vis_faces",
+            "work_items", "counters", "rays", "ray_rgba", "heads", "image", "tables")
+TILE = (16, 16)
+DEFAULT_MAX_OPACITY = 0.995
+N_COUNTERS = 16
+# counters[] (vfray_common.glsl)
+C_VISIBLE, C_WORK, C_RAYS, C_CELLS_LO, C_CELLS_HI, C_LOST, C_TERMINATED, C_EYE, C_CAST = (
+    0, 1, 4, 5, 6, 7, 8, 9, 10)
+#: bytes per entry of the per-frame lists: a tile; a ray (its start and link, its run's colour)
+WORK_BYTES, RAY_BYTES = 16, 32 + 16
+#: default tolerance of the transfer function's piecewise-linear breakpoints (a fraction of each
+#: channel's range; docs/benchmarks.md, VF-Ray: error and pieces per cell against it)
+TF_TOLERANCE = 1e-3
+
+
+class VFRayError(ValueError):
+    """Bad arguments, or what the mesh / frame needs exceeds the GPU budget or the context."""
+
+
+def capability_problem(ctx=None) -> str | None:
+    """Why the GL context cannot run VF-Ray (``None`` if it can): OpenGL 4.3 compute shaders,
+    :data:`N_BINDINGS` shader storage buffer bindings, :data:`N_ACTIVE_BLOCKS` per compute shader."""
+    try:
+        ctx = ctx or get_context()
+    except Exception as exc:  # the context itself is missing: say so
+        return f"VF-Ray needs an OpenGL 4.3 context with compute shaders: {exc}"
+    version = int(getattr(ctx, "version_code", 0))
+    name = ctx.info.get("GL_RENDERER", "?") if hasattr(ctx, "info") else "?"
+    if version < REQUIRED_GL:
+        return (f"VF-Ray needs OpenGL 4.3 compute shaders and shader storage buffers; this "
+                f"context is OpenGL {version // 100}.{version % 100 // 10} ({name})")
+    blocks = int(ctx.info.get("GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS", 0) or 0)
+    bindings = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS", 0) or 0)
+    if blocks < N_ACTIVE_BLOCKS or bindings < N_BINDINGS:
+        return (f"VF-Ray needs {N_ACTIVE_BLOCKS} shader storage buffers in a compute shader and "
+                f"{N_BINDINGS} bindings; {name} offers {blocks} and {bindings}")
+    return None
+
+
+def load_compute(ctx, name: str, defines: dict | None = None):
+    """A compute program from ``gpu_shaders/<name>``; a compile error names the file."""
+    import moderngl
+
+    source = shader_source(name, defines)
+    try:
+        return ctx.compute_shader(source)
+    except moderngl.Error as exc:
+        raise ShaderError(f"{name}: compile/link error\n{exc}") from exc
+
+
+def _set(prog, **values):
+    """Set the uniforms a program uses (inactive ones are skipped)."""
+    for key, value in values.items():
+        if key in prog:
+            prog[key].value = value
+
+
+class VFRayRenderer:
+    """GPU resources of VF-Ray-GPU for one volume: the resident mesh, the kernels, the per-frame
+    lists. ``render(camera, tf)`` -> ``(image, timings)``. Reuse one renderer across frames and
+    views; a time step changes only the scalars (:meth:`set_scalars`)."""
+
+    def __init__(self, volume, *, budget_bytes: int = 256 << 20, max_image_pixels: int = 1 << 20,
+                 hash_size: int = 32, local_size: int = 16, rays_per_thread: int = 4,
+                 reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 512,
+                 ctx=None):
+        self._buffers: dict = {}
+        self._programs: dict = {}
+        self._tf_tex = self._psi_tex = None
+        #: the transfer function is split where it departs from linear by more than this
+        #: fraction of a channel's range (:func:`vfray_mesh.transfer_breakpoints`); None: never
+        self.tf_tolerance = tf_tolerance
+        #: extra GLSL defines for every kernel (bench probes), set before the first render
+        self.extra_defines: dict = {}
+        try:
+            self._setup(volume, budget_bytes, max_image_pixels, hash_size, local_size,
+                        rays_per_thread, reorder, psi_resolution, ctx)
+        except BaseException:
+            self.release()
+            raise
+
+    def _setup(self, volume, budget_bytes, max_image_pixels, hash_size, local_size, rays_per_thread,
+               reorder, psi_resolution, ctx):
+        if volume.n_tets == 0:
+            raise VFRayError(f"{volume.source or volume.name}: the volume has no tetrahedra")
+        if hash_size < 0 or (hash_size & (hash_size - 1)):
+            raise VFRayError(f"hash_size must be 0 or a power of two, got {hash_size}")
+        if local_size not in (8, 16, 32, 64):
+            raise VFRayError(f"local_size must be 8, 16, 32 or 64, got {local_size}")
+        if not 1 <= rays_per_thread <= 64:
+            raise VFRayError(f"rays_per_thread must be in [1, 64], got {rays_per_thread}")
+        self.rays_per_thread = int(rays_per_thread)
+        self.ctx = ctx or get_context()
+        problem = capability_problem(self.ctx)
+        if problem:
+            raise VFRayError(problem)
+        self.volume = volume
+        self.hash_size, self.local_size = int(hash_size), int(local_size)
+        self.budget_bytes = int(budget_bytes)
+        self.max_block = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27) or 1 << 27)
+        self.psi_resolution = int(psi_resolution)
+        self._allocated: dict = {}
+        self._locator = None
+        if volume.n_tets > MAX_TETS:
+            raise VFRayError(f"{volume.source or volume.name}: VF-Ray handles up to {MAX_TETS:,} "
+                             f"tetrahedra, the mesh has {volume.n_tets:,}")
+        self.mesh = gpu_mesh(volume, reorder=reorder)
+        self.n_ext_faces = int(len(self.mesh.ext_faces))
+        n, m = volume.n_vertices, volume.n_tets
+        # the resident mesh (thesis table 5.2's bytes per tetrahedron) and the smallest frame
+        # lists (one visible face per external face; the image reserve) must fit the budget
+        self.mesh_bytes = 12 * n + 4 * n + 16 * n + 32 * m + 4 * self.n_ext_faces
+        self.max_image_pixels = int(max_image_pixels)
+        #: the scalar array whose values are on the GPU (:func:`reuse_renderer`)
+        self.scalars_of = volume.scalars
+        self._image_reserve = int(max_image_pixels) * (16 + 4)
+        fixed = (self.mesh_bytes + 32 * self.n_ext_faces + self.psi_resolution ** 2 * 4 + 256 * 16
+                 + 2 * 256 * 4 + N_COUNTERS * 4)
+        if fixed + self._image_reserve > self.budget_bytes:
+            raise VFRayError(
+                f"{volume.source or volume.name}: VF-Ray needs {fixed + self._image_reserve:,} bytes "
+                f"of GPU memory for this mesh ({m:,} tetrahedra, {self.mesh_bytes / m:.1f} bytes per "
+                f"tetrahedron resident) and a {max_image_pixels:,}-pixel image, over the GPU budget "
+                f"of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
+        self._new_buffer("positions", self.mesh.positions.tobytes())
+        self._new_buffer("scalars", reserve=4 * n)
+        self._new_buffer("view_vertices", reserve=16 * n)
+        self._new_buffer("tet_list", self.mesh.tets.tobytes())
+        self._new_buffer("con_tet", self.mesh.con_tet.tobytes())
+        self._new_buffer("ext_faces", self.mesh.ext_faces.tobytes())
+        self._new_buffer("vis_faces", reserve=32 * max(1, self.n_ext_faces))
+        self._new_buffer("counters", reserve=N_COUNTERS * 4)
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
+        self._image_size = None
+        self._capacity = {"work_items": 0, "rays": 0}
+        self.set_scalars(volume.normalized_scalars)
+
+    # ------------------------------------------------------------------ memory
+    def _new_buffer(self, name, data=None, reserve=0):
+        size = len(data) if data is not None else int(reserve)
+        if size > self.max_block:
+            raise VFRayError(f"{self.volume.source or self.volume.name}: the {name} buffer needs "
+                             f"{size:,} bytes, over this context's shader storage block limit of "
+                             f"{self.max_block:,} bytes")
+        old = self._buffers.pop(name, None)
+        if old is not None:
+            old.release()
+        buf = self.ctx.buffer(data) if data is not None else self.ctx.buffer(reserve=max(4, size))
+        self._buffers[name] = buf
+        self._allocated[name] = max(4, size)
+        return buf
+
+    @property
+    def gpu_bytes(self) -> int:
+        """Bytes of GPU memory this renderer holds (buffers and textures)."""
+        return int(sum(self._allocated.values()))
+
+    @property
+    def bytes_per_tet(self) -> float:
+        """Resident mesh bytes per tetrahedron (thesis table 5.2: 38 for VF-Ray-GPU)."""
+        return self.mesh_bytes / self.volume.n_tets
+
+    def _frame_lists(self, width, height, **capacity):
+        """(Re)allocate the per-frame lists for an image and list capacities (``work_items``,
+        ``rays``: entries), within the budget."""
+        cap = {**self._capacity, **{k: int(v) for k, v in capacity.items()}}
+        pixels = width * height
+        per_frame = ("work_items", "rays", "ray_rgba", "heads", "image")
+        need = (self.gpu_bytes - sum(self._allocated.get(k, 0) for k in per_frame)
+                + WORK_BYTES * cap["work_items"] + RAY_BYTES * cap["rays"] + 20 * pixels)
+        if need > self.budget_bytes:
+            raise VFRayError(
+                f"{self.volume.source or self.volume.name}: a {width}x{height} VF-Ray frame needs "
+                f"{need:,} bytes of GPU memory ({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
+                f"over the GPU budget of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
+        if self._image_size != (width, height):
+            self._new_buffer("heads", reserve=4 * pixels)
+            self._new_buffer("image", reserve=16 * pixels)
+            self._image_size = (width, height)
+        if cap["work_items"] != self._capacity["work_items"]:
+            self._new_buffer("work_items", reserve=WORK_BYTES * cap["work_items"])
+        if cap["rays"] != self._capacity["rays"]:
+            self._new_buffer("rays", reserve=32 * cap["rays"])
+            self._new_buffer("ray_rgba", reserve=16 * cap["rays"])
+        self._capacity = cap
+
+    # ------------------------------------------------------------------ data
+    def set_scalars(self, normalized_scalars) -> None:
+        """Replace the per-vertex normalised scalars (one step of a time series): the only upload."""
+        s = np.ascontiguousarray(normalized_scalars, dtype=np.float32)
+        if s.shape != (self.volume.n_vertices,):
+            raise VFRayError(f"expected {self.volume.n_vertices} scalars, got {s.shape}")
+        self._buffers["scalars"].write(np.ascontiguousarray(s[self.mesh.vertex_order]).tobytes())
+        self._scalars = s
+
+    def _program(self, name, perspective):
+        key = (name, perspective)
+        if key not in self._programs:
+            defines = {"HASH_SIZE": self.hash_size, "LOCAL_SIZE": self.local_size,
+                       "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread}
+            if perspective:
+                defines["PERSPECTIVE"] = 1
+            defines.update(self.extra_defines)
+            self._programs[key] = load_compute(self.ctx, f"vfray_{name}.comp", defines)
+        return self._programs[key]
+
+    def _bind(self):
+        for binding, name in enumerate(BINDINGS):
+            self._buffers[name].bind_to_storage_buffer(binding)
+
+    def _eye(self, camera):
+        """(view matrix, eye tet, eye scalar): for a perspective eye inside the mesh the eye is
+        nudged off the faces of its cell by 1e-5 of the way to the cell's centroid (no ray may
+        start on a face, edge or vertex), moving the view by the same amount."""
+        view = np.asarray(camera.view, dtype=np.float64)
+        if not camera.is_perspective:
+            return view, -1, 0.0
+        if self._locator is None:
+            self._locator = TetLocator(self.volume)
+        eye = camera.eye
+        tet, bary = self._locator.locate(eye)
+        if tet < 0:
+            return view, -1, 0.0
+        if bary.min() < 1e-6:
+            centroid = self._locator.corners[tet].mean(axis=0)
+            moved = eye + 1e-5 * (centroid - eye)
+            view = view.copy()
+            view[:3, 3] -= view[:3, :3] @ (moved - eye)
+            eye = moved
+            bary = self._locator.barycentric(tet, eye)
+        scalar = float(np.dot(bary, self._scalars[self.volume.tets[tet]].astype(np.float64)))
+        return view, int(self.mesh.tet_rank[tet]), scalar
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, camera, tf, *, max_opacity: float = DEFAULT_MAX_OPACITY, background=None,
+               profile: bool = False):
+        """Render one frame. ``max_opacity``: early ray termination threshold (1.0: off).
+        Returns ``(image, timings)``: image float32 (H, W, 4) premultiplied, row 0 bottom;
+        timings: frame_ms (from the call to the image in host memory), cells_visited (cell
+        segments walked), rays (visible-set pixels and eye rays), visible_faces, tiles, runs,
+        rays_terminated (stopped by early termination), lost_rays (0 unless the walk failed),
+        eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times
+        (transform_ms, faces_ms, project_ms, cast_ms, resolve_ms, readback_ms: each stage
+        finished before the next starts, so frame_ms is a little longer)."""
+        import moderngl
+
+        if not 0.0 < max_opacity <= 1.0:
+            raise VFRayError(f"max_opacity must be in (0, 1], got {max_opacity}")
+        if max(camera.width, camera.height) > 32767:
+            raise VFRayError(f"images up to 32767 pixels a side, got {camera.width}x{camera.height}")
+        t_start = time.perf_counter()
+        try:
+            frame = ray_frame(camera)
+        except CameraError as exc:
+            raise VFRayError(str(exc)) from exc
+        table = transfer_table(tf)
+        ctx = self.ctx
+        self._tables(table)
+        view, eye_tet, eye_scalar = self._eye(camera)
+        w, h = camera.width, camera.height
+        if self._image_size != (w, h) or not self._capacity["work_items"]:
+            tiles = self.n_ext_faces + 4 * (w // TILE[0] + 1) * (h // TILE[1] + 1)
+            self._frame_lists(w, h, work_items=max(self._capacity["work_items"], tiles),
+                              rays=max(self._capacity["rays"], w * h // 2 + 1024))
+        persp = frame.perspective
+        bb = self.volume.bbox
+        corners = np.array([[x, y, z] for x in bb[:, 0] for y in bb[:, 1] for z in bb[:, 2]])
+        zs = corners @ view[2, :3] + view[2, 3]
+        z_lo, z_hi = float(zs.min()), float(zs.max())
+        rays_per_group = self.local_size * self.rays_per_thread
+        common = dict(image_size=(w, h), pixel_to_u=tuple(frame.pixel_to_u),
+                      pixel_to_v=tuple(frame.pixel_to_v), t_near=frame.t_near, t_far=frame.t_far,
+                      hash_z_min=z_lo, hash_z_scale=max(self.hash_size, 1) / max(z_hi - z_lo, 1e-30),
+                      # 1.0 turns the termination off: a ray that saturates to alpha = 1 in float
+                      # walks on (it adds nothing, but is not counted as stopped early)
+                      max_opacity=float(max_opacity) if max_opacity < 1.0 else 2.0, max_steps=int(min(self.volume.n_tets + 16, 2 ** 31)),
+                      tf_size=float(len(table)), psi_size=float(self.psi_resolution), tf_texture=0,
+                      psi_texture=1, inv_size=(1.0 / w, 1.0 / len(table)), n_vertices=self.volume.n_vertices,
+                      n_ext_faces=self.n_ext_faces, uv_to_col=tuple(frame.uv_to_col),
+                      uv_to_row=tuple(frame.uv_to_row), eye_tet=eye_tet, eye_scalar=eye_scalar,
+                      rays_per_group=rays_per_group)
+        stamps = [t_start]
+
+        def stage_done():
+            if profile:
+                ctx.finish()
+                stamps.append(time.perf_counter())
+
+        def run(name, groups=None, indirect=None, perspective=persp):
+            prog = self._program(name, perspective)
+            _set(prog, **common)
+            if indirect is None:
+                prog.run(group_x=max(1, int(groups)))
+            else:
+                prog.run_indirect(self._buffers["counters"], offset=4 * indirect)
+            ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+
+        self._tf_tex.use(0)
+        self._psi_tex.use(1)
+        self._program("transform", persp)["view"].write(camera.gl_matrix(view))
+        face_groups = (self.n_ext_faces + 63) // 64
+        for attempt in range(4):
+            self._bind()
+            common.update(work_capacity=self._capacity["work_items"], ray_capacity=self._capacity["rays"])
+            counters = np.zeros(N_COUNTERS, dtype=np.uint32)
+            counters[[C_WORK + 1, C_WORK + 2]] = 1  # the indirect dispatch's y and z
+            self._buffers["counters"].write(counters.tobytes())
+            self._buffers["heads"].clear(chunk=b"\xff\xff\xff\xff")
+            first = not attempt
+            if first:
+                run("transform", (self.volume.n_vertices + 63) // 64)
+                stage_done()
+            run("faces", face_groups)          # first kernel
+            stage_done() if first else None
+            run("project", face_groups)        # second kernel
+            stage_done() if first else None
+            run("visible", indirect=C_WORK)    # third kernel: the visible sets' rays ...
+            if eye_tet >= 0:                   # (and the rays from the eye)
+                run("eye", (w * h + 63) // 64, perspective=True)
+            run("dispatch", 1)
+            run("cast", indirect=C_CAST)       # ... cast
+            stage_done() if first else None
+            run("resolve", (w * h + 63) // 64)
+            stage_done() if first else None
+            got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
+            need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
+            short = {k: v for k, v in need.items() if v > self._capacity[k]}
+            if not short:
+                break
+            # a list was too small for this frame: grow it (within the budget) and render again
+            self._frame_lists(w, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
+        else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
+            raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
+        data = self._buffers["image"].read(size=16 * w * h)
+        image = np.frombuffer(data, dtype=np.float32).reshape(h, w, 4).copy()
+        if profile:
+            stamps.append(time.perf_counter())
+        if background is not None:
+            image = composite_background(image, background)
+        timings = {"frame_ms": (time.perf_counter() - t_start) * 1e3}
+        if profile:
+            names = ("transform_ms", "faces_ms", "project_ms", "cast_ms", "resolve_ms", "readback_ms")
+            timings.update({k: (b - a) * 1e3 for k, a, b in zip(names, stamps[:-1], stamps[1:])})
+        timings.update({
+            "cells_visited": int(got[C_CELLS_LO]) + (int(got[C_CELLS_HI]) << 32),
+            "rays": int(got[C_RAYS]) - int(got[C_EYE]),  # from the eye: a run + the walk on
+            "eye_rays": int(got[C_EYE]),
+            "eye_inside": eye_tet >= 0,
+            "visible_faces": int(got[C_VISIBLE]),
+            "tiles": int(got[C_WORK]),
+            "rays_terminated": int(got[C_TERMINATED]),
+            "lost_rays": int(got[C_LOST]),
+            "attempts": attempt + 1,
+            "gpu_bytes": self.gpu_bytes,
+            "bytes_per_tet": round(self.bytes_per_tet, 2),
+        })
+        return image, timings
+
+    def _tables(self, table):
+        """The transfer function as a texture (unit 0) and, with its kinks, as a buffer."""
+        self._tf_tex = tf_texture(self.ctx, table, self._tf_tex)
+        self._allocated["tf_texture"] = table.nbytes
+        if self.tf_tolerance is None:
+            kinks = np.concatenate([np.full(len(table), len(table)), np.full(len(table), -1)]).astype(np.int32)
+        else:
+            kinks = transfer_kinks(table, self.tf_tolerance)
+        kinks = np.concatenate([kinks, np.zeros(-len(kinks) % 4, np.int32)])
+        data = np.concatenate([table.view(np.int32).ravel(), kinks]).tobytes()
+        if self._allocated.get("tables") != len(data):
+            self._new_buffer("tables", reserve=len(data))
+        self._buffers["tables"].write(data)
+
+    def release(self):
+        for prog in self._programs.values():
+            prog.release()
+        self._programs.clear()
+        for buf in self._buffers.values():
+            buf.release()
+        self._buffers.clear()
+        for tex in (self._tf_tex, self._psi_tex):
+            if tex is not None:
+                tex.release()
+        self._tf_tex = self._psi_tex = None
+
+
+def reuse_renderer(previous, volume, camera, **kw) -> VFRayRenderer:
+    """A renderer for ``volume`` and ``camera``: ``previous`` when it holds the same mesh, scalar
+    range and an image reserve large enough (its scalars replaced if ``volume`` has others: one
+    time step of a series), otherwise a new one (``previous`` released)."""
+    pixels = max(1 << 20, camera.width * camera.height)
+    if previous is not None:
+        v = previous.volume
+        if (v.positions is volume.positions and v.tets is volume.tets
+                and tuple(v.scalar_range) == tuple(volume.scalar_range)
+                and previous.max_image_pixels >= camera.width * camera.height):
+            if previous.scalars_of is not volume.scalars:
+                previous.set_scalars(volume.normalized_scalars)
+                previous.scalars_of = volume.scalars
+            return previous
+        previous.release()
+    return VFRayRenderer(volume, max_image_pixels=pixels, **kw)
+
+
+def render_vfray(volume, camera, tf, *, max_opacity: float = DEFAULT_MAX_OPACITY, background=None,
+                 budget_bytes: int = 256 << 20, **kw):
+    """Render a TetVolume (or each frame of a TimeSeries: returns lists) with VF-Ray-GPU.
+
+    Returns ``(image, timings)``: float32 (H, W, 4) premultiplied RGBA, row 0 bottom."""
+    from ..volume.model import TimeSeries
+
+    if isinstance(volume, TimeSeries):
+        return render_time_series(volume, camera, tf, max_opacity=max_opacity, background=background,
+                                  budget_bytes=budget_bytes, **kw)
+    r = VFRayRenderer(volume, budget_bytes=budget_bytes,
+                      max_image_pixels=max(1 << 20, camera.width * camera.height), **kw)
+    try:
+        return r.render(camera, tf, max_opacity=max_opacity, background=background)
+    finally:
+        r.release()
+
+
+def render_time_series(series, camera, tf, *, max_opacity: float = DEFAULT_MAX_OPACITY, background=None,
+                       budget_bytes: int = 256 << 20, **kw):
+    """VF-Ray over a TimeSeries: on one mesh one renderer whose scalars are replaced per frame
+    (the mesh, conTet and extFaces stay on the GPU); a series of meshes renders each one.
+    Returns ``(images, timings)`` lists."""
+    if series.mesh is None:
+        pairs = [render_vfray(series.frame(i), camera, tf, max_opacity=max_opacity,
+                              background=background, budget_bytes=budget_bytes, **kw)
+                 for i in range(len(series))]
+    else:
+        r = VFRayRenderer(series.frame(0), budget_bytes=budget_bytes,
+                          max_image_pixels=max(1 << 20, camera.width * camera.height), **kw)
+        pairs = []
+        try:
+            for i in range(len(series)):
+                if i:  # the only upload between frames
+                    r.set_scalars(series.frame(i).normalized_scalars)
+                pairs.append(r.render(camera, tf, max_opacity=max_opacity, background=background))
+        finally:
+            r.release()
+    return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+def register_cli(register_renderer) -> None:
+    """Hook called by ``core.volume.cli_render`` (``render --algorithm vfray``)."""
+    from .vfray_cli import register_cli as _register
+
+    _register(register_renderer)

@@ -1,0 +1,381 @@
+// VF-Ray-GPU (thesis 3.1, appendix B): what the kernels share -- the data structures of thesis
+// Fig. 3.3 as shader storage buffers, the per-frame ray set-up, the exact orientation predicates
+// that decide which face a ray crosses, face creation (z and scalar plane equations), the
+// computedFaces hash, the cell walk through conTet and the segment integration by partial
+// pre-integration (Moreland & Angel; thesis 2.1.1), the same psi table as HAPT.
+//
+// Conventions (core/render/vfray.py):
+// * A tetrahedron's vertices come from tetList in the thesis's order; face fi is
+//   (v_i, v_{i+1}, v_{i+2}) (indices mod 4), the vertex v_{i+3} is opposite it, and
+//   conTet[t][fi] is the tetrahedron across it (t itself on the boundary).
+// * The walk runs in view space (the eye looks down -z). A ray is (u, v): orthographic
+//   rays start at (u, v, 0) and run along (0, 0, -1); perspective rays start at the eye
+//   (the origin) and run along (u, v, -1). Either way the ray parameter t is the depth -z,
+//   the near and far planes are t = t_near and t = t_far, and a segment's length is
+//   (t_b - t_f) * |direction|.
+// * orient(x, y) says on which side of the plane through the ray and the edge x -> y the
+//   ray passes (orthographic: the sign of the 2-D cross product of x - P and y - P; perspective:
+//   the sign of d . (x cross y)). A ray crosses the triangle (x, y, z) iff the three orient
+//   values agree. Ties (the ray through an edge or a vertex) are broken by Simulation of
+//   Simplicity: the ray is moved by (eps, eps^2) in the image plane, the signs of the
+//   eps and eps^2 terms decide, then the vertex indices. The value of orient(x, y) depends on
+//   the two vertices and the ray only (computed in a canonical vertex order, `precise`), so
+//   every tetrahedron around an edge takes the same decision: the walk is topologically
+//   consistent and a ray through vertices and edges is neither lost nor counted twice.
+
+#ifndef HASH_SIZE
+#define HASH_SIZE 32
+#endif
+
+struct VisFace {
+    vec4 z_plane;  // xyz: the face's depth equation (see eval_face); w: the face id (int bits)
+    vec4 s_plane;  // xyz: the face's scalar equation; w: unused
+};
+
+layout(std430, binding = 0) readonly buffer Positions { float positions[]; };  // world xyz
+layout(std430, binding = 1) readonly buffer Scalars { float scalars[]; };      // normalised s
+layout(std430, binding = 2) buffer ViewVertices { vec4 view_vertices[]; };     // view xyz, s
+layout(std430, binding = 3) readonly buffer TetList { int tet_list[]; };       // 4 per tet
+// 4 per tet: the neighbour across face fi (bits 0-25; the tet itself on the boundary), that
+// face's index g in the neighbour (26-27), the positions there of the vertices at positions 0
+// and 1 of face fi (28-29, 30-31); position k of face f is vertex slot (f + k) % 4
+layout(std430, binding = 4) readonly buffer ConTet { uint con_tet[]; };
+layout(std430, binding = 5) readonly buffer ExtFaces { int ext_faces[]; };     // tet * 4 + fi
+layout(std430, binding = 6) buffer VisFaces { VisFace vis_faces[]; };
+layout(std430, binding = 7) buffer WorkItems { ivec4 work_items[]; };          // projVisFaces tiles
+layout(std430, binding = 8) buffer Counters { uint counters[]; };
+// the ray list, two ivec4 per ray: (tet | slots of the entry face's a, b, c << 26, the ids of
+// a, b, c) and (t, s at the entry as float bits, pixel, the pixel's next ray or -1); tet -1: a
+// finished run (the eye's own cell)
+layout(std430, binding = 9) buffer Rays { ivec4 rays[]; };
+layout(std430, binding = 10) buffer RayColour { vec4 ray_rgba[]; };  // each ray's premultiplied run
+layout(std430, binding = 11) buffer Heads { int heads[]; };          // each pixel's last ray, or -1
+layout(std430, binding = 12) buffer Image { vec4 image[]; };
+// the transfer function (tf_size vec4: colour, attenuation) then its kinks as int bits
+// (vfray_mesh.transfer_kinks: the next kink after entry i, then the previous one before it)
+layout(std430, binding = 13) readonly buffer Tables { vec4 tables[]; };
+
+// counters[]
+#define C_VISIBLE 0
+#define C_WORK 1          // 1, 2, 3: the indirect dispatch of the visible-set kernel (x = tiles)
+#define C_RAYS 4          // rays in the list
+#define C_CELLS_LO 5
+#define C_CELLS_HI 6
+#define C_LOST 7
+#define C_TERMINATED 8
+#define C_EYE 9           // rays from the eye
+#define C_CAST 10         // 10, 11, 12: the indirect dispatch of the ray-casting kernel
+
+uniform ivec2 image_size;
+uniform vec3 pixel_to_u;    // u = dot(vec3(col + .5, row + .5, 1), pixel_to_u)
+uniform vec3 pixel_to_v;
+uniform float t_near;
+uniform float t_far;
+uniform float hash_z_min;   // computedFaces: slot = (z_centroid - hash_z_min) * hash_z_scale
+uniform float hash_z_scale;
+uniform float max_opacity;  // early ray termination (1: off)
+uniform uint max_steps;
+uniform uint work_capacity;
+uniform uint ray_capacity;
+uniform sampler2D tf_texture;
+uniform float tf_size;
+uniform sampler2D psi_texture;
+uniform float psi_size;
+uniform vec2 inv_size;      // 1 / image width, 1 / tf_size
+
+ivec4 tet_vertices(int t) {
+    return ivec4(tet_list[4 * t], tet_list[4 * t + 1], tet_list[4 * t + 2], tet_list[4 * t + 3]);
+}
+
+// ------------------------------------------------------------------ rays
+struct Pixel {
+    vec2 uv;        // the ray's image-plane coordinates
+    float dir_len;  // |direction|: length per unit of t
+    int index;      // row * width + col
+};
+
+Pixel make_pixel(int index) {
+    Pixel p;
+    // row and column without integer division (no vector instruction for it on a CPU)
+    float row = floor((float(index) + 0.5) * inv_size.x);
+    vec3 c = vec3(float(index) - row * float(image_size.x) + 0.5, row + 0.5, 1.0);
+    p.uv = vec2(dot(c, pixel_to_u), dot(c, pixel_to_v));
+#ifdef PERSPECTIVE
+    p.dir_len = length(vec3(p.uv, 1.0));
+#else
+    p.dir_len = 1.0;
+#endif
+    p.index = index;
+    return p;
+}
+
+// On which side of the edge x -> y the ray passes. The value depends on the edge and the ray
+// only and is exactly antisymmetric: orient(y, x) = !orient(x, y) -- the products commute and
+// `precise` forbids fusing them, so swapping x and y negates every term exactly. Ties are broken
+// by Simulation of Simplicity (the ray moved by (eps, eps^2)), then by the vertex indices.
+// Written without branches: a software rasteriser runs both sides of every branch.
+bool orient(vec3 x, vec3 y, int ix, int iy, vec2 uv) {
+#ifdef PERSPECTIVE
+    precise vec3 m = cross(x, y);
+    precise float e = uv.x * m.x + uv.y * m.y - m.z;  // d . (x cross y), d = (u, v, -1)
+    float tie = m.x != 0.0 ? m.x : m.y;              // the eps, eps^2 terms of d = (u + eps, v + eps^2, -1)
+#else
+    precise float ax = x.x - uv.x, ay = x.y - uv.y, bx = y.x - uv.x, by = y.y - uv.y;
+    precise float e = ax * by - ay * bx;             // cross(x - P, y - P)
+    float tie = x.y != y.y ? x.y - y.y : y.x - x.x;  // the eps, eps^2 terms of P = (u + eps, v + eps^2)
+#endif
+    // last: the edge runs along the ray; any antisymmetric rule
+    return e != 0.0 ? e > 0.0 : (tie != 0.0 ? tie > 0.0 : ix < iy);
+}
+
+// ------------------------------------------------------------------ face creation
+// The thesis's face parameters: the depth t and the scalar s over the face as plane equations
+// in the image-plane coordinates (u, v) of the ray. Orthographic: t = z_plane . (u, v, 1) and
+// s = s_plane . (u, v, 1). Perspective: 1/t = z_plane . (u, v, 1) and s/t = s_plane . (u, v, 1)
+// (both affine in (u, v) over a plane seen from the eye).
+void create_face(vec4 x, vec4 y, vec4 z, out vec3 z_plane, out vec3 s_plane) {
+    vec3 e1 = y.xyz - x.xyz, e2 = z.xyz - x.xyz;
+    vec3 n = cross(e1, e2);
+    float ds1 = y.w - x.w, ds2 = z.w - x.w;
+#ifdef PERSPECTIVE
+    float k = dot(n, x.xyz);                 // plane n . p = k
+    float ik = 1.0 / k;
+    z_plane = vec3(n.x, n.y, -n.z) * ik;      // 1/t = (n . (u, v, -1)) / k
+    vec3 g = (ds1 * cross(e2, n) + ds2 * cross(n, e1)) / dot(n, n);  // in-plane gradient of s
+    float s0 = x.w - dot(g, x.xyz);           // s(p) = s0 + g . p
+    s_plane = s0 * z_plane + vec3(g.x, g.y, -g.z);
+#else
+    float inz = 1.0 / n.z;
+    z_plane = vec3(n.x * inz, n.y * inz, 0.0);    // t = -z on the plane
+    z_plane.z = -x.z - z_plane.x * x.x - z_plane.y * x.y;
+    vec2 gs = vec2(ds1 * e2.y - ds2 * e1.y, ds2 * e1.x - ds1 * e2.x) * inz;
+    s_plane = vec3(gs, x.w - gs.x * x.x - gs.y * x.y);
+#endif
+}
+
+float clamp_finite(float value, float lo, float hi) {  // NaN -> lo
+    return value >= lo ? (value <= hi ? value : hi) : lo;
+}
+
+// t and s where the ray crosses the face, kept inside the face's own depth and scalar ranges
+// (the crossing is a convex combination of its vertices: this bounds rounding on faces seen
+// almost edge-on)
+vec2 eval_face(vec3 z_plane, vec3 s_plane, vec4 x, vec4 y, vec4 z, vec2 uv) {
+    vec3 w = vec3(uv, 1.0);
+#ifdef PERSPECTIVE
+    float t = 1.0 / dot(z_plane, w);
+    float s = t * dot(s_plane, w);
+#else
+    float t = dot(z_plane, w);
+    float s = dot(s_plane, w);
+#endif
+    float z_lo = min(min(x.z, y.z), z.z), z_hi = max(max(x.z, y.z), z.z);
+    float s_lo = min(min(x.w, y.w), z.w), s_hi = max(max(x.w, y.w), z.w);
+    return vec2(clamp_finite(t, -z_hi, -z_lo), clamp_finite(s, s_lo, s_hi));
+}
+
+// ------------------------------------------------------------------ integration
+vec4 transfer_at(float x) {  // x = s (N - 1): the table's linear filter (entry k exactly at k)
+    return texture(tf_texture, vec2((x + 0.5) * inv_size.y, 0.5));
+}
+
+// the same from the table buffer: a gather, nearly free where few lanes need it
+vec4 transfer_read(float x) {
+    int i = min(int(x), int(tf_size) - 2);
+    return mix(tables[i], tables[i + 1], x - float(i));
+}
+
+int kink_read(int k) {  // k < N: the next kink after entry k; N + k: the previous one before it
+    return floatBitsToInt(tables[int(tf_size) + (k >> 2)][k & 3]);
+}
+
+// one piece whose colour and attenuation are linear in t: partial pre-integration
+vec4 piece(vec4 F, vec4 B, float l) {
+    float tf_ = F.a * l, tb_ = B.a * l;
+    float zeta = exp(-0.5 * (tf_ + tb_));
+    vec2 gamma = vec2(tf_, tb_) / (1.0 + vec2(tf_, tb_));
+    float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
+    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
+}
+
+void composite(inout vec4 acc, vec4 c) { acc += (1.0 - acc.a) * c; }
+
+// The segment from table coordinate xf (transfer function there: front) to xb, length l, split
+// where the transfer function's slope changes (its kinks, in the direction of travel) so that
+// every piece is integrated exactly; front to back into acc. Returns the transfer function at
+// xb (the next segment's front). One loop: a segment crossing no kink (nearly all) is one piece.
+vec4 integrate(float xf, float xb, vec4 front, float l, inout vec4 acc) {
+    bool rising = xb > xf;
+    // the first kink beyond xf, read only where an entry lies between xf and xb
+    int k = -1;
+    if (rising ? floor(xf) + 1.0 < xb : ceil(xf) - 1.0 > xb)
+        k = rising ? kink_read(int(xf)) : kink_read(int(tf_size) + int(ceil(xf)));
+    float inv = xb != xf ? 1.0 / (xb - xf) : 0.0;
+    float done = 0.0;  // fraction of the segment already integrated
+    vec4 at;
+    while (true) {
+        bool split = k >= 0 && (rising ? float(k) < xb : float(k) > xb);
+        float x = split ? float(k) : xb;
+        float f = split ? (x - xf) * inv : 1.0;
+        at = transfer_at(x);
+        composite(acc, piece(front, at, (f - done) * l));
+        if (!split) break;
+        front = at;
+        done = f;
+        k = kink_read(rising ? k : int(tf_size) + k);
+    }
+    return at;
+}
+
+// the segment [t0, t1] (scalars s0, s1; front: the transfer function at s0), the part of it
+// between the near and far planes; returns the transfer function at s1
+vec4 integrate_clipped(float t0, float s0, float t1, float s1, vec4 front, float dir_len, inout vec4 acc) {
+#ifdef WALK_FLOOR  // bench probe: the walk alone (bench/vfray_vs_vtk.py)
+    acc += vec4(1e-6 * (t1 - t0) * (s0 + s1));
+    return front;
+#endif
+    float a = max(t0, t_near), b = min(t1, t_far);
+    float inv = t1 > t0 ? 1.0 / (t1 - t0) : 0.0;
+    float n1 = tf_size - 1.0;
+    float xa = clamp(a > t0 ? mix(s0, s1, (a - t0) * inv) : s0, 0.0, 1.0) * n1;
+    float xb = clamp(b < t1 ? mix(s0, s1, (b - t0) * inv) : s1, 0.0, 1.0) * n1;
+    if (a > t0) front = transfer_read(xa);  // the near plane cuts this segment (rare)
+    return integrate(xa, xb, front, max(b - a, 0.0) * dir_len, acc);
+}
+
+// ------------------------------------------------------------------ the cell walk
+// State of one ray between two cells: the current tetrahedron and the face it entered through,
+// (a, b, c) ordered so that orient(a, b) = orient(b, c) = orient(c, a) = true, with their vertex
+// ids, view positions and slots in the tetrahedron (so a step reads only the fourth vertex and
+// one conTet entry).
+struct Walk {
+    int tet;
+    ivec3 slots;
+    ivec3 ids;
+    vec4 a, b, c;   // view xyz, s
+    float t, s;     // depth and scalar at the entry point
+    vec4 front;     // the transfer function at s
+    vec4 acc;       // premultiplied RGBA, front to back
+    uint steps;
+};
+
+const int NEIGHBOUR_MASK = (1 << 26) - 1;
+
+// computedFaces (thesis 3.1, Fig. 3.4): a small per-invocation hash of the faces created by this
+// invocation's earlier rays, indexed by the z of the face's centroid (the first slot at the
+// volume's minimum z, the last at its maximum) and tagged with (tet, face) against collisions
+#if HASH_SIZE > 0
+int cf_key[HASH_SIZE];
+vec3 cf_z_plane[HASH_SIZE];
+vec3 cf_s_plane[HASH_SIZE];
+#endif
+
+void clear_cache() {
+#if HASH_SIZE > 0
+    for (int i = 0; i < HASH_SIZE; ++i) cf_key[i] = -1;
+#endif
+}
+
+// the ray's start: tetrahedron, the entry face's vertex slots in it (a, b, c), depth, scalar
+void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
+    w.tet = tet;
+    w.slots = slots;
+    w.ids = ids;
+    w.a = view_vertices[ids.x];
+    w.b = view_vertices[ids.y];
+    w.c = view_vertices[ids.z];
+    w.t = t;
+    w.s = s;
+    w.front = transfer_read(clamp(s, 0.0, 1.0) * (tf_size - 1.0));
+    w.acc = vec4(0.0);
+    w.steps = 0u;
+}
+
+// One cell: the exit face from two orientation tests against the fourth vertex d, the face
+// created or read from computedFaces, the segment integrated, the step to the neighbour.
+// Returns false when the ray leaves the mesh, is opaque enough or passes the far plane.
+bool walk_step(inout Walk w, Pixel px) {
+    int sd = 6 - w.slots.x - w.slots.y - w.slots.z;
+    int id_d = tet_list[4 * w.tet + sd];
+    vec4 d = view_vertices[id_d];
+    // the exit is (a, b, d), (b, c, d) or (c, a, d): the one whose edges to d enclose the ray
+    bool ga = orient(d.xyz, w.a.xyz, id_d, w.ids.x, px.uv);
+    bool g2 = orient(d.xyz, ga ? w.b.xyz : w.c.xyz, id_d, ga ? w.ids.y : w.ids.z, px.uv);
+    bool abd = ga && !g2, cad = !ga && g2;  // otherwise (b, c, d)
+    int out_slot = abd ? w.slots.z : (cad ? w.slots.y : w.slots.x);  // the vertex left behind
+    vec4 x = abd ? w.a : (cad ? w.c : w.b), y = abd ? w.b : (cad ? w.a : w.c);
+    ivec2 xy = abd ? w.ids.xy : (cad ? w.ids.zx : w.ids.yz);
+    ivec2 sxy = abd ? w.slots.xy : (cad ? w.slots.zx : w.slots.yz);
+    int face = (out_slot + 1) & 3;  // thesis order: face fi is opposite vertex v_(i+3)
+    vec3 zp, spl;
+#if HASH_SIZE > 0
+    int key = w.tet * 4 + face;
+    float zc = (x.z + y.z + d.z) * (1.0 / 3.0);
+    int slot = clamp(int((zc - hash_z_min) * hash_z_scale), 0, HASH_SIZE - 1);
+    if (cf_key[slot] == key) {
+        zp = cf_z_plane[slot];
+        spl = cf_s_plane[slot];
+    } else {
+        create_face(x, y, d, zp, spl);
+        cf_key[slot] = key;
+        cf_z_plane[slot] = zp;
+        cf_s_plane[slot] = spl;
+    }
+#else
+    create_face(x, y, d, zp, spl);
+#endif
+    vec2 ts = eval_face(zp, spl, x, y, d, px.uv);
+    float t_back = max(ts.x, w.t);
+    w.front = integrate_clipped(w.t, w.s, t_back, ts.y, w.front, px.dir_len, w.acc);
+    w.steps += 1u;
+    uint cross_ = con_tet[4 * w.tet + face];
+    int next = int(cross_ & uint(NEIGHBOUR_MASK));
+    bool more = next != w.tet && w.acc.a < max_opacity && t_back < t_far;
+    // the slots of x, y, d in the neighbour: through the positions on the shared face
+    int g = int(cross_ >> 26) & 3;
+    ivec3 to = ivec3(int(cross_ >> 28) & 3, int(cross_ >> 30), 0);
+    to.z = 3 - to.x - to.y;
+    ivec3 pos = (ivec3(sxy, sd) - face) & 3;
+    w.slots = (g + ivec3(to[pos.x], to[pos.y], to[pos.z])) & 3;
+    w.tet = next;
+    w.ids = ivec3(xy, id_d);
+    w.a = x;
+    w.b = y;
+    w.c = d;
+    w.t = t_back;
+    w.s = ts.y;
+    return more;
+}
+
+void add_cells(uint n) {
+    uint before = atomicAdd(counters[C_CELLS_LO], n);
+    if (before + n < before) atomicAdd(counters[C_CELLS_HI], 1u);
+}
+
+// a ray's start in the list (and its pixel's list of runs); the index is below ray_capacity
+void write_ray(uint index, int tet, ivec3 slots, ivec3 ids, float t, float s, int pixel) {
+    int previous = atomicExchange(heads[pixel], int(index));
+    int tet_slots = tet < 0 ? -1 : tet | (slots.x << 26) | (slots.y << 28) | (slots.z << 30);
+    rays[2u * index] = ivec4(tet_slots, ids);
+    rays[2u * index + 1u] = ivec4(floatBitsToInt(t), floatBitsToInt(s), pixel, previous);
+}
+
+// a new ray joins the list; -1 when the list is full (the host sees the count, grows the list
+// and renders again)
+int push_ray(int tet, ivec3 slots, ivec3 ids, float t, float s, int pixel) {
+    uint index = atomicAdd(counters[C_RAYS], 1u);
+    if (index >= ray_capacity) return -1;
+    write_ray(index, tet, slots, ids, t, s, pixel);
+    return int(index);
+}
+
+// the ray at this index of the list: false for a finished run
+bool read_ray(uint index, out Walk w, out Pixel px) {
+    ivec4 head = rays[2u * index], tail = rays[2u * index + 1u];
+    bool walk = head.x != -1;
+    ivec3 slots = ivec3(head.x >> 26, head.x >> 28, head.x >> 30) & 3;
+    start_walk(w, walk ? head.x & NEIGHBOUR_MASK : 0, slots, head.yzw, intBitsToFloat(tail.x),
+               intBitsToFloat(tail.y));
+    px = make_pixel(tail.z);
+    return walk;
+}

@@ -1,0 +1,33 @@
+#version 430
+// VF-Ray-GPU, after the third kernel: the runs of each pixel (one per entry of its ray into the
+// mesh, and the eye's own cell) composited front to back in the order of their entry depths --
+// disjoint pieces of one ray, so this is the ray's exact integral for a non-convex mesh. The list
+// is short; it is scanned for the next smallest (depth, index) each time, so no count is too
+// large.
+layout(local_size_x = 64) in;
+#include "vfray_common.glsl"
+
+void main() {
+    uint p = gl_GlobalInvocationID.x;
+    if (p >= uint(image_size.x * image_size.y)) return;
+    int head = heads[p];
+    vec4 acc = vec4(0.0);
+    float last_t = 0.0;
+    int last = -1;
+    while (head >= 0) {
+        int best = -1;
+        float best_t = 0.0;
+        for (int r = head; r >= 0; r = rays[2 * r + 1].w) {
+            float t = intBitsToFloat(rays[2 * r + 1].x);
+            bool after = last < 0 || t > last_t || (t == last_t && r > last);
+            bool better = best < 0 || t < best_t || (t == best_t && r < best);
+            best = after && better ? r : best;
+            best_t = after && better ? t : best_t;
+        }
+        if (best < 0) break;
+        composite(acc, ray_rgba[best]);
+        last = best;
+        last_t = best_t;
+    }
+    image[p] = acc;
+}
