@@ -36,9 +36,8 @@ layout(std430, binding = 0) readonly buffer Positions { float positions[]; };  /
 layout(std430, binding = 1) readonly buffer Scalars { float scalars[]; };      // normalised s
 layout(std430, binding = 2) buffer ViewVertices { vec4 view_vertices[]; };     // view xyz, s
 layout(std430, binding = 3) readonly buffer TetList { int tet_list[]; };       // 4 per tet
-// 4 per tet: the neighbour across face fi (bits 0-25; the tet itself on the boundary), that
-// face's index g in the neighbour (26-27), the positions there of the vertices at positions 0
-// and 1 of face fi (28-29, 30-31); position k of face f is vertex slot (f + k) % 4
+// 4 per tet: the neighbour across face fi (bits 0-25; the tet itself on the boundary) and in
+// bits 26 + 2 k the neighbour's slot for the vertex at position k of face fi (slot (fi + k) % 4)
 layout(std430, binding = 4) readonly buffer ConTet { uint con_tet[]; };
 layout(std430, binding = 5) readonly buffer ExtFaces { int ext_faces[]; };     // tet * 4 + fi
 layout(std430, binding = 6) buffer VisFaces { VisFace vis_faces[]; };
@@ -276,6 +275,12 @@ void clear_cache() {
 #endif
 }
 
+// the slots in the neighbour across `face` of the vertices at slots `slots` (on that face)
+ivec3 neighbour_slots(uint cross_, ivec3 slots, int face) {
+    uvec3 shift = 26u + 2u * uvec3((slots - face) & 3);
+    return ivec3((uvec3(cross_) >> shift) & 3u);
+}
+
 // the ray's start: tetrahedron, the entry face's vertex slots in it (a, b, c), depth, scalar
 void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
     w.tet = tet;
@@ -331,12 +336,7 @@ bool walk_step(inout Walk w, Pixel px) {
     uint cross_ = con_tet[4 * w.tet + face];
     int next = int(cross_ & uint(NEIGHBOUR_MASK));
     bool more = next != w.tet && w.acc.a < max_opacity && t_back < t_far;
-    // the slots of x, y, d in the neighbour: through the positions on the shared face
-    int g = int(cross_ >> 26) & 3;
-    ivec3 to = ivec3(int(cross_ >> 28) & 3, int(cross_ >> 30), 0);
-    to.z = 3 - to.x - to.y;
-    ivec3 pos = (ivec3(sxy, sd) - face) & 3;
-    w.slots = (g + ivec3(to[pos.x], to[pos.y], to[pos.z])) & 3;
+    w.slots = neighbour_slots(cross_, ivec3(sxy, sd), face);
     w.tet = next;
     w.ids = ivec3(xy, id_d);
     w.a = x;

@@ -49,13 +49,7 @@ void main() {
     uint cross_ = con_tet[4 * eye_tet + face];
     int next = int(cross_ & uint(NEIGHBOUR_MASK));
     if (next != eye_tet && acc.a < max_opacity && t_exit < t_far) {
-        // the slots of the exit face's vertices in the neighbour (see walk_step)
-        int g = int(cross_ >> 26) & 3;
-        ivec3 to = ivec3(int(cross_ >> 28) & 3, int(cross_ >> 30), 0);
-        to.z = 3 - to.x - to.y;
-        ivec3 pos = (s - face) & 3;
-        ivec3 slots = (g + ivec3(to[pos.x], to[pos.y], to[pos.z])) & 3;
-        push_ray(next, slots, ivec3(tv[s.x], tv[s.y], tv[s.z]), t_exit, ts.y, pixel);
+        push_ray(next, neighbour_slots(cross_, s, face), ivec3(tv[s.x], tv[s.y], tv[s.z]), t_exit, ts.y, pixel);
     }
     atomicAdd(counters[C_EYE], 1u);
     add_cells(1u);

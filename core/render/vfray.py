@@ -92,6 +92,14 @@ def capability_problem(ctx=None) -> str | None:
     return None
 
 
+def is_software(ctx) -> bool:
+    """A CPU rasteriser (Mesa llvmpipe / softpipe): one invocation per SIMD lane and both sides of
+    every branch executed, so VF-Ray runs one 8-lane vector per workgroup and without the
+    computedFaces hash there (docs/benchmarks.md, VF-Ray); GPUs get 64 and the thesis's hash."""
+    name = str(ctx.info.get("GL_RENDERER", "")).lower() if hasattr(ctx, "info") else ""
+    return any(k in name for k in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
+
+
 def load_compute(ctx, name: str, defines: dict | None = None):
     """A compute program from ``gpu_shaders/<name>``; a compile error names the file."""
     import moderngl
@@ -116,7 +124,7 @@ class VFRayRenderer:
     views; a time step changes only the scalars (:meth:`set_scalars`)."""
 
     def __init__(self, volume, *, budget_bytes: int = 256 << 20, max_image_pixels: int = 1 << 20,
-                 hash_size: int = 32, local_size: int = 16, rays_per_thread: int = 4,
+                 hash_size: int | None = None, local_size: int | None = None, rays_per_thread: int = 4,
                  reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 512,
                  ctx=None):
         self._buffers: dict = {}
@@ -138,6 +146,15 @@ class VFRayRenderer:
                reorder, psi_resolution, ctx):
         if volume.n_tets == 0:
             raise VFRayError(f"{volume.source or volume.name}: the volume has no tetrahedra")
+        self.ctx = ctx or get_context()
+        problem = capability_problem(self.ctx)
+        if problem:
+            raise VFRayError(problem)
+        software = is_software(self.ctx)
+        if hash_size is None:
+            hash_size = 0 if software else 32
+        if local_size is None:
+            local_size = 8 if software else 64
         if hash_size < 0 or (hash_size & (hash_size - 1)):
             raise VFRayError(f"hash_size must be 0 or a power of two, got {hash_size}")
         if local_size not in (8, 16, 32, 64):
@@ -145,10 +162,6 @@ class VFRayRenderer:
         if not 1 <= rays_per_thread <= 64:
             raise VFRayError(f"rays_per_thread must be in [1, 64], got {rays_per_thread}")
         self.rays_per_thread = int(rays_per_thread)
-        self.ctx = ctx or get_context()
-        problem = capability_problem(self.ctx)
-        if problem:
-            raise VFRayError(problem)
         self.volume = volume
         self.hash_size, self.local_size = int(hash_size), int(local_size)
         self.budget_bytes = int(budget_bytes)

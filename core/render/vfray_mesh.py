@@ -27,10 +27,9 @@ MAX_TETS = 1 << NEIGHBOUR_BITS
 def con_tet(tets, face_adjacency, chunk: int = 1 << 20) -> np.ndarray:
     """(M, 4) int32 ``conTet`` in the thesis's face order (see the module docstring), each
     entry packing what the walk needs to cross the face without reading the neighbour's vertex
-    list: bits 0-25 the neighbour ``n`` (``t`` itself on the boundary), bits 26-27 the same
-    face's index ``g`` in ``n``, bits 28-29 and 30-31 the positions in face ``g`` of ``n`` of the
-    vertices at positions 0 and 1 of face ``fi`` of ``t`` (position ``k`` of face ``f`` is vertex
-    slot ``(f + k) % 4``; the third position is implied). Boundary entries carry zeros there.
+    list: bits 0-25 the neighbour ``n`` (``t`` itself on the boundary) and, in bits 26 + 2 k, the
+    slot in ``n`` of the vertex at position ``k`` (0, 1, 2) of face ``fi`` of ``t`` -- position
+    ``k`` of face ``f`` is vertex slot ``(f + k) % 4``. Boundary entries carry zeros there.
 
     ``face_adjacency[t, i]`` (``TetVolume.face_adjacency``) is the neighbour across the face
     opposite vertex ``i``, -1 on the boundary; face ``fi`` of the thesis is opposite vertex
@@ -52,12 +51,9 @@ def con_tet(tets, face_adjacency, chunk: int = 1 << 20) -> np.ndarray:
         face_ids = tets[lo:hi][:, face_slots]          # (C, 4, 3) vertex ids of face fi
         n_ids = tets[n_safe]                           # (C, 4, 4) the neighbour's vertices
         match = face_ids[..., None] == n_ids[:, :, None, :]  # (C, 4, 3 positions, 4 slots)
-        slot = np.argmax(match, axis=3)                # the neighbour slot of each position
-        apex = 6 - slot.sum(axis=2)                    # the neighbour's vertex off the face
-        g = (apex + 1) % 4                             # face g of n is opposite slot g + 3
-        pos = (slot - g[..., None]) % 4                # positions in face g of n
-        packed = (n_safe.astype(np.uint32) | (g.astype(np.uint32) << 26)
-                  | (pos[..., 0].astype(np.uint32) << 28) | (pos[..., 1].astype(np.uint32) << 30))
+        slot = np.argmax(match, axis=3).astype(np.uint32)    # the neighbour slot of each position
+        packed = (n_safe.astype(np.uint32) | (slot[..., 0] << 26) | (slot[..., 1] << 28)
+                  | (slot[..., 2] << 30))
         out[lo:hi] = np.where(inside, packed, t[:, None].astype(np.uint32))
     return out.view(np.int32)
 

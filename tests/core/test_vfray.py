@@ -99,11 +99,8 @@ def test_con_tet_is_the_thesis_connectivity():
                 assert vol.face_adjacency[ti, (f + 3) % 4] == -1
                 continue
             assert face == set(tets[n]) & face and len(set(tets[n]) & face) == 3
-            g = (u[ti, f] >> 26) & 3
-            assert nb[n, g] == ti
-            pos = [(u[ti, f] >> 28) & 3, (u[ti, f] >> 30) & 3]
-            pos.append(3 - pos[0] - pos[1])
-            assert [tets[ti, (f + k) % 4] for k in range(3)] == [tets[n, (g + q) % 4] for q in pos]
+            slots = [(u[ti, f] >> (26 + 2 * k)) & 3 for k in range(3)]
+            assert [tets[ti, (f + k) % 4] for k in range(3)] == [tets[n, q] for q in slots]
 
 
 def test_transfer_breakpoints():
