@@ -22,7 +22,11 @@ void main() {
     uint cells = 0u, lost = 0u, terminated = 0u;
     for (uint ray = first + gl_LocalInvocationID.x; ray < end; ray += uint(LOCAL_SIZE)) {
         if (!read_ray(ray, w, px)) continue;  // a finished run (the eye's cell): nothing to cast
+#ifdef NEAR_CLIP
+        bool more = walk_to_near(w, px);
+#else
         bool more = true;
+#endif
         while (more && w.steps < max_steps) more = walk_step(w, px);
         ray_rgba[ray] = w.acc;
         cells += w.steps;

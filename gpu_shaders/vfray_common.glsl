@@ -184,8 +184,14 @@ vec4 transfer_read(float x) {
     return mix(tables[i], tables[i + 1], x - float(i));
 }
 
-int kink_read(int k) {  // k < N: the next kink after entry k; N + k: the previous one before it
+int kink_read(int k) {  // k < N: the next breakpoint after entry k; N + k: the previous before it
     return floatBitsToInt(tables[int(tf_size) + (k >> 2)][k & 3]);
+}
+
+// the breakpoints around table coordinate x: (the largest <= x or -1, the smallest >= x or N)
+ivec2 bracket(float x) {
+    int n = int(tf_size);
+    return ivec2(kink_read(n + min(int(floor(x)) + 1, n - 1)), kink_read(max(int(ceil(x)) - 1, 0)));
 }
 
 // one piece whose colour and attenuation are linear in t: partial pre-integration
@@ -199,64 +205,48 @@ vec4 piece(vec4 F, vec4 B, float l) {
 
 void composite(inout vec4 acc, vec4 c) { acc += (1.0 - acc.a) * c; }
 
-// The segment from table coordinate xf (transfer function there: front) to xb, length l, split
-// where the transfer function's slope changes (its kinks, in the direction of travel) so that
-// every piece is integrated exactly; front to back into acc. Returns the transfer function at
-// xb (the next segment's front). One loop: a segment crossing no kink (nearly all) is one piece.
-vec4 integrate(float xf, float xb, vec4 front, float l, inout vec4 acc) {
-    bool rising = xb > xf;
-    // the first kink beyond xf, read only where an entry lies between xf and xb
-    int k = -1;
-    if (rising ? floor(xf) + 1.0 < xb : ceil(xf) - 1.0 > xb)
-        k = rising ? kink_read(int(xf)) : kink_read(int(tf_size) + int(ceil(xf)));
-    float inv = xb != xf ? 1.0 / (xb - xf) : 0.0;
-    float done = 0.0;  // fraction of the segment already integrated
-    vec4 at;
-    while (true) {
-        bool split = k >= 0 && (rising ? float(k) < xb : float(k) > xb);
-        float x = split ? float(k) : xb;
-        float f = split ? (x - xf) * inv : 1.0;
-        at = transfer_at(x);
-        composite(acc, piece(front, at, (f - done) * l));
-        if (!split) break;
-        front = at;
-        done = f;
-        k = kink_read(rising ? k : int(tf_size) + k);
-    }
-    return at;
-}
-
-// the segment [t0, t1] (scalars s0, s1; front: the transfer function at s0), the part of it
-// between the near and far planes; returns the transfer function at s1
-vec4 integrate_clipped(float t0, float s0, float t1, float s1, vec4 front, float dir_len, inout vec4 acc) {
-#ifdef WALK_FLOOR  // bench probe: the walk alone (bench/vfray_vs_vtk.py)
-    acc += vec4(1e-6 * (t1 - t0) * (s0 + s1));
-    return front;
-#endif
-    float a = max(t0, t_near), b = min(t1, t_far);
-    float inv = t1 > t0 ? 1.0 / (t1 - t0) : 0.0;
-    float n1 = tf_size - 1.0;
-    float xa = clamp(a > t0 ? mix(s0, s1, (a - t0) * inv) : s0, 0.0, 1.0) * n1;
-    float xb = clamp(b < t1 ? mix(s0, s1, (b - t0) * inv) : s1, 0.0, 1.0) * n1;
-    if (a > t0) front = transfer_read(xa);  // the near plane cuts this segment (rare)
-    return integrate(xa, xb, front, max(b - a, 0.0) * dir_len, acc);
-}
-
 // ------------------------------------------------------------------ the cell walk
 // State of one ray between two cells: the current tetrahedron and the face it entered through,
 // (a, b, c) ordered so that orient(a, b) = orient(b, c) = orient(c, a) = true, with their vertex
 // ids, view positions and slots in the tetrahedron (so a step reads only the fourth vertex and
-// one conTet entry).
+// one conTet entry); at the entry point the depth t, the scalar as a table coordinate
+// x = s (N - 1), the transfer function there (front) and the breakpoints around x.
 struct Walk {
     int tet;
     ivec3 slots;
     ivec3 ids;
     vec4 a, b, c;   // view xyz, s
-    float t, s;     // depth and scalar at the entry point
-    vec4 front;     // the transfer function at s
+    float t, x;
+    vec4 front;
+    ivec2 kinks;
     vec4 acc;       // premultiplied RGBA, front to back
     uint steps;
 };
+
+// Integrate from the walk's point (w.x, transfer function w.front) to table coordinate xb over
+// the length l, split at the transfer function's breakpoints in the direction of travel so that
+// every piece has a linear transfer function (partial pre-integration is exact there); front to
+// back into w.acc. One loop, one piece for a segment that crosses no breakpoint (nearly all):
+// the breakpoints around x travel with the walk, so the common case reads no table.
+void integrate(inout Walk w, float xb, float l) {
+    float xf = w.x;
+    bool rising = xb > xf;
+    float inv = xb != xf ? 1.0 / (xb - xf) : 0.0;
+    float done = 0.0;  // fraction of the segment already integrated
+    while (true) {
+        int k = rising ? w.kinks.y : w.kinks.x;
+        bool split = rising ? float(k) < xb : float(k) > xb;
+        float x = split ? float(k) : xb;
+        float f = split ? (x - xf) * inv : 1.0;
+        vec4 at = transfer_at(x);
+        composite(w.acc, piece(w.front, at, (f - done) * l));
+        w.front = at;
+        if (!split) break;
+        done = f;
+        w.kinks = rising ? ivec2(k, kink_read(k)) : ivec2(kink_read(int(tf_size) + k), k);
+    }
+    w.x = xb;
+}
 
 const int NEIGHBOUR_MASK = (1 << 26) - 1;
 
@@ -281,6 +271,13 @@ ivec3 neighbour_slots(uint cross_, ivec3 slots, int face) {
     return ivec3((uvec3(cross_) >> shift) & 3u);
 }
 
+// the walk's table coordinate, transfer function and breakpoints at table coordinate x
+void set_scalar(inout Walk w, float x) {
+    w.x = x;
+    w.front = transfer_read(x);
+    w.kinks = bracket(x);
+}
+
 // the ray's start: tetrahedron, the entry face's vertex slots in it (a, b, c), depth, scalar
 void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
     w.tet = tet;
@@ -290,61 +287,115 @@ void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
     w.b = view_vertices[ids.y];
     w.c = view_vertices[ids.z];
     w.t = t;
-    w.s = s;
-    w.front = transfer_read(clamp(s, 0.0, 1.0) * (tf_size - 1.0));
+    set_scalar(w, clamp(s, 0.0, 1.0) * (tf_size - 1.0));
     w.acc = vec4(0.0);
     w.steps = 0u;
 }
 
-// One cell: the exit face from two orientation tests against the fourth vertex d, the face
-// created or read from computedFaces, the segment integrated, the step to the neighbour.
-// Returns false when the ray leaves the mesh, is opaque enough or passes the far plane.
-bool walk_step(inout Walk w, Pixel px) {
+// Where the ray leaves the walk's tetrahedron: the exit face from two orientation tests against
+// the fourth vertex d -- the exit is (a, b, d), (b, c, d) or (c, a, d), the one whose edges to
+// d enclose the ray -- and the depth and scalar there from the face created or read from
+// computedFaces.
+struct Exit {
+    vec4 x, y, d;  // the exit face (x, y, d), in the walk's winding
+    ivec3 ids, slots;
+    int face;      // its index in the tetrahedron (thesis order)
+    float t, xs;   // depth and table coordinate where the ray crosses it
+};
+
+Exit find_exit(Walk w, Pixel px) {
+    Exit e;
     int sd = 6 - w.slots.x - w.slots.y - w.slots.z;
     int id_d = tet_list[4 * w.tet + sd];
-    vec4 d = view_vertices[id_d];
-    // the exit is (a, b, d), (b, c, d) or (c, a, d): the one whose edges to d enclose the ray
-    bool ga = orient(d.xyz, w.a.xyz, id_d, w.ids.x, px.uv);
-    bool g2 = orient(d.xyz, ga ? w.b.xyz : w.c.xyz, id_d, ga ? w.ids.y : w.ids.z, px.uv);
+    e.d = view_vertices[id_d];
+    bool ga = orient(e.d.xyz, w.a.xyz, id_d, w.ids.x, px.uv);
+    bool g2 = orient(e.d.xyz, ga ? w.b.xyz : w.c.xyz, id_d, ga ? w.ids.y : w.ids.z, px.uv);
     bool abd = ga && !g2, cad = !ga && g2;  // otherwise (b, c, d)
     int out_slot = abd ? w.slots.z : (cad ? w.slots.y : w.slots.x);  // the vertex left behind
-    vec4 x = abd ? w.a : (cad ? w.c : w.b), y = abd ? w.b : (cad ? w.a : w.c);
-    ivec2 xy = abd ? w.ids.xy : (cad ? w.ids.zx : w.ids.yz);
-    ivec2 sxy = abd ? w.slots.xy : (cad ? w.slots.zx : w.slots.yz);
-    int face = (out_slot + 1) & 3;  // thesis order: face fi is opposite vertex v_(i+3)
+    e.x = abd ? w.a : (cad ? w.c : w.b);
+    e.y = abd ? w.b : (cad ? w.a : w.c);
+    e.ids = ivec3(abd ? w.ids.xy : (cad ? w.ids.zx : w.ids.yz), id_d);
+    e.slots = ivec3(abd ? w.slots.xy : (cad ? w.slots.zx : w.slots.yz), sd);
+    e.face = (out_slot + 1) & 3;  // thesis order: face fi is opposite vertex v_(i+3)
     vec3 zp, spl;
 #if HASH_SIZE > 0
-    int key = w.tet * 4 + face;
-    float zc = (x.z + y.z + d.z) * (1.0 / 3.0);
+    int key = w.tet * 4 + e.face;
+    float zc = (e.x.z + e.y.z + e.d.z) * (1.0 / 3.0);
     int slot = clamp(int((zc - hash_z_min) * hash_z_scale), 0, HASH_SIZE - 1);
     if (cf_key[slot] == key) {
         zp = cf_z_plane[slot];
         spl = cf_s_plane[slot];
     } else {
-        create_face(x, y, d, zp, spl);
+        create_face(e.x, e.y, e.d, zp, spl);
         cf_key[slot] = key;
         cf_z_plane[slot] = zp;
         cf_s_plane[slot] = spl;
     }
 #else
-    create_face(x, y, d, zp, spl);
+    create_face(e.x, e.y, e.d, zp, spl);
 #endif
-    vec2 ts = eval_face(zp, spl, x, y, d, px.uv);
-    float t_back = max(ts.x, w.t);
-    w.front = integrate_clipped(w.t, w.s, t_back, ts.y, w.front, px.dir_len, w.acc);
-    w.steps += 1u;
-    uint cross_ = con_tet[4 * w.tet + face];
-    int next = int(cross_ & uint(NEIGHBOUR_MASK));
-    bool more = next != w.tet && w.acc.a < max_opacity && t_back < t_far;
-    w.slots = neighbour_slots(cross_, ivec3(sxy, sd), face);
+    vec2 ts = eval_face(zp, spl, e.x, e.y, e.d, px.uv);
+    e.t = max(ts.x, w.t);
+    e.xs = clamp(ts.y, 0.0, 1.0) * (tf_size - 1.0);
+    return e;
+}
+
+// into the neighbour across the exit face; false on the boundary
+bool cross_face(inout Walk w, Exit e) {
+    uint entry = con_tet[4 * w.tet + e.face];
+    int next = int(entry & uint(NEIGHBOUR_MASK));
+    bool inside = next != w.tet;
+    w.slots = neighbour_slots(entry, e.slots, e.face);
     w.tet = next;
-    w.ids = ivec3(xy, id_d);
-    w.a = x;
-    w.b = y;
-    w.c = d;
-    w.t = t_back;
-    w.s = ts.y;
-    return more;
+    w.ids = e.ids;
+    w.a = e.x;
+    w.b = e.y;
+    w.c = e.d;
+    w.t = e.t;
+    return inside;
+}
+
+// One cell: its exit, the segment integrated (up to the far plane), the step to the neighbour.
+// Returns false when the ray leaves the mesh, is opaque enough or passes the far plane.
+// FAR_CLIP: the far plane cuts the mesh (the host compiles the clipping in only then).
+bool walk_step(inout Walk w, Pixel px) {
+    Exit e = find_exit(w, px);
+#ifdef FAR_CLIP
+    float t_end = min(e.t, t_far);
+    float x_end = e.t > t_far ? mix(w.x, e.xs, (t_far - w.t) / (e.t - w.t)) : e.xs;
+#else
+    float t_end = e.t, x_end = e.xs;
+#endif
+#ifdef WALK_FLOOR  // bench probe: the walk alone (bench/vfray_vs_vtk.py)
+    w.acc += vec4(1e-6 * (t_end - w.t) * (x_end + w.x));
+    w.x = x_end;
+#else
+    integrate(w, x_end, (t_end - w.t) * px.dir_len);
+#endif
+    w.steps += 1u;
+#ifdef FAR_CLIP
+    return cross_face(w, e) && w.acc.a < max_opacity && e.t < t_far;
+#else
+    return cross_face(w, e) && w.acc.a < max_opacity;
+#endif
+}
+
+// A ray that enters the mesh before the near plane (the plane cuts the mesh: NEAR_CLIP, compiled
+// in only then) walks to it without integrating and starts there, in the cell that holds the
+// near point. False when it leaves the mesh before.
+bool walk_to_near(inout Walk w, Pixel px) {
+    while (w.t < t_near) {
+        Exit e = find_exit(w, px);
+        if (e.t >= t_near) {
+            set_scalar(w, mix(w.x, e.xs, (t_near - w.t) / (e.t - w.t)));
+            w.t = t_near;
+            return true;
+        }
+        w.x = e.xs;
+        w.steps += 1u;
+        if (!cross_face(w, e)) return false;
+    }
+    return true;
 }
 
 void add_cells(uint n) {

@@ -41,16 +41,20 @@ void main() {
     create_face(a, b, c, zp, sp);
     vec2 ts = eval_face(zp, sp, a, b, c, px.uv);
     float t_exit = max(ts.x, 0.0);
-    vec4 acc = vec4(0.0);
-    integrate_clipped(0.0, eye_scalar, t_exit, ts.y, transfer_read(clamp(eye_scalar, 0.0, 1.0) * (tf_size - 1.0)),
-                      px.dir_len, acc);
+    float n1 = tf_size - 1.0, x_eye = clamp(eye_scalar, 0.0, 1.0) * n1, x_exit = clamp(ts.y, 0.0, 1.0) * n1;
+    // the eye's own cell between the near and far planes: a finished run of its own
+    float t0 = min(t_near, t_exit), t1 = min(t_exit, t_far);
+    Walk w;
+    w.t = t0;
+    set_scalar(w, t_exit > 0.0 ? mix(x_eye, x_exit, t0 / t_exit) : x_eye);
+    w.acc = vec4(0.0);
+    integrate(w, t_exit > 0.0 ? mix(x_eye, x_exit, t1 / t_exit) : x_exit, max(t1 - t0, 0.0) * px.dir_len);
     int own = push_ray(-1, ivec3(0), ivec3(0), 0.0, eye_scalar, pixel);
-    if (own >= 0) ray_rgba[own] = acc;
+    if (own >= 0) ray_rgba[own] = w.acc;
     uint cross_ = con_tet[4 * eye_tet + face];
     int next = int(cross_ & uint(NEIGHBOUR_MASK));
-    if (next != eye_tet && acc.a < max_opacity && t_exit < t_far) {
+    if (next != eye_tet && w.acc.a < max_opacity && t_exit < t_far)
         push_ray(next, neighbour_slots(cross_, s, face), ivec3(tv[s.x], tv[s.y], tv[s.z]), t_exit, ts.y, pixel);
-    }
     atomicAdd(counters[C_EYE], 1u);
     add_cells(1u);
 }

@@ -130,6 +130,7 @@ class VFRayRenderer:
         self._buffers: dict = {}
         self._programs: dict = {}
         self._tf_tex = self._psi_tex = None
+        self._tables_key = None
         #: the transfer function is split where it departs from linear by more than this
         #: fraction of a channel's range (:func:`vfray_mesh.transfer_breakpoints`); None: never
         self.tf_tolerance = tf_tolerance
@@ -243,6 +244,7 @@ class VFRayRenderer:
                 f"{need:,} bytes of GPU memory ({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
                 f"over the GPU budget of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
         if self._image_size != (width, height):
+            self._empty_heads = np.full(pixels, -1, dtype=np.int32).tobytes()
             self._new_buffer("heads", reserve=4 * pixels)
             self._new_buffer("image", reserve=16 * pixels)
             self._image_size = (width, height)
@@ -262,13 +264,14 @@ class VFRayRenderer:
         self._buffers["scalars"].write(np.ascontiguousarray(s[self.mesh.vertex_order]).tobytes())
         self._scalars = s
 
-    def _program(self, name, perspective):
-        key = (name, perspective)
+    def _program(self, name, perspective, clips=()):
+        key = (name, perspective, clips)
         if key not in self._programs:
             defines = {"HASH_SIZE": self.hash_size, "LOCAL_SIZE": self.local_size,
                        "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread}
             if perspective:
                 defines["PERSPECTIVE"] = 1
+            defines.update({c: 1 for c in clips})
             defines.update(self.extra_defines)
             self._programs[key] = load_compute(self.ctx, f"vfray_{name}.comp", defines)
         return self._programs[key]
@@ -336,6 +339,9 @@ class VFRayRenderer:
         corners = np.array([[x, y, z] for x in bb[:, 0] for y in bb[:, 1] for z in bb[:, 2]])
         zs = corners @ view[2, :3] + view[2, 3]
         z_lo, z_hi = float(zs.min()), float(zs.max())
+        # the clip planes enter the walk only where they cut the mesh (its depth range t = -z)
+        clips = tuple(name for name, cuts in (("NEAR_CLIP", frame.t_near > -z_hi),
+                                               ("FAR_CLIP", frame.t_far < -z_lo)) if cuts)
         rays_per_group = self.local_size * self.rays_per_thread
         common = dict(image_size=(w, h), pixel_to_u=tuple(frame.pixel_to_u),
                       pixel_to_v=tuple(frame.pixel_to_v), t_near=frame.t_near, t_far=frame.t_far,
@@ -356,7 +362,7 @@ class VFRayRenderer:
                 stamps.append(time.perf_counter())
 
         def run(name, groups=None, indirect=None, perspective=persp):
-            prog = self._program(name, perspective)
+            prog = self._program(name, perspective, clips if name == "cast" else ())
             _set(prog, **common)
             if indirect is None:
                 prog.run(group_x=max(1, int(groups)))
@@ -374,7 +380,7 @@ class VFRayRenderer:
             counters = np.zeros(N_COUNTERS, dtype=np.uint32)
             counters[[C_WORK + 1, C_WORK + 2]] = 1  # the indirect dispatch's y and z
             self._buffers["counters"].write(counters.tobytes())
-            self._buffers["heads"].clear(chunk=b"\xff\xff\xff\xff")
+            self._buffers["heads"].write(self._empty_heads)  # -1: no ray yet
             first = not attempt
             if first:
                 run("transform", (self.volume.n_vertices + 63) // 64)
@@ -429,12 +435,16 @@ class VFRayRenderer:
         """The transfer function as a texture (unit 0) and, with its kinks, as a buffer."""
         self._tf_tex = tf_texture(self.ctx, table, self._tf_tex)
         self._allocated["tf_texture"] = table.nbytes
-        if self.tf_tolerance is None:
-            kinks = np.concatenate([np.full(len(table), len(table)), np.full(len(table), -1)]).astype(np.int32)
-        else:
-            kinks = transfer_kinks(table, self.tf_tolerance)
-        kinks = np.concatenate([kinks, np.zeros(-len(kinks) % 4, np.int32)])
-        data = np.concatenate([table.view(np.int32).ravel(), kinks]).tobytes()
+        key = (table.tobytes(), self.tf_tolerance)
+        if key != self._tables_key:  # the breakpoints are a Python loop: once per table
+            if self.tf_tolerance is None:
+                kinks = np.concatenate([np.full(len(table), len(table)), np.full(len(table), -1)])
+            else:
+                kinks = transfer_kinks(table, self.tf_tolerance)
+            kinks = np.concatenate([kinks, np.zeros(-len(kinks) % 4)]).astype(np.int32)
+            self._tables_key = key
+            self._tables_data = np.concatenate([table.view(np.int32).ravel(), kinks]).tobytes()
+        data = self._tables_data
         if self._allocated.get("tables") != len(data):
             self._new_buffer("tables", reserve=len(data))
         self._buffers["tables"].write(data)

@@ -342,17 +342,29 @@ def test_camera_inside_the_u_sees_the_other_leg():
     assert t["rays"] > 32 * 32 // 4  # runs entering the other leg start at visible faces
 
 
-def test_orthographic_near_plane_inside_the_mesh():
+@pytest.mark.parametrize("fov", [None, 50.0])
+def test_near_and_far_planes_inside_the_mesh(fov):
     vol = box(0.8)
     tf = constant_tf(0.3)
     view = look_at((0.0, 0.0, 0.2), (0.0, 0.0, -1.0))  # the near plane cuts the box
-    cam = Camera(view, orthographic(1.2, 1.0, 0.1, 5.0), 32, 32)
-    img, _ = vfray(vol, cam, tf)
-    o, d = cam.pixel_rays()  # rays start on the near plane
-    lo, hi = ray_tet_intervals(vol, o.reshape(-1, 3), d.reshape(-1, 3))
-    th = union_length(np.maximum(lo, 0.0), hi).reshape(32, 32)
-    np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
-    assert np.isclose(th.max(), 0.9)  # from the near plane (z = 0.1) through the box
+    proj = orthographic(1.2, 1.0, 0.1, 5.0) if fov is None else perspective(fov, 1.0, 0.1, 5.0)
+    for far in (5.0, 0.7):  # the far plane beyond the box, then inside it (z = -0.5)
+        proj = proj.copy()
+        if fov is None:
+            proj[2, 2], proj[2, 3] = -2.0 / (far - 0.1), -(far + 0.1) / (far - 0.1)
+        else:
+            proj[2, 2], proj[2, 3] = (far + 0.1) / (0.1 - far), 2.0 * far * 0.1 / (0.1 - far)
+        cam = Camera(view, proj, 32, 32)
+        img, _ = vfray(vol, cam, tf)
+        o, d = cam.pixel_rays()
+        lo, hi = ray_tet_intervals(vol, o.reshape(-1, 3), d.reshape(-1, 3))
+        t_near, t_far = near_depth(cam).reshape(-1, 1), (near_depth(cam) * far / 0.1).reshape(-1, 1)
+        if fov is None:  # rays start on the near plane: t counts from there
+            t_near, t_far = np.zeros_like(t_near), np.full_like(t_far, far - 0.1)
+        th = union_length(np.maximum(lo, t_near), np.minimum(hi, t_far)).reshape(32, 32)
+        np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
+        if fov is None:
+            assert np.isclose(th.max(), 0.9 if far > 1 else 0.6)  # from z = 0.1 to -0.8 / -0.5
 
 
 # ------------------------------------------------------------------ against the reference

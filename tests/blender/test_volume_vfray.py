@@ -1,0 +1,111 @@
+"""VF-Ray in the Volume Preview panel, through the installed extension (issue 13): Render Preview,
+Live and Render Animation give what the installed core renders for the same camera and transfer
+function (composed independently by the helpers of test_volume.py), and a context without
+compute shaders is refused with the reason."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from test_volume import (SIZE, _core, _data, _expected_camera, _import, _look_at_camera,  # noqa: E402,F401
+                         _render, _series, scene, spx)
+
+
+def _vfray_image(obj, tf=None, volume=None):
+    import importlib
+
+    core = _core()
+    vfray = importlib.import_module(f"{core.__name__}.render.vfray")
+    s = obj.volsample_volume
+    vol = volume or core.volume.io.load_tet_volume(s.filepath, **s.options_dict()).normalized()
+    cam = _expected_camera(bpy.context.scene, obj, vol)
+    if tf is None:
+        tf = core.volume.transfer_function.TransferFunction.preset("hapt")
+    img, _ = vfray.render_vfray(vol, cam, tf)
+    return img
+
+
+def test_vfray_render_preview_equals_core(spx):
+    from bl_ext.user_default.volsample.addon.volume import renderers
+
+    assert "VFRAY" in renderers.BY_ID
+    spx.volsample_volume.algorithm = "VFRAY"
+    got = _render(spx)
+    exp = _vfray_image(spx)
+    assert exp[..., 3].max() > 0.2
+    np.testing.assert_allclose(got, exp, rtol=0, atol=1e-6)
+    assert spx.volsample_volume.last_frame_ms > 0
+    # volume only: iso-surfaces are refused with the algorithms that show them
+    spx.volsample_volume.mode = "iso"
+    spx.volsample_volume.iso_0.enabled = True
+    with pytest.raises(RuntimeError, match="VF-Ray cannot show"):
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            bpy.ops.volsample.preview_render()
+    spx.volsample_volume.mode = "dvr"
+
+
+def test_vfray_live_rerender(spx):
+    from bl_ext.user_default.volsample.addon.volume import preview
+
+    s = spx.volsample_volume
+    s.algorithm = "VFRAY"
+    first = _render(spx)
+    s.live = True
+    s.opacity_scale = 2.5
+    t = preview._pending[spx.name]
+    preview.live_step(bpy.context, now=t + preview.DEBOUNCE_S + 0.01)
+    from bl_ext.user_default.volsample.addon import bridge
+
+    live = bridge.array_from_image(bpy.data.images[spx.name])
+    assert np.abs(live - first).max() > 0.05
+    tf = _core().volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=2.5)
+    np.testing.assert_allclose(live, _vfray_image(spx, tf), rtol=0, atol=1e-6)
+    s.live = False
+
+
+def test_vfray_animation_of_a_time_series(scene, tmp_path):
+    core = _core()
+    files = _series(tmp_path)
+    obj = _import(files[0], use_sequence=True)
+    s = obj.volsample_volume
+    s.algorithm = "VFRAY"
+    s.resolution = SIZE
+    _look_at_camera(scene, (0, 0, 0), (9.0, -12.0, 7.0), lens=35.0)
+    vols = [core.volume.io.load_tet_volume(str(f)) for f in files]
+    series = core.volume.model.TimeSeries(mesh=vols[0], scalars=[v.scalars for v in vols])
+    from bl_ext.user_default.volsample.addon import bridge
+
+    for frame in (1, 2, 3):  # the frame handler renders each time step with the kept renderer
+        scene.frame_set(frame)
+        got = bridge.array_from_image(bpy.data.images[obj.name])
+        np.testing.assert_allclose(got, _vfray_image(obj, volume=series.frame(frame - 1).normalized()),
+                                   rtol=0, atol=1e-6)
+    out = tmp_path / "anim" / "vf_"
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        assert bpy.ops.volsample.preview_render_animation(filepath=str(out)) == {"FINISHED"}
+    assert sorted(os.listdir(tmp_path / "anim")) == ["vf_0001.png", "vf_0002.png", "vf_0003.png"]
+
+
+def test_vfray_without_compute_says_why(spx, monkeypatch):
+    import importlib
+
+    vfray = importlib.import_module(f"{_core().__name__}.render.vfray")
+    spx.volsample_volume.algorithm = "VFRAY"
+    first = _render(spx)
+
+    class MacCoreProfile:  # what macOS offers: OpenGL 4.1, no compute shaders, no storage buffers
+        version_code = 410
+        info = {"GL_RENDERER": "Apple M2"}
+
+    monkeypatch.setattr(vfray, "get_context", lambda: MacCoreProfile())
+    with pytest.raises(RuntimeError, match="VF-Ray needs OpenGL 4.3 compute.*4.1"):
+        with bpy.context.temp_override(object=spx, active_object=spx):
+            bpy.ops.volsample.preview_render()
+    assert "4.3" in spx.volsample_volume.last_error
+    from bl_ext.user_default.volsample.addon import bridge
+
+    np.testing.assert_array_equal(bridge.array_from_image(bpy.data.images[spx.name]), first)
