@@ -12,7 +12,8 @@ Configurations, interleaved view by view (every configuration renders view k bef
 view k + 1), so that load from other jobs on the shared machine hits all of them:
 
 * ``vfray``: VF-Ray-GPU with early ray termination at 0.995 (the default); ``vfray_ert_off``:
-  the same with termination off (1.0), for the saving;
+  the same with termination off (1.0), for the saving; ``vfray_opaque`` / ``vfray_opaque_ert_off``
+  the same pair with the transfer function's opacity scaled by 4 (rays that do saturate);
 * ``hapt`` (psi, centroid sort included) and ``ptint`` (two steps, sort included): their frame
   times and GPU bytes, the thesis's table 5.3 in our terms;
 * ``vtk_pt``: ``vtkProjectedTetrahedraMapper``; ``vtk_ppi``: ``vtkUnstructuredGridVolumeRayCastMapper``
@@ -56,6 +57,8 @@ import numpy as np  # noqa: E402
 import vtk_scene  # noqa: E402  (sets VTK's EGL window before vtk is imported)
 
 DATA = HERE.parent / "sample_data"
+#: the opacity scale of the opaque transfer function on which early ray termination is measured
+OPAQUE_SCALE = 4.0
 
 
 def post_mesh(n_r=41, n_theta=60, n_z=43):
@@ -144,29 +147,33 @@ def bench_dataset(name, args, tf, cams, warm_cam):
 
     vol = load(name)
     row = {"tetrahedra": vol.n_tets, "vertices": vol.n_vertices}
+    from core.volume.transfer_function import TransferFunction
+
     vf = VFRayRenderer(vol, max_image_pixels=args.size * args.size)
-    ours = {"vfray": (vf, {}), "vfray_ert_off": (vf, {"max_opacity": 1.0})}
+    opaque = TransferFunction.preset("hapt", opacity_scale=OPAQUE_SCALE)
+    ours = {"vfray": (vf, tf, {}), "vfray_ert_off": (vf, tf, {"max_opacity": 1.0}),
+            "vfray_opaque": (vf, opaque, {}), "vfray_opaque_ert_off": (vf, opaque, {"max_opacity": 1.0})}
     if not args.no_peers:
-        ours["hapt"] = (HaptRenderer(vol), {})
-        ours["ptint"] = (PtintRenderer(vol), {"variant": "ptint"})
+        ours["hapt"] = (HaptRenderer(vol), tf, {})
+        ours["ptint"] = (PtintRenderer(vol), tf, {"variant": "ptint"})
     vtk = {}
     if not args.no_vtk:
         vtk = {"vtk_pt": (SingleSampleVtk(vol, tf, "pt", (args.size, args.size)), 1),
                "vtk_ppi": (SingleSampleVtk(vol, tf, "ppi", (args.size, args.size)), 0)}
     samples = {k: [] for k in list(ours) + list(vtk)}
     images = {}
-    for r, kw in ours.values():
-        r.render(warm_cam, tf, **kw)  # compilation, first uploads, list sizes
+    for r, tf_k, kw in ours.values():
+        r.render(warm_cam, tf_k, **kw)  # compilation, first uploads, list sizes
     row["load_before"] = round(os.getloadavg()[0], 2)
     for k, cam in enumerate(cams):
-        for key, (r, kw) in ours.items():
-            r.render(cam, tf, **kw)  # the view once untimed, as VTK PT's warm frame
+        for key, (r, tf_k, kw) in ours.items():
+            r.render(cam, tf_k, **kw)  # the view once untimed, as VTK PT's warm frame
             c0, w0 = time.process_time(), time.perf_counter()
-            img, t = r.render(cam, tf, **kw)
+            img, t = r.render(cam, tf_k, **kw)
             wall, cpu = time.perf_counter() - w0, time.process_time() - c0
             samples[key].append({"frame_ms": wall * 1e3, "cpu_ms": cpu * 1e3, **{
                 f: t[f] for f in ("cells_visited", "rays_terminated", "gpu_bytes") if f in t}})
-            if k == 0:
+            if k == 0 and tf_k is tf:
                 images[key] = img
         for key, (proc, warm) in vtk.items():
             wall, cpu, first = proc.frames([cam], warm=warm, read_first=(k == 0))
@@ -179,13 +186,15 @@ def bench_dataset(name, args, tf, cams, warm_cam):
         for f in ("cells_visited", "rays_terminated"):
             if f in ts[0]:
                 row[key][f] = int(np.median([t[f] for t in ts]))
-    for key, (r, _) in ours.items():
+    for key, (r, _, _) in ours.items():
         row[key]["gpu_bytes"] = int(r.gpu_bytes)
         row[key]["gpu_kb"] = round(r.gpu_bytes / 1024)
     row["vfray_bytes_per_tet"] = round(vf.bytes_per_tet, 2)
     row["vfray_mesh_kb"] = round(vf.mesh_bytes / 1024)
-    cells_on, cells_off = row["vfray"]["cells_visited"], row["vfray_ert_off"]["cells_visited"]
-    row["ert_cells_saved_pct"] = round(100.0 * (1 - cells_on / cells_off), 2) if cells_off else 0.0
+    for tag in ("", "_opaque"):  # early ray termination: the cells and the time it saves
+        on, off = row[f"vfray{tag}"], row[f"vfray{tag}_ert_off"]
+        row[f"ert{tag}_cells_saved_pct"] = round(100.0 * (1 - on["cells_visited"] / off["cells_visited"]), 2)
+        row[f"ert{tag}_cpu_saved_pct"] = round(100.0 * (1 - on["cpu_ms"] / off["cpu_ms"]), 2)
     if vtk:
         row["frame_rate_vfray_over_vtk_pt"] = round(row["vtk_pt"]["frame_ms"] / row["vfray"]["frame_ms"], 3)
         row["frame_rate_vfray_over_vtk_ppi"] = round(row["vtk_ppi"]["frame_ms"] / row["vfray"]["frame_ms"], 3)
@@ -197,7 +206,7 @@ def bench_dataset(name, args, tf, cams, warm_cam):
         row[f"{key}_multisamples"] = proc.multisamples
         row["vtk_version"] = proc.version
         proc.close()
-    for r in {id(r): r for r, _ in ours.values()}.values():
+    for r in {id(r): r for r, _, _ in ours.values()}.values():
         r.release()
     return row
 

@@ -18,12 +18,14 @@ void add_point(vec2 uv) {
 }
 
 #ifdef PERSPECTIVE
-const float FRONT = -1e-20;  // the eye plane, for clipping (rays only run to t > 0)
+uniform float eye_clip;  // z just in front of the eye (a millionth of the volume's depth range)
 void add_view_point(vec3 p) { add_point(p.xy / -p.z); }
+// the part of the face in front of the eye (rays only run to t > 0): an edge crossing the clip
+// plane ends on it, with z set to the plane exactly so that rounding cannot flip it behind
 void add_edge(vec3 p, vec3 q) {
-    bool pf = p.z < FRONT, qf = q.z < FRONT;
+    bool pf = p.z < eye_clip, qf = q.z < eye_clip;
     if (pf) add_view_point(p);
-    if (pf != qf) add_view_point(mix(p, q, (FRONT - p.z) / (q.z - p.z)));
+    if (pf != qf) add_view_point(vec3(mix(p.xy, q.xy, (eye_clip - p.z) / (q.z - p.z)), eye_clip));
 }
 #endif
 

@@ -353,7 +353,7 @@ class VFRayRenderer:
                       psi_texture=1, inv_size=(1.0 / w, 1.0 / len(table)), n_vertices=self.volume.n_vertices,
                       n_ext_faces=self.n_ext_faces, uv_to_col=tuple(frame.uv_to_col),
                       uv_to_row=tuple(frame.uv_to_row), eye_tet=eye_tet, eye_scalar=eye_scalar,
-                      rays_per_group=rays_per_group)
+                      rays_per_group=rays_per_group, eye_clip=-1e-6 * max(z_hi - z_lo, 1e-30))
         stamps = [t_start]
 
         def stage_done():

@@ -328,6 +328,20 @@ def test_camera_inside_with_a_linear_field():
         np.testing.assert_allclose(img[row, col], exp, atol=3e-4)
 
 
+def test_perspective_eye_outside_with_the_mesh_behind_it():
+    # the eye just above the box, looking along its top face: part of the mesh lies behind the
+    # eye plane and the visible faces cross it (their projection is clipped at the eye plane)
+    vol = box(0.8, n=5)
+    tf = constant_tf(0.35)
+    view = look_at((0.1, -0.2, 0.85), (0.2, 1.5, 0.3))
+    cam = Camera(view, perspective(110.0, 1.0, 0.01, 10.0), 40, 40)
+    img, t = vfray(vol, cam, tf)
+    assert not t["eye_inside"]
+    th = thickness_from(cam, vol, near_depth(cam))
+    assert (th > 0).mean() > 0.3 and (th == 0).mean() > 0.1
+    np.testing.assert_allclose(img, expected_constant(tf, th), atol=3e-5)
+
+
 def test_camera_inside_the_u_sees_the_other_leg():
     pts, tets = u_shape(9)
     vol = volume(pts, tets)
