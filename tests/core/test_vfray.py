@@ -342,6 +342,26 @@ def test_perspective_eye_outside_with_the_mesh_behind_it():
     np.testing.assert_allclose(img, expected_constant(tf, th), atol=3e-5)
 
 
+@pytest.mark.parametrize("mesh", ["grid", "u_shape"])
+def test_eye_distance_sweep_far_to_inside(mesh):
+    # a perspective eye flying from far away into the volume (through its boundary), FOV 20-120
+    if mesh == "grid":
+        vol = box(0.8, n=4)
+    else:
+        pts, tets = u_shape(7)
+        vol = volume(pts, tets)
+    tf = constant_tf(0.35)
+    direction = np.array([0.35, 0.5, 0.79])
+    for distance, fov in ((4.0, 20.0), (2.0, 45.0), (1.1, 70.0), (0.75, 90.0), (0.4, 120.0), (0.05, 100.0)):
+        eye = direction / np.linalg.norm(direction) * distance + np.array([0.0, -0.45, 0.0])
+        view = look_at(eye, (0.0, -0.3, 0.0))
+        cam = Camera(view, perspective(fov, 1.0, 0.02, 20.0), 24, 24)
+        img, _ = vfray(vol, cam, tf)
+        th = thickness_from(cam, vol, near_depth(cam))
+        np.testing.assert_allclose(img, expected_constant(tf, th), atol=3e-5,
+                                   err_msg=f"eye distance {distance}, fov {fov}")
+
+
 def test_camera_inside_the_u_sees_the_other_leg():
     pts, tets = u_shape(9)
     vol = volume(pts, tets)
