@@ -175,7 +175,7 @@ vec2 eval_face(vec3 z_plane, vec3 s_plane, vec4 x, vec4 y, vec4 z, vec2 uv) {
 
 // ------------------------------------------------------------------ integration
 vec4 transfer_at(float x) {  // x = s (N - 1): the table's linear filter (entry k exactly at k)
-    return texture(tf_texture, vec2((x + 0.5) * inv_size.y, 0.5));
+    return textureLod(tf_texture, vec2((x + 0.5) * inv_size.y, 0.5), 0.0);
 }
 
 // the same from the table buffer: a gather, nearly free where few lanes need it
@@ -199,7 +199,7 @@ vec4 piece(vec4 F, vec4 B, float l) {
     float tf_ = F.a * l, tb_ = B.a * l;
     float zeta = exp(-0.5 * (tf_ + tb_));
     vec2 gamma = vec2(tf_, tb_) / (1.0 + vec2(tf_, tb_));
-    float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
+    float psi = textureLod(psi_texture, gamma + 0.5 / psi_size, 0.0).r;
     return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
 }
 
