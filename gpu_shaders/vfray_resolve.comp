@@ -12,22 +12,26 @@ void main() {
     if (p >= uint(image_size.x * image_size.y)) return;
     int head = heads[p];
     vec4 acc = vec4(0.0);
-    float last_t = 0.0;
-    int last = -1;
-    while (head >= 0) {
-        int best = -1;
-        float best_t = 0.0;
-        for (int r = head; r >= 0; r = rays[2 * r + 1].w) {
-            float t = intBitsToFloat(rays[2 * r + 1].x);
-            bool after = last < 0 || t > last_t || (t == last_t && r > last);
-            bool better = best < 0 || t < best_t || (t == best_t && r < best);
-            best = after && better ? r : best;
-            best_t = after && better ? t : best_t;
+    if (head >= 0 && rays[2 * head + 1].w < 0) {
+        acc = ray_rgba[head];  // one run (every pixel of a convex mesh)
+    } else if (head >= 0) {
+        float last_t = 0.0;
+        int last = -1;
+        while (true) {
+            int best = -1;
+            float best_t = 0.0;
+            for (int r = head; r >= 0; r = rays[2 * r + 1].w) {
+                float t = intBitsToFloat(rays[2 * r + 1].x);
+                bool after = last < 0 || t > last_t || (t == last_t && r > last);
+                bool better = best < 0 || t < best_t || (t == best_t && r < best);
+                best = after && better ? r : best;
+                best_t = after && better ? t : best_t;
+            }
+            if (best < 0) break;
+            composite(acc, ray_rgba[best]);
+            last = best;
+            last_t = best_t;
         }
-        if (best < 0) break;
-        composite(acc, ray_rgba[best]);
-        last = best;
-        last_t = best_t;
     }
     image[p] = acc;
 }

@@ -406,8 +406,8 @@ class VFRayRenderer:
             self._frame_lists(w, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
         else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
             raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
-        data = self._buffers["image"].read(size=16 * w * h)
-        image = np.frombuffer(data, dtype=np.float32).reshape(h, w, 4).copy()
+        image = np.empty((h, w, 4), dtype=np.float32)
+        self._buffers["image"].read_into(image, size=16 * w * h)
         if profile:
             stamps.append(time.perf_counter())
         if background is not None:
