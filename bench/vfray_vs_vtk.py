@@ -143,7 +143,7 @@ def median(values):
 def bench_dataset(name, args, tf, cams, warm_cam):
     from core.render.hapt import HaptRenderer
     from core.render.ptint import PtintRenderer
-    from core.render.vfray import VFRayRenderer
+    from core.render.vfray import VFRayError, VFRayRenderer
 
     vol = load(name)
     row = {"tetrahedra": vol.n_tets, "vertices": vol.n_vertices}
@@ -190,6 +190,12 @@ def bench_dataset(name, args, tf, cams, warm_cam):
         row[key]["gpu_bytes"] = int(r.gpu_bytes)
         row[key]["gpu_kb"] = round(r.gpu_bytes / 1024)
     row["vfray_bytes_per_tet"] = round(vf.bytes_per_tet, 2)
+    # past the budget: the renderer refuses the mesh and names the budget
+    try:
+        VFRayRenderer(vol, budget_bytes=vf.mesh_bytes // 2).release()
+        row["over_budget"] = "accepted (a bug)"
+    except VFRayError as exc:
+        row["over_budget"] = str(exc)
     row["vfray_mesh_kb"] = round(vf.mesh_bytes / 1024)
     for tag in ("", "_opaque"):  # early ray termination: the cells and the time it saves
         on, off = row[f"vfray{tag}"], row[f"vfray{tag}_ert_off"]
