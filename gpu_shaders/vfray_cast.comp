@@ -14,7 +14,7 @@ void main() {
     // the workgroup's RAYS_PER_THREAD * LOCAL_SIZE consecutive rays, LOCAL_SIZE neighbours at a
     // time: lane i takes rays i, i + LOCAL_SIZE, ... of them, so the lanes walk neighbouring rays
     // in lockstep (similar lengths, the same cells)
-    uint first = gl_WorkGroupID.x * uint(RAYS_PER_THREAD * LOCAL_SIZE);
+    uint first = group_index() * uint(RAYS_PER_THREAD * LOCAL_SIZE);
     uint end = min(first + uint(RAYS_PER_THREAD * LOCAL_SIZE), n_rays);
     clear_cache();
     Walk w;

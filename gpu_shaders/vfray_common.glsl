@@ -49,14 +49,14 @@ layout(std430, binding = 8) buffer Counters { uint counters[]; };
 layout(std430, binding = 9) buffer Rays { ivec4 rays[]; };
 layout(std430, binding = 10) buffer RayColour { vec4 ray_rgba[]; };  // each ray's premultiplied run
 layout(std430, binding = 11) buffer Heads { int heads[]; };          // each pixel's last ray, or -1
-layout(std430, binding = 12) buffer Image { vec4 image[]; };
+layout(std430, binding = 12) buffer Image { vec4 image[]; };  // heads and image: the band's rows
 // the transfer function (tf_size vec4: colour, attenuation) then its kinks as int bits
 // (vfray_mesh.transfer_kinks: the next kink after entry i, then the previous one before it)
 layout(std430, binding = 13) readonly buffer Tables { vec4 tables[]; };
 
 // counters[]
 #define C_VISIBLE 0
-#define C_WORK 1          // 1, 2, 3: the indirect dispatch of the visible-set kernel (x = tiles)
+#define C_WORK 1          // work items (tiles) the second kernel made
 #define C_RAYS 4          // rays in the list
 #define C_CELLS_LO 5
 #define C_CELLS_HI 6
@@ -64,8 +64,11 @@ layout(std430, binding = 13) readonly buffer Tables { vec4 tables[]; };
 #define C_TERMINATED 8
 #define C_EYE 9           // rays from the eye
 #define C_CAST 10         // 10, 11, 12: the indirect dispatch of the ray-casting kernel
+#define C_TILES 13        // 13, 14, 15: the indirect dispatch of the visible-set kernel
 
 uniform ivec2 image_size;
+uniform int band_row0;      // the rows of the image in this pass: heads[] and image[] hold them
+uniform int band_rows;
 uniform vec3 pixel_to_u;    // u = dot(vec3(col + .5, row + .5, 1), pixel_to_u)
 uniform vec3 pixel_to_v;
 uniform float t_near;
@@ -81,6 +84,11 @@ uniform float tf_size;
 uniform sampler2D psi_texture;
 uniform float psi_size;
 uniform vec2 inv_size;      // 1 / image width, 1 / tf_size
+
+// Grids wider than 65535 workgroups (the least a GL implementation must allow in x) run as
+// x by y: the linear workgroup and invocation indices
+uint group_index() { return gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x; }
+uint global_index() { return group_index() * gl_WorkGroupSize.x + gl_LocalInvocationID.x; }
 
 ivec4 tet_vertices(int t) {
     return ivec4(tet_list[4 * t], tet_list[4 * t + 1], tet_list[4 * t + 2], tet_list[4 * t + 3]);
@@ -405,7 +413,7 @@ void add_cells(uint n) {
 
 // a ray's start in the list (and its pixel's list of runs); the index is below ray_capacity
 void write_ray(uint index, int tet, ivec3 slots, ivec3 ids, float t, float s, int pixel) {
-    int previous = atomicExchange(heads[pixel], int(index));
+    int previous = atomicExchange(heads[pixel - band_row0 * image_size.x], int(index));
     int tet_slots = tet < 0 ? -1 : tet | (slots.x << 26) | (slots.y << 28) | (slots.z << 30);
     rays[2u * index] = ivec4(tet_slots, ids);
     rays[2u * index + 1u] = ivec4(floatBitsToInt(t), floatBitsToInt(s), pixel, previous);

@@ -15,8 +15,8 @@ uniform int eye_tet;
 uniform float eye_scalar;
 
 void main() {
-    int pixel = int(gl_GlobalInvocationID.x);
-    if (pixel >= image_size.x * image_size.y) return;
+    if (global_index() >= uint(image_size.x * band_rows)) return;
+    int pixel = band_row0 * image_size.x + int(global_index());
     Pixel px = make_pixel(pixel);
     ivec4 tv = tet_vertices(eye_tet);
     vec4 v[4] = vec4[4](view_vertices[tv.x], view_vertices[tv.y], view_vertices[tv.z],

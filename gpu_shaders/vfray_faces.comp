@@ -10,7 +10,7 @@ layout(local_size_x = 64) in;
 uniform uint n_ext_faces;
 
 void main() {
-    uint i = gl_GlobalInvocationID.x;
+    uint i = global_index();
     if (i >= n_ext_faces) return;
     int face_id = ext_faces[i];
     int tet = face_id >> 2, f = face_id & 3;

@@ -30,7 +30,7 @@ void add_edge(vec3 p, vec3 q) {
 #endif
 
 void main() {
-    uint i = gl_GlobalInvocationID.x;
+    uint i = global_index();
     if (i >= counters[C_VISIBLE]) return;
     int face_id = floatBitsToInt(vis_faces[i].z_plane.w);
     int tet = face_id >> 2, f = face_id & 3;
@@ -57,6 +57,8 @@ void main() {
     if (hi_px.x < 0.0 || hi_px.y < 0.0 || lo_px.x > float(image_size.x) || lo_px.y > float(image_size.y))
         return;
     ivec2 lo = ivec2(lo_c), hi = ivec2(hi_c);
+    lo.y = max(lo.y, band_row0);  // the rows of this pass
+    hi.y = min(hi.y, band_row0 + band_rows - 1);
     if (hi.x < lo.x || hi.y < lo.y) return;
     ivec2 tiles = (hi - lo) / ivec2(TILE_W, TILE_H) + 1;
     uint n = uint(tiles.x * tiles.y);

@@ -8,8 +8,8 @@ layout(local_size_x = 64) in;
 #include "vfray_common.glsl"
 
 void main() {
-    uint p = gl_GlobalInvocationID.x;
-    if (p >= uint(image_size.x * image_size.y)) return;
+    uint p = global_index();  // in the band
+    if (p >= uint(image_size.x * band_rows)) return;
     int head = heads[p];
     vec4 acc = vec4(0.0);
     if (head >= 0 && rays[2 * head + 1].w < 0) {

@@ -8,7 +8,7 @@ uniform mat4 view;
 uniform uint n_vertices;
 
 void main() {
-    uint i = gl_GlobalInvocationID.x;
+    uint i = global_index();
     if (i >= n_vertices) return;
     vec3 p = vec3(positions[3u * i], positions[3u * i + 1u], positions[3u * i + 2u]);
     view_vertices[i] = vec4((view * vec4(p, 1.0)).xyz, scalars[i]);

@@ -15,8 +15,8 @@ const uint TILE_PIXELS = uint(TILE_W * TILE_H);
 const uint PER_THREAD = TILE_PIXELS / uint(LOCAL_SIZE);  // <= 32: one bit mask per invocation
 
 void main() {
-    uint item = gl_WorkGroupID.x;
-    if (item >= work_capacity) return;
+    uint item = group_index();
+    if (item >= min(counters[C_WORK], work_capacity)) return;
     uint lid = gl_LocalInvocationID.x;
     ivec4 work = work_items[item];
     VisFace vf = vis_faces[work.x];

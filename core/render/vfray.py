@@ -32,12 +32,15 @@ counted twice (``vfray_common.glsl``). Early ray termination: a ray stops once i
 reaches ``max_opacity`` (default 0.995; 1.0 turns it off). The output is the house image:
 premultiplied RGBA float32 (H, W, 4), row 0 at the bottom, rays through pixel centres.
 
-GPU memory: the resident mesh (:attr:`VFRayRenderer.mesh_bytes`, about 38-40 bytes per
-tetrahedron as in thesis table 5.2) plus per-frame lists whose size follows the image (visible
-faces, tiles, ray runs, the image); everything allocated is counted in :attr:`gpu_bytes` and kept
-within ``budget_bytes``. A mesh whose data does not fit is refused with a :class:`VFRayError`
-naming the budget; the lists grow (within the budget) when a frame needs more, and a frame that
-cannot fit is refused the same way.
+GPU memory: the resident mesh (:attr:`VFRayRenderer.mesh_bytes`: tetList 16 + conTet 16 bytes
+per tetrahedron, positions 12 + scalars 4 + view-space vertices 16 bytes per vertex, 4 per
+external face; 39-40 bytes per tetrahedron on the CFD meshes, thesis table 5.2: 38) plus the
+per-frame lists (visible faces, tiles, the ray list, the image), sized for a band of at most
+``max_image_pixels`` pixels: a larger image is cast in bands of rows, so the working set does not
+grow with the image. Everything allocated is counted in :attr:`gpu_bytes` and kept within
+``budget_bytes``: a mesh whose data does not fit is refused with a :class:`VFRayError` naming the
+budget; the lists grow (within the budget) when a band needs more, and a band that cannot fit
+is refused the same way.
 """
 from __future__ import annotations
 
@@ -59,8 +62,10 @@ TILE = (16, 16)
 DEFAULT_MAX_OPACITY = 0.995
 N_COUNTERS = 16
 # counters[] (vfray_common.glsl)
-C_VISIBLE, C_WORK, C_RAYS, C_CELLS_LO, C_CELLS_HI, C_LOST, C_TERMINATED, C_EYE, C_CAST = (
-    0, 1, 4, 5, 6, 7, 8, 9, 10)
+C_VISIBLE, C_WORK, C_RAYS, C_CELLS_LO, C_CELLS_HI, C_LOST, C_TERMINATED, C_EYE, C_CAST, C_TILES = (
+    0, 1, 4, 5, 6, 7, 8, 9, 10, 13)
+#: the most workgroups a dispatch may have in x (GL's guaranteed minimum); more run as x by y
+MAX_GROUPS_X = 65535
 #: bytes per entry of the per-frame lists: a tile; a ray (its start and link, its run's colour)
 WORK_BYTES, RAY_BYTES = 16, 32 + 16
 #: default tolerance of the transfer function's piecewise-linear breakpoints (a fraction of each
@@ -230,9 +235,10 @@ class VFRayRenderer:
         """Resident mesh bytes per tetrahedron (thesis table 5.2: 38 for VF-Ray-GPU)."""
         return self.mesh_bytes / self.volume.n_tets
 
-    def _frame_lists(self, width, height, **capacity):
-        """(Re)allocate the per-frame lists for an image and list capacities (``work_items``,
-        ``rays``: entries), within the budget."""
+    def _frame_lists(self, width, height, image_height=None, **capacity):
+        """(Re)allocate the per-frame lists for a band of ``width`` x ``height`` pixels (of an
+        image ``image_height`` rows high) and list capacities (``work_items``, ``rays``:
+        entries), within the budget."""
         cap = {**self._capacity, **{k: int(v) for k, v in capacity.items()}}
         pixels = width * height
         per_frame = ("work_items", "rays", "ray_rgba", "heads", "image")
@@ -240,8 +246,9 @@ class VFRayRenderer:
                 + WORK_BYTES * cap["work_items"] + RAY_BYTES * cap["rays"] + 20 * pixels)
         if need > self.budget_bytes:
             raise VFRayError(
-                f"{self.volume.source or self.volume.name}: a {width}x{height} VF-Ray frame needs "
-                f"{need:,} bytes of GPU memory ({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
+                f"{self.volume.source or self.volume.name}: a {width}x{image_height or height} VF-Ray "
+                f"frame (in bands of {height} rows) needs {need:,} bytes of GPU memory "
+                f"({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
                 f"over the GPU budget of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
         if self._image_size != (width, height):
             self._empty_heads = np.full(pixels, -1, dtype=np.int32).tobytes()
@@ -313,7 +320,8 @@ class VFRayRenderer:
         rays_terminated (stopped by early termination), lost_rays (0 unless the walk failed),
         eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times
         (transform_ms, faces_ms, project_ms, cast_ms, resolve_ms, readback_ms: each stage
-        finished before the next starts, so frame_ms is a little longer)."""
+        finished before the next starts, so frame_ms is a little longer; for an image in several
+        bands the first band's, readback_ms then counts the others)."""
         import moderngl
 
         if not 0.0 < max_opacity <= 1.0:
@@ -330,10 +338,12 @@ class VFRayRenderer:
         self._tables(table)
         view, eye_tet, eye_scalar = self._eye(camera)
         w, h = camera.width, camera.height
-        if self._image_size != (w, h) or not self._capacity["work_items"]:
-            tiles = self.n_ext_faces + 4 * (w // TILE[0] + 1) * (h // TILE[1] + 1)
-            self._frame_lists(w, h, work_items=max(self._capacity["work_items"], tiles),
-                              rays=max(self._capacity["rays"], w * h // 2 + 1024))
+        # the image in bands of rows whose per-frame lists fit (one band up to max_image_pixels)
+        band_rows = max(1, min(h, self.max_image_pixels // w, self.max_block // (16 * w)))
+        if self._image_size != (w, band_rows) or not self._capacity["work_items"]:
+            tiles = self.n_ext_faces + 4 * (w // TILE[0] + 1) * (band_rows // TILE[1] + 1)
+            self._frame_lists(w, band_rows, h, work_items=max(self._capacity["work_items"], tiles),
+                              rays=max(self._capacity["rays"], w * band_rows // 4 + 1024))
         persp = frame.perspective
         bb = self.volume.bbox
         corners = np.array([[x, y, z] for x in bb[:, 0] for y in bb[:, 1] for z in bb[:, 2]])
@@ -348,12 +358,14 @@ class VFRayRenderer:
                       hash_z_min=z_lo, hash_z_scale=max(self.hash_size, 1) / max(z_hi - z_lo, 1e-30),
                       # 1.0 turns the termination off: a ray that saturates to alpha = 1 in float
                       # walks on (it adds nothing, but is not counted as stopped early)
-                      max_opacity=float(max_opacity) if max_opacity < 1.0 else 2.0, max_steps=int(min(self.volume.n_tets + 16, 2 ** 31)),
+                      max_opacity=float(max_opacity) if max_opacity < 1.0 else 2.0,
+                      max_steps=int(min(self.volume.n_tets + 16, 2 ** 31)),
                       tf_size=float(len(table)), psi_size=float(self.psi_resolution), tf_texture=0,
-                      psi_texture=1, inv_size=(1.0 / w, 1.0 / len(table)), n_vertices=self.volume.n_vertices,
-                      n_ext_faces=self.n_ext_faces, uv_to_col=tuple(frame.uv_to_col),
-                      uv_to_row=tuple(frame.uv_to_row), eye_tet=eye_tet, eye_scalar=eye_scalar,
-                      rays_per_group=rays_per_group, eye_clip=-1e-6 * max(z_hi - z_lo, 1e-30))
+                      psi_texture=1, inv_size=(1.0 / w, 1.0 / len(table)),
+                      n_vertices=self.volume.n_vertices, n_ext_faces=self.n_ext_faces,
+                      uv_to_col=tuple(frame.uv_to_col), uv_to_row=tuple(frame.uv_to_row),
+                      eye_tet=eye_tet, eye_scalar=eye_scalar, rays_per_group=rays_per_group,
+                      eye_clip=-1e-6 * max(z_hi - z_lo, 1e-30))
         stamps = [t_start]
 
         def stage_done():
@@ -361,53 +373,67 @@ class VFRayRenderer:
                 ctx.finish()
                 stamps.append(time.perf_counter())
 
-        def run(name, groups=None, indirect=None, perspective=persp):
+        def run(name, groups=None, indirect=None, perspective=persp, **extra):
             prog = self._program(name, perspective, clips if name == "cast" else ())
-            _set(prog, **common)
+            _set(prog, **common, **extra)
             if indirect is None:
-                prog.run(group_x=max(1, int(groups)))
+                groups = max(1, int(groups))
+                rows = -(-groups // MAX_GROUPS_X)
+                prog.run(group_x=-(-groups // rows), group_y=rows)
             else:
                 prog.run_indirect(self._buffers["counters"], offset=4 * indirect)
             ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
 
         self._tf_tex.use(0)
         self._psi_tex.use(1)
+        self._bind()
         self._program("transform", persp)["view"].write(camera.gl_matrix(view))
+        self._buffers["counters"].write(np.zeros(N_COUNTERS, dtype=np.uint32).tobytes())
+        run("transform", (self.volume.n_vertices + 63) // 64)
+        stage_done()
         face_groups = (self.n_ext_faces + 63) // 64
-        for attempt in range(4):
-            self._bind()
-            common.update(work_capacity=self._capacity["work_items"], ray_capacity=self._capacity["rays"])
-            counters = np.zeros(N_COUNTERS, dtype=np.uint32)
-            counters[[C_WORK + 1, C_WORK + 2]] = 1  # the indirect dispatch's y and z
-            self._buffers["counters"].write(counters.tobytes())
-            self._buffers["heads"].write(self._empty_heads)  # -1: no ray yet
-            first = not attempt
-            if first:
-                run("transform", (self.volume.n_vertices + 63) // 64)
-                stage_done()
-            run("faces", face_groups)          # first kernel
-            stage_done() if first else None
-            run("project", face_groups)        # second kernel
-            stage_done() if first else None
-            run("visible", indirect=C_WORK)    # third kernel: the visible sets' rays ...
-            if eye_tet >= 0:                   # (and the rays from the eye)
-                run("eye", (w * h + 63) // 64, perspective=True)
-            run("dispatch", 1)
-            run("cast", indirect=C_CAST)       # ... cast
-            stage_done() if first else None
-            run("resolve", (w * h + 63) // 64)
-            stage_done() if first else None
-            got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
-            need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
-            short = {k: v for k, v in need.items() if v > self._capacity[k]}
-            if not short:
-                break
-            # a list was too small for this frame: grow it (within the budget) and render again
-            self._frame_lists(w, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
-        else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
-            raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
+        run("faces", face_groups)  # first kernel: visible faces, for every band
+        stage_done()
         image = np.empty((h, w, 4), dtype=np.float32)
-        self._buffers["image"].read_into(image, size=16 * w * h)
+        totals = dict.fromkeys(("cells", "rays", "eye", "tiles", "terminated", "lost"), 0)
+        attempts = 0
+        for row0 in range(0, h, band_rows):
+            rows = min(band_rows, h - row0)
+            common.update(band_row0=row0, band_rows=rows)
+            first = row0 == 0
+            for attempt in range(4):
+                attempts += 1
+                self._bind()
+                common.update(work_capacity=self._capacity["work_items"],
+                              ray_capacity=self._capacity["rays"])
+                # every count but the visible faces' starts again
+                self._buffers["counters"].write(np.zeros(N_COUNTERS - 1, dtype=np.uint32).tobytes(), offset=4)
+                self._buffers["heads"].write(self._empty_heads[:4 * w * rows])  # -1: no ray yet
+                run("project", face_groups)        # second kernel
+                stage_done() if first and not attempt else None
+                run("dispatch", 1, dispatch_mode=0)
+                run("visible", indirect=C_TILES)   # third kernel: the visible sets' rays ...
+                if eye_tet >= 0:                   # (and the rays from the eye)
+                    run("eye", (w * rows + 63) // 64, perspective=True)
+                run("dispatch", 1, dispatch_mode=1)
+                run("cast", indirect=C_CAST)       # ... cast
+                stage_done() if first and not attempt else None
+                run("resolve", (w * rows + 63) // 64)
+                stage_done() if first and not attempt else None
+                got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
+                need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
+                short = {k: v for k, v in need.items() if v > self._capacity[k]}
+                if not short:
+                    break
+                # a list was too small for this band: grow it (within the budget), render again
+                self._frame_lists(w, band_rows, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
+            else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
+                raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
+            self._buffers["image"].read_into(image[row0:row0 + rows], size=16 * w * rows)
+            for key, at in (("rays", C_RAYS), ("eye", C_EYE), ("tiles", C_WORK),
+                            ("terminated", C_TERMINATED), ("lost", C_LOST)):
+                totals[key] += int(got[at])
+            totals["cells"] += int(got[C_CELLS_LO]) + (int(got[C_CELLS_HI]) << 32)
         if profile:
             stamps.append(time.perf_counter())
         if background is not None:
@@ -417,15 +443,16 @@ class VFRayRenderer:
             names = ("transform_ms", "faces_ms", "project_ms", "cast_ms", "resolve_ms", "readback_ms")
             timings.update({k: (b - a) * 1e3 for k, a, b in zip(names, stamps[:-1], stamps[1:])})
         timings.update({
-            "cells_visited": int(got[C_CELLS_LO]) + (int(got[C_CELLS_HI]) << 32),
-            "rays": int(got[C_RAYS]) - int(got[C_EYE]),  # from the eye: a run + the walk on
-            "eye_rays": int(got[C_EYE]),
+            "cells_visited": totals["cells"],
+            "rays": totals["rays"] - totals["eye"],  # from the eye: a run + the walk on
+            "eye_rays": totals["eye"],
             "eye_inside": eye_tet >= 0,
             "visible_faces": int(got[C_VISIBLE]),
-            "tiles": int(got[C_WORK]),
-            "rays_terminated": int(got[C_TERMINATED]),
-            "lost_rays": int(got[C_LOST]),
-            "attempts": attempt + 1,
+            "tiles": totals["tiles"],
+            "rays_terminated": totals["terminated"],
+            "lost_rays": totals["lost"],
+            "bands": -(-h // band_rows),
+            "attempts": attempts,
             "gpu_bytes": self.gpu_bytes,
             "bytes_per_tet": round(self.bytes_per_tet, 2),
         })
@@ -490,8 +517,8 @@ def render_vfray(volume, camera, tf, *, max_opacity: float = DEFAULT_MAX_OPACITY
     if isinstance(volume, TimeSeries):
         return render_time_series(volume, camera, tf, max_opacity=max_opacity, background=background,
                                   budget_bytes=budget_bytes, **kw)
-    r = VFRayRenderer(volume, budget_bytes=budget_bytes,
-                      max_image_pixels=max(1 << 20, camera.width * camera.height), **kw)
+    kw.setdefault("max_image_pixels", max(1 << 20, camera.width * camera.height))
+    r = VFRayRenderer(volume, budget_bytes=budget_bytes, **kw)
     try:
         return r.render(camera, tf, max_opacity=max_opacity, background=background)
     finally:
@@ -508,8 +535,8 @@ def render_time_series(series, camera, tf, *, max_opacity: float = DEFAULT_MAX_O
                               background=background, budget_bytes=budget_bytes, **kw)
                  for i in range(len(series))]
     else:
-        r = VFRayRenderer(series.frame(0), budget_bytes=budget_bytes,
-                          max_image_pixels=max(1 << 20, camera.width * camera.height), **kw)
+        kw.setdefault("max_image_pixels", max(1 << 20, camera.width * camera.height))
+        r = VFRayRenderer(series.frame(0), budget_bytes=budget_bytes, **kw)
         pairs = []
         try:
             for i in range(len(series)):

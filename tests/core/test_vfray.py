@@ -5,6 +5,7 @@ the exact reference renderer and brute-force ray clipping, the eye inside a bloc
 U (brute-force clipping from the near plane), early ray termination, time series, the budget and
 the capability check."""
 import json
+import re
 import warnings
 
 import numpy as np
@@ -425,6 +426,26 @@ def test_hash_and_layout_do_not_change_the_image():
         assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
 
 
+def test_image_in_bands_and_wide_grids():
+    # a frame whose lists would exceed the reserve renders in bands of rows, the same image
+    vol = box(0.8, scalars=lambda p: (p[:, 0] + 0.8) / 1.6)
+    tf = TransferFunction.preset("hapt")
+    for cam in (Camera.orbit(30, 20, size=(300, 200)), Camera.orbit(30, 20, size=(300, 200), fov=40.0),
+                Camera(look_at((0.1, 0.05, 0.2), (0.7, -0.2, -0.9)), perspective(70.0, 1.0, 0.05, 10.0), 64, 48)):
+        whole, t1 = vfray(vol, cam, tf)
+        banded, t = vfray(vol, cam, tf, max_image_pixels=cam.width * 11)
+        assert t1["bands"] == 1 and t["bands"] == -(-cam.height // 11)
+        np.testing.assert_array_equal(banded, whole)
+        assert (t["rays"], t["eye_rays"], t["cells_visited"]) == (t1["rays"], t1["eye_rays"], t1["cells_visited"])
+    # more than 65535 workgroups in one dispatch (the resolve of 2100^2 pixels) run as x by y
+    small = box(0.05)
+    cam = Camera.orbit(30, 20, size=2100)
+    img, t = vfray(small, cam, constant_tf(0.3), max_image_pixels=2100 * 2100)
+    assert t["bands"] == 1
+    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 0.05))
+    assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).sum() > 1000
+
+
 # ------------------------------------------------------------------ early termination
 def test_early_ray_termination_bounded_error_and_saving():
     g = np.linspace(-0.8, 0.8, 7)
@@ -469,12 +490,13 @@ def test_gpu_bytes_per_tet_and_budget():
         assert timings["gpu_bytes"] == r.gpu_bytes > r.mesh_bytes
     finally:
         r.release()
-    with pytest.raises(VFRayError, match="budget of 1,000,000 bytes"):
-        VFRayRenderer(vol, budget_bytes=1_000_000)
-    # a frame whose lists do not fit: the error names the budget
-    r = VFRayRenderer(vol, budget_bytes=2_600_000, max_image_pixels=64 * 64)
+    with pytest.raises(VFRayError, match="budget of 1,000,000 bytes") as info:
+        VFRayRenderer(vol, budget_bytes=1_000_000, max_image_pixels=64 * 64)
+    need = int(re.search(r"needs ([\d,]+) bytes", str(info.value)).group(1).replace(",", ""))
+    # enough for the mesh and a 64 x 64 reserve, not for a frame's lists: a clear error too
+    r = VFRayRenderer(vol, budget_bytes=need + 2000, max_image_pixels=64 * 64)
     try:
-        with pytest.raises(VFRayError, match="budget"):
+        with pytest.raises(VFRayError, match="400x400 VF-Ray frame .in bands of 10 rows. needs .* budget"):
             r.render(Camera.orbit(30, 20, size=400), constant_tf(0.3))
     finally:
         r.release()
