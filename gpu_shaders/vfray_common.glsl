@@ -11,7 +11,8 @@
 // * The walk runs in view space (the eye looks down -z). A ray is (u, v): orthographic
 //   rays start at (u, v, 0) and run along (0, 0, -1); perspective rays start at the eye
 //   (the origin) and run along (u, v, -1). Either way the ray parameter t is the depth -z,
-//   the near and far planes are t = t_near and t = t_far, and a segment's length is
+//   the near plane is t = t_near (the far plane cuts nothing, as in every renderer of the
+//   house: Camera.near_plane; t_far is a sentinel past any depth), and a segment's length is
 //   (t_b - t_f) * |direction|.
 // * orient(x, y) says on which side of the plane through the ray and the edge x -> y the
 //   ray passes (orthographic: the sign of the 2-D cross product of x - P and y - P; perspective:
@@ -363,29 +364,18 @@ bool cross_face(inout Walk w, Exit e) {
     return inside;
 }
 
-// One cell: its exit, the segment integrated (up to the far plane), the step to the neighbour.
-// Returns false when the ray leaves the mesh, is opaque enough or passes the far plane.
-// FAR_CLIP: the far plane cuts the mesh (the host compiles the clipping in only then).
+// One cell: its exit, the segment integrated, the step to the neighbour. Returns false when the
+// ray leaves the mesh or is opaque enough (the far plane cuts nothing: Camera.near_plane).
 bool walk_step(inout Walk w, Pixel px) {
     Exit e = find_exit(w, px);
-#ifdef FAR_CLIP
-    float t_end = min(e.t, t_far);
-    float x_end = e.t > t_far ? mix(w.x, e.xs, (t_far - w.t) / (e.t - w.t)) : e.xs;
-#else
-    float t_end = e.t, x_end = e.xs;
-#endif
 #ifdef WALK_FLOOR  // bench probe: the walk alone (bench/vfray_vs_vtk.py)
-    w.acc += vec4(1e-6 * (t_end - w.t) * (x_end + w.x));
-    w.x = x_end;
+    w.acc += vec4(1e-6 * (e.t - w.t) * (e.xs + w.x));
+    w.x = e.xs;
 #else
-    integrate(w, x_end, (t_end - w.t) * px.dir_len);
+    integrate(w, e.xs, (e.t - w.t) * px.dir_len);
 #endif
     w.steps += 1u;
-#ifdef FAR_CLIP
-    return cross_face(w, e) && w.acc.a < max_opacity && e.t < t_far;
-#else
     return cross_face(w, e) && w.acc.a < max_opacity;
-#endif
 }
 
 // A ray that enters the mesh before the near plane (the plane cuts the mesh: NEAR_CLIP, compiled

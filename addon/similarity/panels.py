@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 from . import cache
 
 
@@ -29,6 +28,10 @@ class VOLSAMPLE_PT_similarity(bpy.types.Panel):
                 "unchecked": "Space cached (checked on use)",
                 "stale": "Stale: the mesh changed, rebuild"}[st]
         layout.label(text=text, icon=icons[st])
+        if props.storage_error:  # the space could not be written to disk (kept in memory)
+            box = layout.box()
+            box.label(text="Not saved to disk (kept in memory):", icon="ERROR")
+            box.label(text=props.storage_error)
         col = layout.column(align=True)
         op = col.operator("volsample.similarity_build", icon="PLAY")
         if props.mesh_hash:
@@ -49,10 +52,3 @@ class VOLSAMPLE_PT_similarity(bpy.types.Panel):
 
 CLASSES = (VOLSAMPLE_PT_similarity,)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

@@ -48,11 +48,14 @@ import time
 
 import numpy as np
 
-from ..gpu import ShaderError, get_context, shader_source
+from ..gpu import GLRequirementError, get_context, load_compute, requires
+from ..gpu.requirements import check_context
 from .common import composite_background, psi_texture, tf_texture, transfer_table
+from .errors import RenderError
 from .vfray_mesh import MAX_TETS, CameraError, TetLocator, gpu_mesh, ray_frame, transfer_kinks
 
-REQUIRED_GL = 430
+#: GL needed by VF-Ray (core.gpu.requirements): not on macOS's 4.1 core profile
+GL_REQUIRES = requires(430, "compute_shaders", "storage_buffers")
 #: shader storage buffer bindings used (``vfray_common.glsl``) and the most one kernel reads
 N_BINDINGS, N_ACTIVE_BLOCKS = 14, 8
 #: SSBO binding of each buffer (``vfray_common.glsl``)
@@ -73,27 +76,27 @@ WORK_BYTES, RAY_BYTES = 16, 32 + 16
 TF_TOLERANCE = 1e-3
 
 
-class VFRayError(ValueError):
+class VFRayError(RenderError):
     """Bad arguments, or what the mesh / frame needs exceeds the GPU budget or the context."""
 
 
 def capability_problem(ctx=None) -> str | None:
-    """Why the GL context cannot run VF-Ray (``None`` if it can): OpenGL 4.3 compute shaders,
-    :data:`N_BINDINGS` shader storage buffer bindings, :data:`N_ACTIVE_BLOCKS` per compute shader."""
+    """Why the GL context cannot run VF-Ray (``None`` if it can): :data:`GL_REQUIRES` (OpenGL 4.3
+    compute shaders and storage buffers), then :data:`N_BINDINGS` shader storage buffer bindings
+    and :data:`N_ACTIVE_BLOCKS` per compute shader (GL 4.3 guarantees only 8 bindings)."""
     try:
         ctx = ctx or get_context()
     except Exception as exc:  # the context itself is missing: say so
-        return f"VF-Ray needs an OpenGL 4.3 context with compute shaders: {exc}"
-    version = int(getattr(ctx, "version_code", 0))
-    name = ctx.info.get("GL_RENDERER", "?") if hasattr(ctx, "info") else "?"
-    if version < REQUIRED_GL:
-        return (f"VF-Ray needs OpenGL 4.3 compute shaders and shader storage buffers; this "
-                f"context is OpenGL {version // 100}.{version % 100 // 10} ({name})")
+        return f"VF-Ray {GL_REQUIRES.text}: {exc}"
+    try:
+        check_context(GL_REQUIRES, ctx)
+    except GLRequirementError as exc:
+        return f"VF-Ray {exc}"
     blocks = int(ctx.info.get("GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS", 0) or 0)
     bindings = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS", 0) or 0)
     if blocks < N_ACTIVE_BLOCKS or bindings < N_BINDINGS:
         return (f"VF-Ray needs {N_ACTIVE_BLOCKS} shader storage buffers in a compute shader and "
-                f"{N_BINDINGS} bindings; {name} offers {blocks} and {bindings}")
+                f"{N_BINDINGS} bindings; {ctx.info.get('GL_RENDERER', '?')} offers {blocks} and {bindings}")
     return None
 
 
@@ -103,17 +106,6 @@ def is_software(ctx) -> bool:
     computedFaces hash there (docs/benchmarks.md, VF-Ray); GPUs get 64 and the thesis's hash."""
     name = str(ctx.info.get("GL_RENDERER", "")).lower() if hasattr(ctx, "info") else ""
     return any(k in name for k in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
-
-
-def load_compute(ctx, name: str, defines: dict | None = None):
-    """A compute program from ``gpu_shaders/<name>``; a compile error names the file."""
-    import moderngl
-
-    source = shader_source(name, defines)
-    try:
-        return ctx.compute_shader(source)
-    except moderngl.Error as exc:
-        raise ShaderError(f"{name}: compile/link error\n{exc}") from exc
 
 
 def _set(prog, **values):
@@ -155,7 +147,7 @@ class VFRayRenderer:
         self.ctx = ctx or get_context()
         problem = capability_problem(self.ctx)
         if problem:
-            raise VFRayError(problem)
+            raise VFRayError(problem) from GLRequirementError(problem)
         software = is_software(self.ctx)
         if hash_size is None:
             hash_size = 0 if software else 32
@@ -280,7 +272,8 @@ class VFRayRenderer:
                 defines["PERSPECTIVE"] = 1
             defines.update({c: 1 for c in clips})
             defines.update(self.extra_defines)
-            self._programs[key] = load_compute(self.ctx, f"vfray_{name}.comp", defines)
+            self._programs[key] = load_compute(self.ctx, f"vfray_{name}.comp", defines=defines,
+                                               version=GL_REQUIRES.version)
         return self._programs[key]
 
     def _bind(self):
@@ -349,12 +342,12 @@ class VFRayRenderer:
         corners = np.array([[x, y, z] for x in bb[:, 0] for y in bb[:, 1] for z in bb[:, 2]])
         zs = corners @ view[2, :3] + view[2, 3]
         z_lo, z_hi = float(zs.min()), float(zs.max())
-        # the clip planes enter the walk only where they cut the mesh (its depth range t = -z)
-        clips = tuple(name for name, cuts in (("NEAR_CLIP", frame.t_near > -z_hi),
-                                               ("FAR_CLIP", frame.t_far < -z_lo)) if cuts)
+        # the near plane enters the walk only where it cuts the mesh (its depth range t = -z);
+        # the far plane cuts nothing (Camera.near_plane: the house convention, as the reference)
+        clips = ("NEAR_CLIP",) if frame.t_near > -z_hi else ()
         rays_per_group = self.local_size * self.rays_per_thread
         common = dict(image_size=(w, h), pixel_to_u=tuple(frame.pixel_to_u),
-                      pixel_to_v=tuple(frame.pixel_to_v), t_near=frame.t_near, t_far=frame.t_far,
+                      pixel_to_v=tuple(frame.pixel_to_v), t_near=frame.t_near, t_far=3.0e38,
                       hash_z_min=z_lo, hash_z_scale=max(self.hash_size, 1) / max(z_hi - z_lo, 1e-30),
                       # 1.0 turns the termination off: a ray that saturates to alpha = 1 in float
                       # walks on (it adds nothing, but is not counted as stopped early)
@@ -547,9 +540,3 @@ def render_time_series(series, camera, tf, *, max_opacity: float = DEFAULT_MAX_O
             r.release()
     return [p[0] for p in pairs], [p[1] for p in pairs]
 
-
-def register_cli(register_renderer) -> None:
-    """Hook called by ``core.volume.cli_render`` (``render --algorithm vfray``)."""
-    from .vfray_cli import register_cli as _register
-
-    _register(register_renderer)

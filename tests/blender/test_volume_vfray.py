@@ -49,21 +49,21 @@ def test_vfray_render_preview_equals_core(spx):
 
 
 def test_vfray_live_rerender(spx):
-    from bl_ext.user_default.volsample.addon.volume import preview
+    from bl_ext.user_default.volsample.addon.volume import live
 
     s = spx.volsample_volume
     s.algorithm = "VFRAY"
     first = _render(spx)
     s.live = True
     s.opacity_scale = 2.5
-    t = preview._pending[spx.name]
-    preview.live_step(bpy.context, now=t + preview.DEBOUNCE_S + 0.01)
+    t = live._pending[spx.name]
+    live.live_step(bpy.context, now=t + live.DEBOUNCE_S + 0.01)
     from bl_ext.user_default.volsample.addon import bridge
 
-    live = bridge.array_from_image(bpy.data.images[spx.name])
-    assert np.abs(live - first).max() > 0.05
+    again = bridge.array_from_image(bpy.data.images[spx.name])
+    assert np.abs(again - first).max() > 0.05
     tf = _core().volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=2.5)
-    np.testing.assert_allclose(live, _vfray_image(spx, tf), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(again, _vfray_image(spx, tf), rtol=0, atol=1e-6)
     s.live = False
 
 
@@ -91,21 +91,35 @@ def test_vfray_animation_of_a_time_series(scene, tmp_path):
 
 
 def test_vfray_without_compute_says_why(spx, monkeypatch):
-    import importlib
+    """On a context like macOS's core profile (GL 4.1: no compute, no storage buffers) VF-Ray is
+    left out of the menu, the panel lists it with the reason, rendering with it fails with that
+    reason and the image is left as it was; the 4.1 renderers stay."""
+    from bl_ext.user_default.volsample.addon.volume import panels, renderers
+    from bl_ext.user_default.volsample.core.gpu import GLCapabilities
+    from test_volume import _Layout
 
-    vfray = importlib.import_module(f"{_core().__name__}.render.vfray")
     spx.volsample_volume.algorithm = "VFRAY"
     first = _render(spx)
-
-    class MacCoreProfile:  # what macOS offers: OpenGL 4.1, no compute shaders, no storage buffers
-        version_code = 410
-        info = {"GL_RENDERER": "Apple M2"}
-
-    monkeypatch.setattr(vfray, "get_context", lambda: MacCoreProfile())
-    with pytest.raises(RuntimeError, match="VF-Ray needs OpenGL 4.3 compute.*4.1"):
+    mac = GLCapabilities(version=410, glsl_version=410, backend="test", renderer="Apple M2",
+                         vendor="test", version_string="4.1", max_texture_size=16384,
+                         max_geometry_output_vertices=256)
+    items = [i[0] for i in renderers.enum_items(mac)]
+    assert "VFRAY" not in items and {"HAPT", "PTINT", "REFERENCE"} <= set(items)
+    why = dict((a.id, r) for a, r in renderers.availability(mac))["VFRAY"]
+    assert why.startswith("needs OpenGL 4.3 (compute shaders") and "4.1" in why and "Apple M2" in why
+    monkeypatch.setattr(renderers, "_CONTEXT_STATE", [(mac, None)])
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    labels = [n for kind, n in log if kind == "label"]
+    assert any(t.startswith("VF-Ray: needs OpenGL 4.3") for t in labels), labels
+    assert any("saved algorithm cannot run here" in t for t in labels), labels  # it was VF-Ray
+    with pytest.raises(ValueError, match="VF-Ray cannot run here: it needs OpenGL 4.3"):
+        renderers.render("VFRAY", None, None, None)
+    with pytest.raises(RuntimeError, match="not available; available: HAPT"):
         with bpy.context.temp_override(object=spx, active_object=spx):
             bpy.ops.volsample.preview_render()
-    assert "4.3" in spx.volsample_volume.last_error
+    assert "available: HAPT" in spx.volsample_volume.last_error
     from bl_ext.user_default.volsample.addon import bridge
 
     np.testing.assert_array_equal(bridge.array_from_image(bpy.data.images[spx.name]), first)

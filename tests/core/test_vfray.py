@@ -378,7 +378,9 @@ def test_camera_inside_the_u_sees_the_other_leg():
 
 
 @pytest.mark.parametrize("fov", [None, 50.0])
-def test_near_and_far_planes_inside_the_mesh(fov):
+def test_near_plane_inside_the_mesh_and_the_far_plane_cuts_nothing(fov):
+    """The near plane cuts the box away in front of it; the far plane, inside the box or beyond
+    it, cuts nothing (Camera.near_plane: the house convention, as core.volume.reference)."""
     vol = box(0.8)
     tf = constant_tf(0.3)
     view = look_at((0.0, 0.0, 0.2), (0.0, 0.0, -1.0))  # the near plane cuts the box
@@ -393,13 +395,14 @@ def test_near_and_far_planes_inside_the_mesh(fov):
         img, _ = vfray(vol, cam, tf)
         o, d = cam.pixel_rays()
         lo, hi = ray_tet_intervals(vol, o.reshape(-1, 3), d.reshape(-1, 3))
-        t_near, t_far = near_depth(cam).reshape(-1, 1), (near_depth(cam) * far / 0.1).reshape(-1, 1)
+        t_near = near_depth(cam).reshape(-1, 1)
         if fov is None:  # rays start on the near plane: t counts from there
-            t_near, t_far = np.zeros_like(t_near), np.full_like(t_far, far - 0.1)
-        th = union_length(np.maximum(lo, t_near), np.minimum(hi, t_far)).reshape(32, 32)
+            t_near = np.zeros_like(t_near)
+        th = union_length(np.maximum(lo, t_near), hi).reshape(32, 32)
         np.testing.assert_allclose(img, expected_constant(tf, th), atol=2e-5)
         if fov is None:
-            assert np.isclose(th.max(), 0.9 if far > 1 else 0.6)  # from z = 0.1 to -0.8 / -0.5
+            assert np.isclose(th.max(), 0.9)  # from z = 0.1 to -0.8, whatever the far plane
+        np.testing.assert_allclose(img, render_reference(vol, cam, tf), atol=2e-5)
 
 
 # ------------------------------------------------------------------ against the reference
