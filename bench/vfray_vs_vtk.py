@@ -21,14 +21,16 @@ view k + 1), so that load from other jobs on the shared machine hits all of them
   and our context cannot share one), offscreen with ``SetMultiSamples(0)`` (the JSON records the
   window's sample count), the scene of ``bench/vtk_scene.py``.
 
-Timing boundaries: ours, the render call from the camera to the float image in host memory
-(all kernels finished, image read back); VTK, ``vtkRenderWindow.Render()`` alone (its frame
-buffer is not read back inside the timer: this favours VTK). Warm-up: ours one frame of each
-configuration on a view of its own, then every timed view once untimed; VTK PT renders each view
-once untimed before the timed frame (its first frame of a view is wrong); the VTK ray caster is
-timed on its first frame of each view (it caches nothing per view and a frame costs seconds).
-Medians over the views of the wall time and of the process CPU time (all threads of the process
-that renders, llvmpipe's included); the load average before and after.
+Timing boundary, the same on both sides (``bench/vtk_scene.py``): ours, the render call from the
+camera to the float image in host memory (all kernels finished, image read back); VTK,
+``Render()`` + ``WaitForCompletion()`` + the readback of the window into host memory (VTK reads
+RGBA8, we read RGBA32F: 4x the bytes, counted against us). Warm-up: ours one frame of each
+configuration on a view of its own, then every timed view once untimed; VTK PT renders each
+view once untimed before the timed frame, as ours; the VTK ray caster is timed on its first
+frame of each view after the child's untimed start-up frame (it caches nothing per view and a
+frame costs seconds). Medians over the views of the wall time and of the process CPU time (all
+threads of the process that renders, llvmpipe's included); the 1-minute load average sampled
+through the run (``bench_common.LoadMonitor``: ``provisional`` when it went above the cores).
 
 Image error of the first view against ``core.volume.reference`` (exact), premultiplied RGB over
 black, PSNR over the reference's footprint (alpha > 0); VTK's ray caster samples pixel corners,
@@ -55,8 +57,8 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 import vtk_scene  # noqa: E402  (sets VTK's EGL window before vtk is imported)
+from bench_common import LoadMonitor, data_file  # noqa: E402
 
-DATA = HERE.parent / "sample_data"
 #: the opacity scale of the opaque transfer function on which early ray termination is measured
 OPAQUE_SCALE = 4.0
 
@@ -86,48 +88,15 @@ def load(name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         if name == "blunt":
-            vol = load_tet_volume(str(DATA / "bluntfinxyz.bin"), q=str(DATA / "bluntfinq.bin"),
+            vol = load_tet_volume(str(data_file("bluntfinxyz.bin")), q=str(data_file("bluntfinq.bin")),
                                   field="density")
         elif name == "spx":
-            vol = load_tet_volume(str(DATA / "spx.vtk"))
+            vol = load_tet_volume(str(data_file("spx.vtk")))
         elif name == "post":
             vol = post_mesh()
         else:
             raise SystemExit(f"unknown dataset {name!r}")
     return vol.normalized()
-
-
-def _serve_single_sample(conn, *args):
-    """``vtk_scene._serve`` with the window's multisampling off (``SetMultiSamples(0)``): what a
-    VTK user timing offscreen renders sets, and what our targets have. Sends the window's sample
-    count first."""
-    original = vtk_scene.VtkScene.__init__
-
-    def single_sample(self, *a, **kw):
-        original(self, *a, **kw)
-        self.window.SetMultiSamples(0)
-        conn.send(("samples", int(self.window.GetMultiSamples())))
-
-    vtk_scene.VtkScene.__init__ = single_sample
-    vtk_scene._serve(conn, *args)
-
-
-class SingleSampleVtk(vtk_scene.VtkProcess):
-    """:class:`vtk_scene.VtkProcess` (a VTK mapper in a spawned child process) with multisampling
-    off; ``multisamples`` is what the window reports."""
-
-    def __init__(self, vol, tf, mapper, size):
-        import multiprocessing as mp
-
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve_single_sample,
-                                 args=(child, vtk_scene._Mesh(vol), tf, mapper, size, False), daemon=True)
-        self._proc.start()
-        _, self.multisamples = self._conn.recv()
-        kind, self.version, self.gl_renderer = self._conn.recv()
-        if kind != "ready":
-            raise RuntimeError(f"VTK child process failed: {kind}")
 
 
 def psnr(img_rgb, ref_rgb, mask):
@@ -140,7 +109,7 @@ def median(values):
     return round(float(np.median(values)), 1)
 
 
-def bench_dataset(name, args, tf, cams, warm_cam):
+def bench_dataset(name, args, tf, cams, warm_cam, monitor):
     from core.render.hapt import HaptRenderer
     from core.render.ptint import PtintRenderer
     from core.render.vfray import VFRayError, VFRayRenderer
@@ -158,14 +127,15 @@ def bench_dataset(name, args, tf, cams, warm_cam):
         ours["ptint"] = (PtintRenderer(vol), tf, {"variant": "ptint"})
     vtk = {}
     if not args.no_vtk:
-        vtk = {"vtk_pt": (SingleSampleVtk(vol, tf, "pt", (args.size, args.size)), 1),
-               "vtk_ppi": (SingleSampleVtk(vol, tf, "ppi", (args.size, args.size)), 0)}
+        vtk = {"vtk_pt": (vtk_scene.VtkProcess(vol, tf, "pt", (args.size, args.size)), 1),
+               "vtk_ppi": (vtk_scene.VtkProcess(vol, tf, "ppi", (args.size, args.size)), 0)}
     samples = {k: [] for k in list(ours) + list(vtk)}
     images = {}
     for r, tf_k, kw in ours.values():
         r.render(warm_cam, tf_k, **kw)  # compilation, first uploads, list sizes
     row["load_before"] = round(os.getloadavg()[0], 2)
     for k, cam in enumerate(cams):
+        monitor.sample()
         for key, (r, tf_k, kw) in ours.items():
             r.render(cam, tf_k, **kw)  # the view once untimed, as VTK PT's warm frame
             c0, w0 = time.process_time(), time.perf_counter()
@@ -176,13 +146,18 @@ def bench_dataset(name, args, tf, cams, warm_cam):
             if k == 0 and tf_k is tf:
                 images[key] = img
         for key, (proc, warm) in vtk.items():
-            wall, cpu, first = proc.frames([cam], warm=warm, read_first=(k == 0))
-            samples[key].append({"frame_ms": wall[0] * 1e3, "cpu_ms": cpu[0] * 1e3})
+            for _ in range(warm):
+                proc.frame(cam)
+            t, first = proc.frame(cam, image=(k == 0))
+            samples[key].append({"frame_ms": t["frame_ms"], "cpu_ms": t["cpu_ms"],
+                                 "readback_ms": t["readback_ms"]})
             if k == 0:
                 images[key] = first
     row["load_after"] = round(os.getloadavg()[0], 2)
     for key, ts in samples.items():
         row[key] = {"frame_ms": median([t["frame_ms"] for t in ts]), "cpu_ms": median([t["cpu_ms"] for t in ts])}
+        if "readback_ms" in ts[0]:
+            row[key]["readback_ms"] = median([t["readback_ms"] for t in ts])
         for f in ("cells_visited", "rays_terminated"):
             if f in ts[0]:
                 row[key][f] = int(np.median([t[f] for t in ts]))
@@ -227,9 +202,6 @@ def image_errors(vol, tf, cam, images, vtk, args):
     for key, img in images.items():
         if key == "vtk_ppi":  # rays through pixel corners: compare with the shifted camera
             corner = vtk_scene.pixel_corner_camera(cam)
-            proc = SingleSampleVtk(vol, tf, "ppi", (args.size, args.size))
-            _, _, img = proc.frames([cam], warm=0, read_first=True)
-            proc.close()
             ref_c = render_reference(vol, corner, tf)
             out[key] = psnr(img, ref_c[..., :3], ref_c[..., 3] > 0)
             continue
@@ -255,12 +227,14 @@ def main(argv=None):
     tf = TransferFunction.preset("hapt")
     cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
     warm_cam = Camera.orbit(12.0, 20.0, size=args.size)
+    load = LoadMonitor()
     out = {"bench": "vfray_vs_vtk", "size": args.size, "frames": args.frames,
            "machine": f"{platform.machine()}, {os.cpu_count()} cpus",
            "lp_num_threads": os.environ.get("LP_NUM_THREADS", "default (all cpus)"),
            "gl_renderer": gl_info()["gl_renderer"]}
     for name in args.datasets.split(","):
-        out[name] = bench_dataset(name, args, tf, cams, warm_cam)
+        out[name] = bench_dataset(name, args, tf, cams, warm_cam, load)
+    out.update(load.summary())
     print(json.dumps(out))
 
 

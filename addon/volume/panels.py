@@ -54,6 +54,8 @@ def draw_volume_panel(layout, context):
     algo = renderers.BY_ID.get(s.algorithm)
     if algo is not None and algo.integrations:
         col.prop(s, "integration")
+    if algo is not None and algo.early_termination:
+        col.prop(s, "ray_termination")
     if algo is not None and s.mode not in algo.modes:
         col.label(text=f"{algo.label} cannot show this: choose another algorithm", icon="ERROR")
     missing = [(a, reason) for a, reason in renderers.availability() if reason is not None]

@@ -136,7 +136,8 @@ def render_arrays(context, obj, step: int | None = None):
     if mode != "dvr" and not iso:
         raise PreviewError("Enable at least one iso-value to show iso-surfaces")
     image, timings = renderers.render(s.algorithm, volume, camera, tf, mode=mode, iso=iso,
-                                      integration=s.integration, sort=s.sort, session=entry.session)
+                                      integration=s.integration, sort=s.sort, session=entry.session,
+                                      max_opacity=s.ray_termination)
     return np.asarray(image, dtype=np.float32), dict(timings or {}), step
 
 
@@ -218,7 +219,7 @@ def signature(context, obj) -> str:
     s = obj.volsample_volume
     h = hashlib.sha1()
     parts = [s.algorithm, s.mode, s.resolution, s.opacity_scale, s.unit_distance, s.sort,
-             s.integration, s.camera_source, s.load_options, s.filepath, s.sequence,
+             s.integration, s.ray_termination, s.camera_source, s.load_options, s.filepath, s.sequence,
              data_cache.time_step(obj, context.scene), repr(s.iso_list())]
     h.update(repr(parts).encode())
     tex = s.tf_texture

@@ -116,6 +116,10 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
         items=[("psi", "Partial Pre-Integration", "Moreland & Angel's psi table (thesis 2.1.1)"),
                ("average", "Average", "Averaged colour and attenuation (original PT)")],
         default="psi", update=_live_update)
+    ray_termination: bpy.props.FloatProperty(
+        name="Ray Termination", description="VF-Ray: a ray stops once its opacity reaches this "
+        "(early ray termination; 1: off, every ray crosses the whole volume)",
+        default=0.995, min=0.5, max=1.0, soft_min=0.9, precision=3, step=0.1, update=_live_update)
     camera_source: bpy.props.EnumProperty(
         name="Camera", description="View to render from",
         items=[("SCENE", "Scene Camera", "The scene's active camera (perspective or orthographic)"),

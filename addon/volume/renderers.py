@@ -41,6 +41,7 @@ class Algorithm:
     modes: tuple  # the modes it renders: 'dvr', 'iso', 'dvr+iso'
     integrations: tuple  # integration modes it honours (empty: fixed by the algorithm)
     requires: object = None  # core.gpu.GLRequirement; None: runs without OpenGL
+    early_termination: bool = False  # it takes max_opacity (a ray stops at that opacity)
 
 
 def _core(module: str):
@@ -98,12 +99,13 @@ def _ptint_adapter(render_ptint, variant):
 
 
 def _vfray_adapter(vfray):
-    def render(volume, camera, tf, *, mode, iso, integration, sort, session=None):
+    def render(volume, camera, tf, *, mode, iso, integration, sort, session=None,
+               max_opacity=vfray.DEFAULT_MAX_OPACITY):
         if session is None:
-            return vfray.render_vfray(volume, camera, tf)
+            return vfray.render_vfray(volume, camera, tf, max_opacity=max_opacity)
         # one renderer per loaded volume: a time step on the same mesh replaces only the scalars
         session["vfray"] = vfray.reuse_renderer(session.get("vfray"), volume, camera)
-        return session["vfray"].render(camera, tf)
+        return session["vfray"].render(camera, tf, max_opacity=max_opacity)
 
     return render
 
@@ -138,7 +140,8 @@ def _algorithms() -> list[Algorithm]:
         Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
                   "volume only", _reference_adapter(render_reference), ("dvr",), ()),
         Algorithm("VFRAY", "VF-Ray", "Visible-Face Driven Ray Casting in compute shaders (thesis "
-                  "3.1): exact, volume only", _vfray_adapter(vfray), ("dvr",), (), vfray.GL_REQUIRES),
+                  "3.1): exact, volume only", _vfray_adapter(vfray), ("dvr",), (), vfray.GL_REQUIRES,
+                  early_termination=True),
     ]
 
 
@@ -197,11 +200,13 @@ def enum_items(caps=None) -> list[tuple]:
 
 
 def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integration="psi",
-           sort="centroid", session: dict | None = None):
+           sort="centroid", session: dict | None = None, max_opacity: float | None = None):
     """Render with the named algorithm; ``iso`` = ``[(value in data units, (r, g, b, a)), ...]``.
 
     ``session``: a dict owned by the caller (one per loaded volume) in which a renderer may keep
-    its GPU resources between frames; free them with :func:`release_session`.
+    its GPU resources between frames; free them with :func:`release_session`. ``max_opacity``:
+    the early ray termination threshold of the algorithms that have it (``early_termination``;
+    None: their default, 1: off).
     Returns ``(image, timings)``. Raises ValueError for an algorithm that does not exist or a
     mode it does not render (the message says what to choose instead).
     """
@@ -219,9 +224,11 @@ def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integra
                          + (f"; use {' or '.join(others)}" if others else ""))
     if algo.integrations and integration not in algo.integrations:
         raise ValueError(f"{algo.label} has no {integration!r} integration")
+    # early ray termination: only for the algorithms that have it (the others ignore the setting)
+    extra = {"max_opacity": float(max_opacity)} if algo.early_termination and max_opacity else {}
     if algo.requires is None:
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)
     with _core("gpu").gl_scope():
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)

@@ -15,7 +15,7 @@ from test_volume import (SIZE, _core, _data, _expected_camera, _import, _look_at
                          _render, _series, scene, spx)
 
 
-def _vfray_image(obj, tf=None, volume=None):
+def _vfray_image(obj, tf=None, volume=None, max_opacity=0.995):
     import importlib
 
     core = _core()
@@ -25,7 +25,7 @@ def _vfray_image(obj, tf=None, volume=None):
     cam = _expected_camera(bpy.context.scene, obj, vol)
     if tf is None:
         tf = core.volume.transfer_function.TransferFunction.preset("hapt")
-    img, _ = vfray.render_vfray(vol, cam, tf)
+    img, _ = vfray.render_vfray(vol, cam, tf, max_opacity=max_opacity)
     return img
 
 
@@ -46,6 +46,35 @@ def test_vfray_render_preview_equals_core(spx):
         with bpy.context.temp_override(object=spx, active_object=spx):
             bpy.ops.volsample.preview_render()
     spx.volsample_volume.mode = "dvr"
+
+
+def test_vfray_ray_termination_setting_reaches_core(spx):
+    """The panel's Ray Termination is VF-Ray's max_opacity: an opaque volume rendered with it at
+    0.9 and at 1 (off) equals core's render with the same threshold, and the two differ."""
+    from bl_ext.user_default.volsample.addon.volume import panels
+    from test_volume import _Layout
+
+    s = spx.volsample_volume
+    s.algorithm = "VFRAY"
+    assert abs(s.ray_termination - 0.995) < 1e-6
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    assert ("prop", "ray_termination") in log, log
+    s.opacity_scale = 6.0
+    tf = _core().volume.transfer_function.TransferFunction.preset("hapt", opacity_scale=6.0)
+    images = {}
+    for threshold in (0.9, 1.0):
+        s.ray_termination = threshold
+        images[threshold] = _render(spx)
+        np.testing.assert_allclose(images[threshold], _vfray_image(spx, tf, max_opacity=threshold),
+                                   rtol=0, atol=1e-6)
+    assert np.abs(images[0.9] - images[1.0]).max() > 0.01
+    s.algorithm = "HAPT"  # the others have no such setting
+    log = []
+    with bpy.context.temp_override(object=spx, active_object=spx):
+        panels.draw_volume_panel(_Layout(log), bpy.context)
+    assert ("prop", "ray_termination") not in log
 
 
 def test_vfray_live_rerender(spx):
