@@ -72,7 +72,7 @@ MAX_GROUPS_X = 65535
 #: bytes per entry of the per-frame lists: a tile; a ray (its start and link, its run's colour)
 WORK_BYTES, RAY_BYTES = 16, 32 + 16
 #: default tolerance of the transfer function's piecewise-linear breakpoints (a fraction of each
-#: channel's range; docs/benchmarks.md, VF-Ray: error and pieces per cell against it)
+#: channel's range; docs/benchmarks.md, VF-Ray: the image error with it, 90-102 dB against the reference)
 TF_TOLERANCE = 1e-3
 
 
@@ -103,7 +103,8 @@ def capability_problem(ctx=None) -> str | None:
 def is_software(ctx) -> bool:
     """A CPU rasteriser (Mesa llvmpipe / softpipe): one invocation per SIMD lane and both sides of
     every branch executed, so VF-Ray runs one 8-lane vector per workgroup and without the
-    computedFaces hash there (docs/benchmarks.md, VF-Ray); GPUs get 64 and the thesis's hash."""
+    computedFaces hash there (docs/benchmarks.md, VF-Ray: the hash costs 15% more CPU there);
+    GPUs get 64-lane workgroups and the thesis's hash (32 slots)."""
     name = str(ctx.info.get("GL_RENDERER", "")).lower() if hasattr(ctx, "info") else ""
     return any(k in name for k in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
 
