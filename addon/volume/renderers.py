@@ -14,6 +14,8 @@ normalised :class:`core.volume.model.TetVolume` with a :class:`core.volume.camer
   (thesis 3.3, appendices C, D): volume; IPTINT iso-surfaces alone or in the volume; GL 4.1.
 * Reference -- ``core.volume.reference.render_reference``: the exact CPU ray caster (thesis 3.1,
   appendix B), DVR only; no GL.
+* VF-Ray -- ``core.render.vfray`` (thesis 3.1, appendix B): exact ray casting in GL compute
+  shaders, DVR; GL 4.3 compute shaders + storage buffers (``vfray.GL_REQUIRES``).
 
 A new renderer is one entry in :func:`_algorithms`, appended at the end (the position is the
 number saved in .blend files), e.g.
@@ -39,6 +41,7 @@ class Algorithm:
     modes: tuple  # the modes it renders: 'dvr', 'iso', 'dvr+iso'
     integrations: tuple  # integration modes it honours (empty: fixed by the algorithm)
     requires: object = None  # core.gpu.GLRequirement; None: runs without OpenGL
+    early_termination: bool = False  # it takes max_opacity (a ray stops at that opacity)
 
 
 def _core(module: str):
@@ -77,9 +80,12 @@ def release_session(session: dict) -> None:
     r = session.pop("hapt", None)
     session.pop("hapt_scalars", None)
     session.pop("hapt_pixels", None)
-    if r is not None:
+    v = session.pop("vfray", None)
+    if r is not None or v is not None:
         with _core("gpu").gl_scope():
-            r.release()
+            for renderer in (r, v):
+                if renderer is not None:
+                    renderer.release()
 
 
 def _ptint_adapter(render_ptint, variant):
@@ -88,6 +94,18 @@ def _ptint_adapter(render_ptint, variant):
         if variant == "iptint":
             kw = {"iso": list(iso), "iso_units": "data", "iso_only": mode == "iso"}
         return render_ptint(volume, camera, tf, variant=variant, sort=sort, **kw)
+
+    return render
+
+
+def _vfray_adapter(vfray):
+    def render(volume, camera, tf, *, mode, iso, integration, sort, session=None,
+               max_opacity=vfray.DEFAULT_MAX_OPACITY):
+        if session is None:
+            return vfray.render_vfray(volume, camera, tf, max_opacity=max_opacity)
+        # one renderer per loaded volume: a time step on the same mesh replaces only the scalars
+        session["vfray"] = vfray.reuse_renderer(session.get("vfray"), volume, camera)
+        return session["vfray"].render(camera, tf, max_opacity=max_opacity)
 
     return render
 
@@ -105,6 +123,7 @@ def _algorithms() -> list[Algorithm]:
     hapt = _core("render.hapt")
     ptint = _core("render.ptint")
     render_reference = _core("volume.reference").render_reference
+    vfray = _core("render.vfray")
     return [  # append new renderers at the end: the position is the enum number saved in files
         Algorithm("HAPT", "HAPT", "Hardware-Assisted Projected Tetrahedra (thesis 3.4): "
                   "volume, iso-surfaces or both", _hapt_adapter(hapt),
@@ -120,6 +139,9 @@ def _algorithms() -> list[Algorithm]:
                   ptint.GL_REQUIRES),
         Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
                   "volume only", _reference_adapter(render_reference), ("dvr",), ()),
+        Algorithm("VFRAY", "VF-Ray", "Visible-Face Driven Ray Casting in compute shaders (thesis "
+                  "3.1): exact, volume only", _vfray_adapter(vfray), ("dvr",), (), vfray.GL_REQUIRES,
+                  early_termination=True),
     ]
 
 
@@ -178,11 +200,13 @@ def enum_items(caps=None) -> list[tuple]:
 
 
 def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integration="psi",
-           sort="centroid", session: dict | None = None):
+           sort="centroid", session: dict | None = None, max_opacity: float | None = None):
     """Render with the named algorithm; ``iso`` = ``[(value in data units, (r, g, b, a)), ...]``.
 
     ``session``: a dict owned by the caller (one per loaded volume) in which a renderer may keep
-    its GPU resources between frames; free them with :func:`release_session`.
+    its GPU resources between frames; free them with :func:`release_session`. ``max_opacity``:
+    the early ray termination threshold of the algorithms that have it (``early_termination``;
+    None: their default, 1: off).
     Returns ``(image, timings)``. Raises ValueError for an algorithm that does not exist or a
     mode it does not render (the message says what to choose instead).
     """
@@ -200,9 +224,11 @@ def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integra
                          + (f"; use {' or '.join(others)}" if others else ""))
     if algo.integrations and integration not in algo.integrations:
         raise ValueError(f"{algo.label} has no {integration!r} integration")
+    # early ray termination: only for the algorithms that have it (the others ignore the setting)
+    extra = {"max_opacity": float(max_opacity)} if algo.early_termination and max_opacity else {}
     if algo.requires is None:
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)
     with _core("gpu").gl_scope():
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)

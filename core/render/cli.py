@@ -8,7 +8,12 @@ line; this module imports them (never the reverse) and registers, through
   ``--sort centroid|exact``, ``--fetch attributes|ssbo``, ``--budget-mb``;
 * ``pt``, ``ptint``, ``iptint`` (thesis 3.3, appendices C, D): ``--sort centroid|exact`` or
   ``--slices N`` (the bucket sort), and for IPTINT ``--mode iso`` (iso-surfaces alone, else
-  DVR + ISO), ``--lighting KA,KD,KS,SHININESS``, ``--light-dir X,Y,Z``.
+  DVR + ISO), ``--lighting KA,KD,KS,SHININESS``, ``--light-dir X,Y,Z``;
+* ``vfray`` (thesis 3.1, appendix B): ``--max-opacity A`` (early ray termination threshold,
+  default 0.995; 1 turns it off), ``--hash-size N`` (computedFaces slots per invocation, 0: no
+  hash; default: the renderer's choice for the context), ``--budget-mb`` (GPU memory budget);
+  its JSON adds cells_visited (cell segments walked, also as cells_drawn), rays, visible_faces,
+  rays_terminated, lost_rays, eye_inside, bytes_per_tet, max_opacity, hash_size.
 
 Shared flags: ``--iso V:R,G,B,A`` (repeatable, V in data units, up to 4), ``--frames N --rotate
 DEG`` (N frames, azimuth += DEG each, after one warm-up render; the image written is the first
@@ -25,7 +30,7 @@ import numpy as np
 from ..gpu import gl_info
 from ..volume.camera import Camera
 from ..volume.model import VolumeError
-from . import hapt, ptint
+from . import hapt, ptint, vfray
 from .errors import RenderError
 
 
@@ -70,7 +75,8 @@ def add_arguments(parser) -> None:
     h = parser.add_argument_group("hapt options")
     h.add_argument("--integration", choices=hapt.INTEGRATIONS, default="psi")
     h.add_argument("--fetch", choices=hapt.FETCHES, default="attributes")
-    h.add_argument("--budget-mb", type=float, default=256.0, help="GPU streaming budget (MiB)")
+    h.add_argument("--budget-mb", type=float, default=256.0,
+                   help="GPU memory budget (MiB): hapt's streaming, vfray's resident mesh and lists")
     p = parser.add_argument_group("pt / ptint / iptint options")
     p.add_argument("--slices", type=int, default=0, metavar="N",
                    help="bucket sort into N depth slices instead of --sort (thesis 3.3)")
@@ -78,15 +84,20 @@ def add_arguments(parser) -> None:
                    metavar="KA,KD,KS,SHININESS", help="iptint: Phong coefficients (default 0.25,0.75,0.3,32)")
     p.add_argument("--light-dir", type=_csv_floats(3, "--light-dir"), default=None, metavar="X,Y,Z",
                    help="iptint: world direction towards a directional light (default: head light)")
+    v = parser.add_argument_group("vfray options")
+    v.add_argument("--max-opacity", type=float, default=vfray.DEFAULT_MAX_OPACITY,
+                   help="early ray termination: stop a ray at this opacity (default %(default)s; 1: off)")
+    v.add_argument("--hash-size", type=int, default=None,
+                   help="computedFaces hash slots per invocation (power of two; 0: none)")
 
 
 def run_frames(volume, camera, tf, args, renderer, render_kw: dict, stage_keys: tuple,
-               report=None) -> tuple:
+               report=None, first_keys: tuple = ("cells_drawn", "gpu_bytes")) -> tuple:
     """Render ``args.frames`` views with one renderer (``renderer.render(camera, tf, **kw)``):
     one warm-up render (shader compilation, first upload) when there are several frames, then
     the first frame at ``camera`` and the others orbiting by ``args.rotate`` degrees. Releases
-    the renderer. Returns ``(first image, JSON fields)`` with the medians of ``stage_keys`` and
-    what ``report(renderer)`` gives once the frames are drawn."""
+    the renderer. Returns ``(first image, JSON fields)`` with the medians of ``stage_keys``, the
+    first frame's ``first_keys`` and what ``report(renderer)`` gives once the frames are drawn."""
     where = volume.source or volume.name
     frames = max(1, int(getattr(args, "frames", 1) or 1))
     try:
@@ -107,7 +118,7 @@ def run_frames(volume, camera, tf, args, renderer, render_kw: dict, stage_keys: 
     med = {k: round(float(np.median([t[k] for t in timings])), 2) for k in stage_keys}
     return first, {"frames": frames, **med,
                    "mtets_per_s": round(volume.n_tets / med["frame_ms"] / 1e3, 3),
-                   "cells_drawn": timings[0]["cells_drawn"], "gpu_bytes": timings[0]["gpu_bytes"],
+                   **{k: timings[0][k] for k in first_keys},
                    "gl_renderer": gl_info()["gl_renderer"], **extra}
 
 
@@ -154,8 +165,26 @@ def _ptint_runner(variant):
     return run
 
 
+def run_vfray(volume, camera, tf, args):
+    """``render --algorithm vfray``: returns ``(first image, extra JSON fields)``."""
+    if args.iso or args.mode != "dvr":
+        raise VolumeError("--algorithm vfray renders the volume only (no --iso, --mode dvr)")
+    kw = {} if args.hash_size is None else {"hash_size": int(args.hash_size)}
+    r = _new(volume, lambda: vfray.VFRayRenderer(
+        volume, budget_bytes=int(args.budget_mb * (1 << 20)),
+        max_image_pixels=max(1 << 20, camera.width * camera.height), **kw))
+    first, extra = run_frames(
+        volume, camera, tf, args, r, {"max_opacity": float(args.max_opacity)}, ("frame_ms",),
+        lambda r: {"max_opacity": float(args.max_opacity), "hash_size": r.hash_size},
+        ("cells_visited", "rays", "visible_faces", "rays_terminated", "lost_rays", "eye_inside",
+         "gpu_bytes", "bytes_per_tet"))
+    return first, {"cells_drawn": extra["cells_visited"], **extra}
+
+
 def register_cli(register_renderer) -> None:
-    """Hook called by ``core.volume.cli_render``: ``render --algorithm hapt|pt|ptint|iptint``."""
+    """Hook called by ``core.volume.cli_render``: ``render --algorithm
+    hapt|pt|ptint|iptint|vfray``."""
     register_renderer("hapt", run_hapt, add_arguments)
     for variant in ptint.VARIANTS:
         register_renderer(variant, _ptint_runner(variant))
+    register_renderer("vfray", run_vfray)

@@ -659,7 +659,8 @@ def test_algorithm_menu_lists_what_core_has(spx):
     expected = []
     for ids, module, fn in ((["HAPT"], "render.hapt", "render_hapt"),
                             (["PTINT", "IPTINT", "PT"], "render.ptint", "render_ptint"),
-                            (["REFERENCE"], "volume.reference", "render_reference")):
+                            (["REFERENCE"], "volume.reference", "render_reference"),
+                            (["VFRAY"], "render.vfray", "render_vfray")):
         try:
             ok = callable(getattr(importlib.import_module(f"{PKG}.core.{module}"), fn, None))
         except ImportError:
@@ -680,7 +681,7 @@ def test_algorithm_menu_lists_what_core_has(spx):
 def test_algorithms_the_context_cannot_run_are_left_out_with_the_reason(spx, monkeypatch):
     """On a context without what a renderer needs (judged from capabilities: a GL 3.3 one here),
     the menu leaves it out, the panel says why, and rendering with it fails with that reason;
-    a 4.1 context (macOS) runs every renderer the add-on has today."""
+    a 4.1 context (macOS) runs every renderer the add-on has today but VF-Ray (compute, 4.3)."""
     from bl_ext.user_default.volsample.addon.volume import panels, renderers
     from bl_ext.user_default.volsample.core.gpu import GLCapabilities
 
@@ -689,7 +690,9 @@ def test_algorithms_the_context_cannot_run_are_left_out_with_the_reason(spx, mon
                               renderer="Old GL", vendor="test", version_string="",
                               max_texture_size=16384, max_geometry_output_vertices=1024)
 
-    assert [i[0] for i in renderers.enum_items(caps(410))] == [a.id for a in renderers.ALGORITHMS]
+    # (VF-Ray needs compute shaders, 4.3: tests/blender/test_volume_vfray.py)
+    assert [i[0] for i in renderers.enum_items(caps(410))] == [a.id for a in renderers.ALGORITHMS
+                                                                if a.id != "VFRAY"]
     assert [i[0] for i in renderers.enum_items(caps(330))] == ["REFERENCE"]
     numbers = {i[0]: i[3] for i in renderers.enum_items(caps(410))}
     assert numbers["REFERENCE"] == renderers.enum_items(caps(330))[0][3]  # stable saved value

@@ -80,6 +80,14 @@ def context_report() -> dict:
         report["ssbo_error"] = None
     except HaptError as exc:
         report["ssbo_error"] = str(exc)
+    from core.render.vfray import VFRayError, VFRayRenderer, capability_problem
+
+    report["vfray_problem"] = capability_problem()
+    try:
+        VFRayRenderer(vol).release()
+        report["vfray_error"] = None
+    except VFRayError as exc:
+        report["vfray_error"] = str(exc)
     return report
 
 

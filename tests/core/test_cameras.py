@@ -72,30 +72,32 @@ def renderers():
         pytest.skip(GL)
     from core.render.hapt import HaptRenderer
     from core.render.ptint import PtintRenderer
+    from core.render.vfray import VFRayRenderer
 
     made = {}
 
-    def get(vol):
+    def get(vol, vfray=False):
         if id(vol) not in made:
-            made[id(vol)] = (vol, HaptRenderer(vol), PtintRenderer(vol))
-        return made[id(vol)][1:]
+            made[id(vol)] = (vol, HaptRenderer(vol), PtintRenderer(vol), VFRayRenderer(vol))
+        return made[id(vol)][1:] if vfray else made[id(vol)][1:3]
 
     yield get
-    for _, h, p in made.values():
-        h.release()
-        p.release()
+    for _, *rs in made.values():
+        for r in rs:
+            r.release()
 
 
 MESHES = {"grid": warped_grid(), "notched": notched()}
 
 
 def _dvr_images(renderers, vol, cam, tf):
-    h, p = renderers(vol)
+    h, p, v = renderers(vol, vfray=True)
     return {
         "hapt": h.render(cam, tf)[0],
         "hapt-average": h.render(cam, tf, integration="average")[0],
         "ptint": p.render(cam, tf)[0],
         "pt": p.render(cam, tf, variant="pt")[0],
+        "vfray": v.render(cam, tf, max_opacity=1.0)[0],  # the same integral: held to 60 dB
     }
 
 
@@ -116,7 +118,7 @@ def test_distance_sweep_every_renderer_against_reference(renderers, mesh, fov):
             psnr = footprint_psnr(img, ref)
             # (PT averaging is not exact even for a linear TF, mean colour x mean attenuation:
             # it lands at 56 dB here, partial pre-integration at 63 dB and more)
-            assert psnr >= 50.0, (name, mesh, fov, dist, psnr)
+            assert psnr >= (60.0 if name == "vfray" else 50.0), (name, mesh, fov, dist, psnr)
 
 
 @needs_gl
@@ -135,14 +137,14 @@ def test_orthographic_near_plane_inside_the_volume(renderers, mesh):
         assert (ref[..., 3] > 0).sum() > 100
         for name, img in _dvr_images(renderers, vol, cam, tf).items():
             assert np.isfinite(img).all(), (name, near)
-            assert footprint_psnr(img, ref) >= 50.0, (name, near)
+            assert footprint_psnr(img, ref) >= (60.0 if name == "vfray" else 50.0), (name, near)
 
 
 @needs_gl
 def test_bluntfin_close_and_inside_no_nan(renderers):
     """The issue's case on real data: the blunt fin (tetrahedralized PLOT3D grid) at FOV 40, the
     mesh past the view (the NaN wedges of Mesa's clipper with noperspective attributes), vertices
-    behind the eye and the eye inside."""
+    behind the eye and the eye inside (VF-Ray: starts in the cell that holds the eye)."""
     from pathlib import Path
 
     from core.volume.io import load_tet_volume
@@ -152,13 +154,14 @@ def test_bluntfin_close_and_inside_no_nan(renderers):
         vol = load_tet_volume(root / "bluntfinxyz.bin", q=root / "bluntfinq.bin").normalized()
     tf = TransferFunction.preset("hapt")
     iso = [(0.5 * sum(vol.scalar_range), (1.0, 1.0, 1.0, 0.5))]
-    h, p = renderers(vol)
+    h, p, v = renderers(vol, vfray=True)
     for dist in (2.5, 1.2, 0.9, 0.3):
         cam = Camera.orbit(30, 20, fov=40, distance=dist, size=24)
         ref = render_reference(vol, cam, tf)
-        for name, img in (("hapt", h.render(cam, tf)[0]), ("ptint", p.render(cam, tf)[0])):
+        for name, img in (("hapt", h.render(cam, tf)[0]), ("ptint", p.render(cam, tf)[0]),
+                          ("vfray", v.render(cam, tf, max_opacity=1.0)[0])):
             assert np.isfinite(img).all(), (name, dist)
-            assert footprint_psnr(img, ref) >= 50.0, (name, dist)
+            assert footprint_psnr(img, ref) >= (60.0 if name == "vfray" else 50.0), (name, dist)
         for img in (h.render(cam, tf, mode="dvr+iso", iso=iso)[0], h.render(cam, tf, mode="iso", iso=iso)[0],
                     p.render(cam, tf, variant="iptint", iso=iso)[0]):
             assert np.isfinite(img).all(), dist

@@ -65,6 +65,10 @@ def test_renderers_declare_their_gl():
     assert hapt.GL_REQUIRES["ssbo"].version == 430
     assert "storage_buffers" in hapt.GL_REQUIRES["ssbo"].features
     assert ptint.GL_REQUIRES.version == 410
+    from core.render import vfray
+
+    assert vfray.GL_REQUIRES.version == 430
+    assert set(vfray.GL_REQUIRES.features) == {"compute_shaders", "storage_buffers"}
 
 
 def test_shader_version_line_raised_only_when_asked(tmp_path):
@@ -76,11 +80,11 @@ def test_shader_version_line_raised_only_when_asked(tmp_path):
 
 def test_shaders_of_the_41_paths_are_glsl_410():
     """The files state the lowest version they compile with; only HAPT's ssbo path asks for
-    more (through its requirement)."""
+    more (through its requirement). Compute shaders (VF-Ray) exist from 4.3 on."""
     for path in sorted((ROOT / "gpu_shaders").glob("*")):
         first = path.read_text().splitlines()[0]
         if path.suffix != ".glsl":  # included snippets have no #version
-            assert first == "#version 410", (path.name, first)
+            assert first == ("#version 430" if path.suffix == ".comp" else "#version 410"), (path.name, first)
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +102,10 @@ def test_gl41_context_is_41_and_says_why_43_paths_are_missing(gl41):
     assert report["version"] == 410 and report["glsl_version"] == 410
     assert "needs OpenGL 4.3" in report["compute_unmet"] and "compute shaders" in report["compute_unmet"]
     assert report["ssbo_error"] and "ssbo" in report["ssbo_error"] and "4.3" in report["ssbo_error"]
+    # VF-Ray on the 4.1 context: refused with the reason, before any compute shader is compiled
+    for key in ("vfray_problem", "vfray_error"):
+        assert report[key].startswith("VF-Ray needs OpenGL 4.3 (compute shaders"), report[key]
+        assert "this context has OpenGL 4.1" in report[key], report[key]
 
 
 def test_41_paths_render_at_gl41_as_at_gl45(gl41):
