@@ -33,12 +33,18 @@ RENDERERS: dict[str, Callable] = {}
 #: name -> add_arguments(parser) adding that renderer's own flags to ``render``
 ARGUMENT_HOOKS: dict[str, Callable] = {}
 #: Modules (relative to ``core``) asked to register renderers through ``register_cli``.
-PLUGIN_MODULES = ("render.hapt", "render.ptint")
+PLUGIN_MODULES = ("render.hapt", "render.ptint", "render.rptint_cli")
+#: Renderers that draw regular grids as grids (given the loaded RegularVolume, not tetrahedra).
+GRID_RENDERERS: set = set()
 
 
-def register_renderer(name: str, fn: Callable, add_arguments: Callable | None = None) -> None:
-    """Make ``fn(volume, camera, tf, args)`` available as ``render --algorithm name``."""
+def register_renderer(name: str, fn: Callable, add_arguments: Callable | None = None, *,
+                      grids: bool = False) -> None:
+    """Make ``fn(volume, camera, tf, args)`` available as ``render --algorithm name`` (``grids``:
+    ``fn`` gets the volume as read, a regular grid kept a grid, instead of tetrahedra)."""
     RENDERERS[name] = fn
+    if grids:
+        GRID_RENDERERS.add(name)
     if add_arguments is not None:
         ARGUMENT_HOOKS[name] = add_arguments
 
@@ -88,7 +94,8 @@ def _render(args) -> int:
                                         unit_distance=args.unit_distance, brightness=args.brightness)
     except TransferFunctionError as exc:
         raise VolumeError(str(exc)) from exc
-    vol = load_from_args(args, tets=True).normalized()
+    vol = load_from_args(args, tets=name not in GRID_RENDERERS)
+    vol = vol.normalized() if hasattr(vol, "normalized") else vol
     cam = Camera.orbit(args.azimuth, args.elevation, fov=args.perspective, size=args.size)
     t0 = time.perf_counter()
     img = RENDERERS[name](vol, cam, tf, args)

@@ -1,0 +1,559 @@
+"""RPTINT: Regular Projected Tetrahedra with partial pre-INTegration (thesis 3.2, Fig. 3.6-3.8;
+Table 5.5-5.6).
+
+A regular grid (:class:`core.volume.model.RegularVolume`) is rendered as the projected
+tetrahedra of its cells, five per cell with alternating parity -- the same mesh as
+``RegularVolume.to_tets()`` -- without building that mesh: the GPU holds the scalars (a 3-D
+texture, one texel per grid point, 1, 2 or 4 bytes: :func:`encode_scalars`) and small tables.
+
+Per frame (the thesis's four steps):
+
+1. **Basis hexahedron** (:mod:`.rptint_basis`, orthographic): the five tetrahedra of the two
+   basis cells are classified once (appendix D) and their thick vertices, thicknesses and fans
+   stored; the fans become the index pattern of a run of cells (13 vertices per cell).
+2. **Traversal order** (:mod:`.rptint_order`): from the view direction (8 orders) or, in
+   perspective, the eye's cell (per axis: ascending below it, descending above) -- no sort.
+3. **Boxes** (:mod:`.rptint_bricks`): bricks whose scalar range the transfer function makes fully
+   transparent (and that hold no iso-value) are left out; the clipping box restricts the cells;
+   the visible bricks are drawn as boxes, each one instanced draw (no per-cell arrays).
+4. **GPU** (``rptint.vert`` / ``rptint.frag``): the vertex stage places every vertex from its
+   cell's three integer indices and the basis tables (perspective: classifies each tetrahedron
+   itself); the fragment stage integrates the segment by partial pre-integration
+   (``core.render.common``'s psi and transfer-function textures, blended back to front), clips it
+   to the clipping box, the clipping plane and the near plane, and lights iso-surfaces by the
+   grid's gradients (IPTINT's per-fragment crossings of the five tetrahedra's linear fields).
+
+Clipping (the thesis's clipping tool, extended): ``clip_box`` = per-axis fractions of the grid's
+extent (cells wholly outside are not drawn, cells across a face are cut exactly, per fragment);
+``clip_plane`` = ``(normal, offset)`` in the volume's coordinates, removing ``normal . p >
+offset`` (ParaView's Clip default: the side the normal points to goes).
+
+Memory: scalars 1 byte per voxel (8-bit data), 2 (16-bit integers) or 4 (anything else), plus
+the psi table (1 MB), the transfer function, the index pattern (~250 KB) and the image. A grid
+over ``budget_bytes`` is drawn by memory bricks (whole bricks plus a one-point apron), each
+uploaded and drawn in visibility order.
+
+Cameras: orthographic (the thesis) and perspective. A perspective eye inside the drawn part of
+the grid is refused (:class:`RptintError` says how to get out: move the camera, or shrink the
+clipping box); cells with a corner behind the eye plane are not drawn (outside the view unless
+the near plane is closer than a cell to the eye), cells across the near plane are cut there.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..gpu import RenderTarget, get_context, load_program
+from ..gpu.requirements import GLRequirementError, check_context, requires
+from ..volume.model import RegularVolume, TimeSeries
+from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
+                     tf_texture, transfer_table, transparent_tets)
+from .hapt import MAX_ISO, parse_iso
+from .ptint import Light
+from .rptint_basis import (PERSPECTIVE_INDICES, basis_projection, ortho_pattern,
+                           perspective_defines, perspective_pattern)
+from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_boxes, memory_bricks, order_memory_bricks
+from .rptint_order import Observer
+
+MODES = ("dvr", "iso", "dvr+iso")
+INTEGRATIONS = ("psi", "average")
+FORMATS = ("auto", "float32")
+#: Cells per instance of the index pattern.
+INSTANCE_CELLS = 1024
+#: GL needed (core.gpu.requirements): vertex and fragment stages, 3-D textures, instancing, float
+#: targets -- macOS's 4.1 core profile.
+GL_REQUIRES = requires(410, "float_targets")
+
+
+class RptintError(ValueError):
+    """Bad RPTINT input (not a regular grid, mode, iso-values, clipping, budget, camera)."""
+
+
+def encode_scalars(scalars: np.ndarray, scalar_range, fmt: str = "auto"):
+    """The texture content of grid scalars: ``(array, moderngl dtype, (a, b))`` such that the
+    normalised scalar is ``texel * a + b`` in the shader (``texel`` in [0, 1] for normalised
+    integer formats). ``'auto'``: integer-valued data spanning at most 256 (65536) levels is
+    stored exactly as unsigned normalised 8 (16) bits of ``value - min``; anything else as
+    float32 normalised scalars. ``'float32'``: always the latter."""
+    if fmt not in FORMATS:
+        raise RptintError(f"scalar format must be one of {FORMATS}, got {fmt!r}")
+    s = np.asarray(scalars)
+    lo, hi = (float(x) for x in scalar_range)
+    span = hi - lo if hi > lo else 1.0
+    if fmt == "auto" and lo == np.rint(lo) and hi - lo <= 65535 and np.array_equal(s, np.rint(s)):
+        levels, dtype, store = (255, "f1", np.uint8) if hi - lo <= 255 else (65535, "nu2", np.uint16)
+        data = np.clip(s - np.float32(lo), 0, hi - lo).astype(store)
+        return data, dtype, (levels / span, 0.0)
+    norm = np.clip((s.astype(np.float64) - lo) / span, 0.0, 1.0).astype(np.float32)
+    return norm, "f4", (1.0, 0.0)
+
+
+def _plane_rows(planes) -> np.ndarray:
+    return np.asarray(planes, dtype=np.float64).reshape(-1, 4)
+
+
+class RptintRenderer:
+    """GPU resources of RPTINT for one regular grid (its scalar texture or memory bricks, the psi
+    and TF tables, the index patterns, the target). ``render(camera, tf, ...)`` ->
+    ``(image, timings)``; ``set_scalars`` swaps in a time step on the same grid."""
+
+    def __init__(self, volume: RegularVolume, *, budget_bytes: int = 256 << 20,
+                 max_image_pixels: int = 1 << 20, brick_cells: int = BRICK_CELLS,
+                 scalar_format: str = "auto", psi_resolution: int = 512, ctx=None):
+        if not isinstance(volume, RegularVolume):
+            what = type(volume).__name__
+            raise RptintError(f"{getattr(volume, 'source', None) or getattr(volume, 'name', 'volume')}: "
+                              f"RPTINT renders regular grids (.nrrd/.nhdr, .vti, STRUCTURED_POINTS, "
+                              f"raw); this is a {what}: use HAPT or PTINT")
+        if int(brick_cells) < 1:
+            raise RptintError(f"brick_cells must be >= 1, got {brick_cells}")
+        self.ctx = ctx or get_context()
+        try:
+            check_context(GL_REQUIRES, self.ctx)
+        except GLRequirementError as exc:
+            raise RptintError(f"RPTINT {exc}") from None
+        self.volume = volume
+        self.dims = tuple(int(n) for n in volume.dims)
+        self.brick_cells = int(brick_cells)
+        self.scalar_format = scalar_format
+        self.budget_bytes = int(budget_bytes)
+        self.psi_resolution = int(psi_resolution)
+        self.max_3d = int(self.ctx.info.get("GL_MAX_3D_TEXTURE_SIZE", 2048))
+        self._allocated: dict = {}
+        self._programs: dict = {}
+        self._vaos: dict = {}
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
+        self._tf_tex = None
+        self._target = None
+        self._target_reserve = int(max_image_pixels) * 16
+        self._texture = None
+        self._texture_key = None
+        self._ortho_index = self._persp_index = None
+        self._ortho_key = None
+        self.set_scalars(volume.scalars, volume.scalar_range)
+
+    # ------------------------------------------------------------------ data
+    def set_scalars(self, scalars, scalar_range=None):
+        """The grid's scalars in data units (one time step; ``scalar_range``: the series' global
+        range, default the volume's): encoded, brick ranges computed, uploaded if resident."""
+        s = np.asarray(scalars).reshape(-1)
+        if s.size != int(np.prod(self.dims)):
+            raise RptintError(f"expected {int(np.prod(self.dims))} scalars, got {s.size}")
+        rng = tuple(float(x) for x in (scalar_range or self.volume.scalar_range))
+        self.scalar_range = rng
+        data, dtype, mapping = encode_scalars(s, rng, self.scalar_format)
+        nx, ny, nz = self.dims
+        self._data = data.reshape(nz, ny, nx)
+        self._dtype = dtype
+        self.scalar_map = mapping
+        self.bytes_per_voxel = int(self._data.itemsize)
+        lo, hi = brick_ranges(self._data, self.brick_cells)
+        a, b = mapping
+        levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
+        self._brick_min = lo.astype(np.float64) / levels * a + b
+        self._brick_max = hi.astype(np.float64) / levels * a + b
+        fixed = self._psi_tex_bytes() + self._target_reserve + 256 * 16 + self._index_bytes()
+        room = self.budget_bytes - fixed
+        try:
+            self.bricks = memory_bricks(self.dims, self.bytes_per_voxel, room, self.max_3d, self.brick_cells)
+        except ValueError as exc:
+            raise RptintError(f"{self.volume.source or self.volume.name}: {exc} (raise the budget)") from None
+        self.resident = len(self.bricks) == 1
+        if self.resident:
+            self._upload(self.bricks[0])
+
+    def _psi_tex_bytes(self) -> int:
+        return self.psi_resolution ** 2 * 4
+
+    @staticmethod
+    def _index_bytes() -> int:
+        return INSTANCE_CELLS * (PERSPECTIVE_INDICES + 60) * 4  # the larger (perspective) pattern, and the ortho one
+
+    def _upload(self, brick):
+        """Write a memory brick's points into the scalar texture (allocated at the largest
+        brick's size, kept)."""
+        import moderngl
+
+        size = brick.points[::-1]  # (nz, ny, nx) -> texture (x, y, z) below
+        key = (tuple(brick.points), self._dtype)
+        if self._texture_key != key:
+            if self._texture is not None:
+                self._texture.release()
+            self._texture = self.ctx.texture3d(tuple(brick.points), 1, dtype=self._dtype)
+            self._texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._texture_key = key
+            self._allocated["scalar_texture"] = brick.n_points * self.bytes_per_voxel
+        (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
+        block = np.ascontiguousarray(self._data[z0:z1, y0:y1, x0:x1])
+        assert block.shape == size
+        self._texture.write(block.tobytes())
+        self._texture_origin = brick.point_lo
+
+    # ------------------------------------------------------------------ GL objects
+    def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
+                 n_cull: int):
+        key = (perspective, mode, integration, n_iso, n_clip, n_cull)
+        if key in self._programs:
+            return self._programs[key], self._vaos[key]
+        defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull)}
+        if perspective:
+            defines["PERSPECTIVE"] = 1
+            defines.update(perspective_defines())
+        if integration == "average":
+            defines["INTEGRATION_AVERAGE"] = 1
+        if mode != "dvr":
+            defines.update(GRADIENTS=1, N_ISO=int(n_iso))
+            if mode == "iso":
+                defines["ISO_ONLY"] = 1
+        prog = load_program(self.ctx, vertex="rptint.vert", fragment="rptint.frag", defines=defines)
+        index = self._index_buffer(perspective)
+        vao = self.ctx.vertex_array(prog, [], index_buffer=index, index_element_size=4)
+        self._programs[key], self._vaos[key] = prog, vao
+        return prog, vao
+
+    def _index_buffer(self, perspective: bool):
+        if perspective:
+            if self._persp_index is None:
+                data = perspective_pattern(INSTANCE_CELLS)
+                self._persp_index = self.ctx.buffer(data.tobytes())
+                self._allocated["perspective_pattern"] = data.nbytes
+            return self._persp_index
+        if self._ortho_index is None:  # both halves (start parity 0, 1), 4 triangles per tet at most
+            self._ortho_index = self.ctx.buffer(reserve=INSTANCE_CELLS * 60 * 4 * 2, dynamic=True)
+            self._allocated["ortho_pattern"] = INSTANCE_CELLS * 60 * 4 * 2
+        return self._ortho_index
+
+    def _write_ortho_pattern(self, basis) -> int:
+        """Fill the orthographic index buffer (start parity 0, then 1); returns the indices per
+        half. Rewritten only when the fans change."""
+        key = tuple(t.tobytes() for t in basis.triangles)
+        half = INSTANCE_CELLS // 2 * 3 * sum(basis.n_triangles)
+        if key != self._ortho_key:
+            data = np.concatenate([ortho_pattern(basis, INSTANCE_CELLS, 0), ortho_pattern(basis, INSTANCE_CELLS, 1)])
+            self._ortho_index.write(data.tobytes())
+            self._ortho_key = key
+        return half
+
+    def _target_for(self, camera) -> RenderTarget:
+        if camera.width * camera.height * 16 > self._target_reserve:
+            raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
+                              f"({self._target_reserve // 16} pixels); pass max_image_pixels")
+        self._target = sized_target(self._target, camera, self.ctx)
+        self._allocated["render_target"] = camera.width * camera.height * 16
+        return self._target
+
+    @property
+    def gpu_bytes(self) -> int:
+        """Bytes of GPU memory allocated (scalar texture, tables, index patterns, target)."""
+        return int(sum(self._allocated.values()))
+
+    # ------------------------------------------------------------------ geometry of a frame
+    def grid_to_world(self) -> np.ndarray:
+        m = np.eye(4)
+        m[:3, :3] = np.diag(self.volume.spacing)
+        m[:3, 3] = self.volume.origin
+        return m
+
+    def clip_cells(self, clip_box):
+        """``(cell_lo, cell_hi, index-space planes)`` of a clipping box given as per-axis fractions
+        ``((x0, y0, z0), (x1, y1, z1))`` of the grid's extent: the cells it touches, and the faces
+        that cut through cells (the others are cell faces already)."""
+        cells = np.array(self.dims) - 1
+        if clip_box is None:
+            return np.zeros(3, dtype=np.int64), cells, []
+        try:
+            lo, hi = (np.asarray(v, dtype=np.float64).reshape(3) for v in clip_box)
+        except (TypeError, ValueError):
+            raise RptintError(f"clip_box must be ((x0, y0, z0), (x1, y1, z1)) fractions, got {clip_box!r}") from None
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise RptintError(f"clip_box must be finite, got {clip_box!r}")
+        lo_i = np.clip(lo, 0.0, 1.0) * cells
+        hi_i = np.clip(hi, 0.0, 1.0) * cells
+        planes = []
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = 1.0
+            if abs(lo_i[a] - np.rint(lo_i[a])) > 1e-9:
+                planes.append(np.append(e, -lo_i[a]))
+            if abs(hi_i[a] - np.rint(hi_i[a])) > 1e-9:
+                planes.append(np.append(-e, hi_i[a]))
+        clo = np.floor(lo_i + 1e-9).astype(np.int64)
+        chi = np.ceil(hi_i - 1e-9).astype(np.int64)
+        return clo, np.maximum(chi, clo), planes
+
+    def clip_plane_index(self, clip_plane) -> np.ndarray | None:
+        """The clipping plane ``(normal, offset)`` (volume coordinates; ``normal . p > offset``
+        removed) as an index-space half-space ``(a, b, c, d)``, kept where ``a i + b j + c k + d
+        >= 0``."""
+        if clip_plane is None:
+            return None
+        try:
+            normal, offset = clip_plane
+            n = np.asarray(normal, dtype=np.float64).reshape(3)
+            d = float(offset)
+        except (TypeError, ValueError):
+            raise RptintError(f"clip_plane must be ((nx, ny, nz), offset), got {clip_plane!r}") from None
+        if not (np.all(np.isfinite(n)) and np.isfinite(d)) or np.linalg.norm(n) == 0:
+            raise RptintError(f"clip_plane needs a finite non-zero normal and offset, got {clip_plane!r}")
+        world = np.append(-n, d)  # kept: d - n . p >= 0
+        return world @ self.grid_to_world()
+
+    def visible_bricks(self, table, iso_values, mode, cull_planes) -> np.ndarray:
+        """(nbz, nby, nbx) bool: bricks that can contribute (thesis 3.2's discard): DVR -- a scalar
+        range with some attenuation, or holding an iso-value; 'iso' -- holding an iso-value; and
+        not wholly on the removed side of the clipping plane."""
+        lo, hi = self._brick_min, self._brick_max
+        if mode == "iso":
+            keep = np.zeros(lo.shape, dtype=bool)
+            for v in iso_values:
+                keep |= (lo <= v) & (v <= hi)
+        elif np.all(table[:, 3] > 0):
+            keep = np.ones(lo.shape, dtype=bool)
+        else:
+            keep = ~transparent_tets(lo, hi, table, iso_values)
+        b = self.brick_cells
+        for plane in cull_planes:  # the brick's farthest corner along the plane's normal
+            nb = keep.shape
+            axes = [np.arange(nb[2 - a]) * b for a in range(3)]  # brick origins, x y z
+            size = [np.minimum(axes[a] + b, self.dims[a] - 1) for a in range(3)]
+            far = [np.where(plane[a] > 0, size[a], axes[a]) * plane[a] for a in range(3)]
+            best = far[2][:, None, None] + far[1][None, :, None] + far[0][None, None, :] + plane[3]
+            keep &= best >= 0
+        return keep
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, camera, tf, *, mode: str = "dvr", iso=(), integration: str = "psi", light=None,
+               clip_box=None, clip_plane=None, background=None, discard: bool = True):
+        """Render one frame. ``mode``: 'dvr', 'iso' (the iso-surfaces alone) or 'dvr+iso';
+        ``iso``: up to 4 ``(value in data units, (r, g, b, a))``; ``integration``: 'psi' or
+        'average'; ``light``: :class:`core.render.ptint.Light` (head light by default);
+        ``clip_box``, ``clip_plane``: see the module docstring; ``discard``: skip transparent
+        bricks. Returns ``(image, timings)``: float32 (H, W, 4) premultiplied RGBA, row 0 bottom;
+        timings in ms (plan_ms: order, bricks, basis; draw_ms incl. uploads; readback_ms;
+        frame_ms) and cells_drawn, tets_drawn, boxes, draws, uploads, gpu_bytes,
+        bytes_per_voxel."""
+        if mode not in MODES:
+            raise RptintError(f"mode must be one of {MODES}, got {mode!r}")
+        if integration not in INTEGRATIONS:
+            raise RptintError(f"integration must be one of {INTEGRATIONS}, got {integration!r}")
+        try:
+            iso_values, iso_colours = parse_iso(iso, self.scalar_range)
+            lt = Light.coerce(light)
+        except ValueError as exc:
+            raise RptintError(str(exc)) from None
+        if mode != "dvr" and len(iso_values) == 0:
+            raise RptintError(f"mode {mode!r} needs at least one iso-value")
+        if mode == "dvr":
+            iso_values, iso_colours = iso_values[:0], iso_colours[:0]
+        t0 = time.perf_counter()
+        persp = bool(camera.is_perspective)
+        g2w = self.grid_to_world()
+        g2v = np.asarray(camera.view, dtype=np.float64) @ g2w
+        observer = Observer.of_camera(camera, self.volume.origin, self.volume.spacing)
+        clo, chi, box_planes = self.clip_cells(clip_box)
+        plane_idx = self.clip_plane_index(clip_plane)
+        cull = [] if plane_idx is None else [plane_idx]
+        index_planes = list(box_planes) + cull
+        if persp:
+            self._check_eye(observer, clo, chi, plane_idx)
+        view_planes = [p @ np.linalg.inv(g2v) for p in index_planes] + self._depth_planes(camera, g2v, clo, chi)
+        table = transfer_table(tf)
+        if discard:
+            visible = self.visible_bricks(table, iso_values, mode, cull)
+        else:
+            visible = np.ones(self._brick_min.shape, dtype=bool)
+        plan = []
+        for brick in order_memory_bricks(self.bricks, observer):
+            lo = np.maximum(clo, brick.cell_lo)
+            hi = np.minimum(chi, brick.cell_hi)
+            boxes = draw_boxes(visible, lo, hi, observer, self.brick_cells, odd=not persp)
+            if boxes:
+                plan.append((brick, boxes))
+        basis = None if persp else basis_projection(g2v, camera.projection, observer)
+
+        ctx = self.ctx
+        prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull))
+        if basis is not None:
+            half = self._write_ortho_pattern(basis)
+        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
+        self._allocated["tf_texture"] = table.nbytes
+        self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
+                           iso_colours, lt)
+        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
+        t1 = time.perf_counter()
+        counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
+
+        def draw():
+            import moderngl
+
+            prog["scalars"].value = 2
+            for brick, boxes in plan:
+                if not self.resident:
+                    self._upload(brick)
+                    counts["uploads"] += 1
+                self._texture.use(2)
+                prog["tex_origin"].value = tuple(int(x) for x in self._texture_origin)
+                for box in boxes:
+                    prog["box_lo"].value = box.lo
+                    prog["box_size"].value = box.size
+                    prog["box_split"].value = box.split
+                    n = box.cells
+                    instances = -(-n // INSTANCE_CELLS)
+                    cells = INSTANCE_CELLS if instances > 1 else n + (n % 2)
+                    if persp:
+                        vao.render(moderngl.TRIANGLES, vertices=cells * PERSPECTIVE_INDICES, instances=instances)
+                    else:
+                        per_cell = half // (INSTANCE_CELLS // 2)  # indices per cell pair
+                        vao.render(moderngl.TRIANGLES, vertices=cells // 2 * per_cell,
+                                   first=box.start_parity() * half, instances=instances)
+                    counts["cells"] += n
+                    counts["draws"] += 1
+                counts["boxes"] += len(boxes)
+
+        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
+        timings = stage_timings(("plan_ms", "draw_ms", "readback_ms"), (t0, t1, frame.drawn, frame.read))
+        timings.update({
+            "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
+            "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
+            "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.bytes_per_voxel,
+            "triangles_per_cell": None if basis is None else [int(x) for x in basis.n_triangles],
+        })
+        return frame.image, timings
+
+    def _check_eye(self, observer: Observer, clo, chi, plane_idx) -> None:
+        """Refuse a perspective eye inside the drawn part of the grid (see the module docstring)."""
+        e = observer.eye
+        inside = bool(np.all(e >= clo) and np.all(e <= chi))
+        if inside and plane_idx is not None:
+            # the eye is outside the drawn part when it is a cell diagonal beyond the clipping plane
+            inside = plane_idx[:3] @ e + plane_idx[3] > -np.abs(plane_idx[:3]).sum()
+        if inside:
+            where = ", ".join(f"{x:.1f}" for x in e)
+            raise RptintError(
+                f"the perspective camera is inside the grid (at index {where} of "
+                f"{'x'.join(str(n) for n in self.dims)} points): RPTINT projects the cells in front "
+                "of the camera only -- move the camera out of the volume, or shrink the clipping box "
+                "(or move the clipping plane) so that the camera is outside the part drawn")
+
+    def _depth_planes(self, camera, g2v, clo, chi) -> list:
+        """View-space near and far planes (kept between them), when the drawn box crosses them."""
+        p = np.asarray(camera.projection, dtype=np.float64)
+        corners = np.array([[x, y, z, 1.0] for x in (clo[0], chi[0]) for y in (clo[1], chi[1])
+                            for z in (clo[2], chi[2])]) @ g2v.T
+        z = corners[:, 2]
+        out = []
+        for ndc, sign in ((-1.0, 1.0), (1.0, -1.0)):  # near: kept z <= z_near; far: kept z >= z_far
+            den = p[2, 2] - ndc * p[3, 2]
+            if den == 0:
+                continue
+            z_plane = (ndc * p[3, 3] - p[2, 3]) / den
+            crosses = z.max() > z_plane if sign > 0 else z.min() < z_plane
+            if crosses:
+                out.append(np.array([0.0, 0.0, -sign, sign * z_plane]))
+        return out
+
+    def _set_uniforms(self, prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
+                      iso_colours, lt):
+        def mat(m):
+            return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
+
+        prog["grid_to_view"].write(mat(g2v))
+        prog["proj"].write(mat(camera.projection))
+        prog["scalar_map"].value = tuple(float(x) for x in self.scalar_map)
+        if "grid_points" in prog:
+            prog["grid_points"].value = self.dims
+        prog["cells_per_instance"].value = INSTANCE_CELLS
+        if cull:
+            prog["cull_plane"].write(np.asarray(cull, dtype=np.float32).tobytes())
+        if view_planes:
+            prog["clip_plane"].write(np.asarray(view_planes, dtype=np.float32).tobytes())
+        if basis is not None:
+            prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
+            prog["weight_front"].write(basis.weight_front.reshape(10, 4).astype(np.float32).tobytes())
+            prog["weight_back"].write(basis.weight_back.reshape(10, 4).astype(np.float32).tobytes())
+            off = np.concatenate([basis.offset.reshape(10, 3), basis.thickness.reshape(10, 1)], axis=1)
+            prog["thick_offset"].write(off.astype(np.float32).tobytes())
+        else:
+            prog["eye_index"].value = tuple(float(x) for x in observer.eye)
+            w_row = -np.asarray(g2v[2], dtype=np.float64)  # perspective: clip w = -z_view
+            prog["w_plane"].value = tuple(float(x) for x in w_row)
+            scale = float(np.abs(g2v[:3, :3]).max())
+            prog["w_min"].value = 1e-6 * scale
+        if len(iso_values):
+            rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
+            normal = np.linalg.inv(rot).T @ np.diag(1.0 / np.asarray(self.volume.spacing))
+            prog["gradient_to_view"].write(mat(normal))
+            prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
+            prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
+            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
+            if lt.direction is None:
+                prog["head_light"].value = 1
+                prog["light_direction"].value = (0.0, 0.0, 1.0)
+            else:
+                d = rot @ np.asarray(lt.direction, dtype=np.float64)
+                prog["head_light"].value = 0
+                prog["light_direction"].value = tuple(float(x) for x in d / np.linalg.norm(d))
+
+    def release(self):
+        for vao in self._vaos.values():
+            vao.release()
+        for prog in self._programs.values():
+            prog.release()
+        self._vaos.clear()
+        self._programs.clear()
+        for obj in (self._tf_tex, self._psi_tex, self._texture, self._ortho_index, self._persp_index):
+            if obj is not None:
+                obj.release()
+        if self._target is not None:
+            self._target.release()
+        self._tf_tex = self._psi_tex = self._texture = self._ortho_index = self._persp_index = None
+        self._target = None
+        self._texture_key = None
+
+
+def image_reserve(camera) -> int:
+    """Pixels of render target to reserve for ``camera`` (at least 1024 x 1024)."""
+    return max(1 << 20, int(camera.width) * int(camera.height))
+
+
+def render_rptint(volume, camera, tf, *, budget_bytes: int = 256 << 20, brick_cells: int = BRICK_CELLS,
+                  scalar_format: str = "auto", **kw):
+    """Render a RegularVolume (or each frame of a TimeSeries on one grid, or of grids: lists) with
+    RPTINT. ``kw``: :meth:`RptintRenderer.render`'s options. Returns ``(image, timings)``."""
+    if isinstance(volume, TimeSeries):
+        return render_time_series(volume, camera, tf, budget_bytes=budget_bytes,
+                                  brick_cells=brick_cells, scalar_format=scalar_format, **kw)
+    r = RptintRenderer(volume, budget_bytes=budget_bytes, max_image_pixels=image_reserve(camera),
+                       brick_cells=brick_cells, scalar_format=scalar_format)
+    try:
+        return r.render(camera, tf, **kw)
+    finally:
+        r.release()
+
+
+def render_time_series(series: TimeSeries, camera, tf, *, budget_bytes: int = 256 << 20,
+                       brick_cells: int = BRICK_CELLS, scalar_format: str = "auto", **kw):
+    """RPTINT over a TimeSeries: on one grid, one renderer whose texture gets each step's scalars
+    (with the series' global range); a sequence of grids renders each. ``(images, timings)``."""
+    images, timings = [], []
+    if series.mesh is not None:
+        grid = series.mesh
+        r = RptintRenderer(grid, budget_bytes=budget_bytes, max_image_pixels=image_reserve(camera),
+                           brick_cells=brick_cells, scalar_format=scalar_format)
+        try:
+            for i in range(len(series)):
+                r.set_scalars(series.scalars[i], series.scalar_range)
+                img, t = r.render(camera, tf, **kw)
+                images.append(img)
+                timings.append(t)
+        finally:
+            r.release()
+        return images, timings
+    for i in range(len(series)):
+        img, t = render_rptint(series.frame(i), camera, tf, budget_bytes=budget_bytes,
+                               brick_cells=brick_cells, scalar_format=scalar_format, **kw)
+        images.append(img)
+        timings.append(t)
+    return images, timings

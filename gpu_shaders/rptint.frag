@@ -1,0 +1,136 @@
+#version 410
+// RPTINT fragment stage (thesis 3.2, Fig. 3.7): the ray segment (scalar_front, scalar_back,
+// thickness) interpolated over the projected tetrahedron, integrated by partial pre-integration
+// (Moreland & Angel; thesis 2.1.1: zeta = exp(-(tau_f + tau_b) l / 2), alpha = 1 - zeta,
+// C = Cb (psi - zeta) + Cf (1 - psi)) or, with INTEGRATION_AVERAGE, PT's averaging (eqs 2.2-2.3).
+// N_CLIP > 0: the segment is cut to the half-spaces dot(plane.xyz, p) + plane.w >= 0 (view space:
+// the clipping box's faces, the clipping plane, the near plane) along its own ray; the scalar is
+// linear along the ray inside a tetrahedron, so the cut segment is exact.
+// GRADIENTS (iso-surfaces, IPTINT's per-fragment method, thesis 3.3): each iso-value between the
+// segment's ends is met at u = (iso - sf) / (sb - sf); it is Phong-lit with the normal
+// mix(gradient_front, gradient_back, u) -- the grid's central differences interpolated linearly
+// in the tetrahedron, the same normals and the same planar polygons as marching tetrahedra of
+// the five tetrahedra of the cell. The segment is split there and pieces and surfaces are
+// composited front to back; ISO_ONLY leaves the pieces out. Premultiplied RGBA out, blended
+// (ONE, ONE_MINUS_SRC_ALPHA) back to front.
+in vec3 f_segment;
+#if defined(PERSPECTIVE) || N_CLIP > 0
+in vec3 f_front;
+#endif
+#ifdef PERSPECTIVE
+noperspective in vec2 f_back;
+#endif
+#if N_CLIP > 0
+uniform vec4 clip_plane[N_CLIP];
+#endif
+uniform sampler2D tf_texture;
+uniform sampler2D psi_texture;
+uniform float tf_size;
+uniform float psi_size;
+#ifdef GRADIENTS
+in vec3 f_gradient_front;
+#ifdef PERSPECTIVE
+noperspective in vec3 f_gradient_back;
+#else
+in vec3 f_gradient_back;
+#endif
+uniform float iso_value[N_ISO];  // normalised, ascending
+uniform vec4 iso_rgba[N_ISO];    // straight RGB, alpha = opacity of the surface
+uniform vec4 lighting;           // ambient, diffuse, specular, shininess
+uniform vec3 light_direction;    // view space, towards the light
+uniform int head_light;          // 1: the light is at the eye
+#endif
+out vec4 frag_colour;
+
+vec4 tf_at(float s) {
+    return texture(tf_texture, vec2((clamp(s, 0.0, 1.0) * (tf_size - 1.0) + 0.5) / tf_size, 0.5));
+}
+
+// one piece of the ray: scalar from s0 to s1 over the length l
+vec4 piece(float s0, float s1, float l) {
+#ifdef ISO_ONLY
+    return vec4(0.0);
+#else
+    vec4 F = tf_at(s0), B = tf_at(s1);
+    vec2 depth = vec2(F.a, B.a) * l;
+    float zeta = exp(-0.5 * (depth.x + depth.y));
+#ifdef INTEGRATION_AVERAGE
+    return vec4(0.5 * (F.rgb + B.rgb) * (1.0 - zeta), 1.0 - zeta);
+#else
+    float psi = texture(psi_texture, depth / (1.0 + depth) + 0.5 / psi_size).r;
+    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
+#endif
+#endif
+}
+
+#ifdef GRADIENTS
+vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
+    float len = length(gradient);
+    vec3 normal = len > 0.0 ? gradient / len : to_eye;
+    if (dot(normal, to_eye) < 0.0) normal = -normal;  // two-sided
+    vec3 light = head_light != 0 ? to_eye : light_direction;
+    float d = max(dot(normal, light), 0.0);
+    float sp = d > 0.0 ? pow(max(dot(reflect(-light, normal), to_eye), 0.0), lighting.w) : 0.0;
+    return vec4(min(rgba.rgb * (lighting.x + lighting.y * d) + lighting.z * sp, vec3(1.0)), 1.0) * rgba.a;
+}
+#endif
+
+void main() {
+    float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
+#ifdef PERSPECTIVE
+    float w_back = 1.0 / f_back.y;
+    sb = f_back.x * w_back;
+    l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
+    vec3 dir = f_front / max(length(f_front), 1e-30);
+#else
+    vec3 dir = vec3(0.0, 0.0, -1.0);
+#endif
+#ifdef GRADIENTS
+    vec3 gf = f_gradient_front;
+#ifdef PERSPECTIVE
+    vec3 gb = f_gradient_back * w_back;
+#else
+    vec3 gb = f_gradient_back;
+#endif
+#endif
+#if N_CLIP > 0
+    float t0 = 0.0, t1 = l;
+    for (int k = 0; k < N_CLIP; ++k) {
+        float at = dot(clip_plane[k].xyz, f_front) + clip_plane[k].w;  // at the front point
+        float rate = dot(clip_plane[k].xyz, dir);                      // along the ray
+        if (rate > 0.0) t0 = max(t0, -at / rate);
+        else if (rate < 0.0) t1 = min(t1, -at / rate);
+        else if (at < 0.0) t1 = -1.0;
+    }
+    if (t1 < t0) discard;
+    vec2 u = l > 0.0 ? vec2(t0, t1) / l : vec2(0.0, 1.0);
+    float s0 = mix(sf, sb, u.x), s1 = mix(sf, sb, u.y);
+    sf = s0; sb = s1; l = t1 - t0;
+#ifdef GRADIENTS
+    vec3 g0 = mix(gf, gb, u.x), g1 = mix(gf, gb, u.y);
+    gf = g0; gb = g1;
+#endif
+#endif
+#ifdef GRADIENTS
+    // crossings near to far without arrays or sorting: the scalar is monotonic along the segment
+    // and the iso-values ascend, so the ray meets them ascending when sb > sf, else descending
+    bool rising = sb > sf;
+    vec4 acc = vec4(0.0);
+    float done = 0.0;  // fraction of the segment composited so far
+    for (int kk = 0; kk < N_ISO; ++kk) {
+        int k = rising ? kk : N_ISO - 1 - kk;
+        float u_iso = (iso_value[k] - sf) / (sb - sf);
+        if (sb != sf && u_iso > 0.0 && u_iso < 1.0) {
+            acc += (1.0 - acc.a) * piece(mix(sf, sb, done), iso_value[k], (u_iso - done) * l);
+            acc += (1.0 - acc.a) * lit_surface(mix(gf, gb, u_iso), -dir, iso_rgba[k]);
+            done = u_iso;
+        }
+    }
+#ifdef ISO_ONLY
+    if (acc.a <= 0.0) discard;
+#endif
+    frag_colour = acc + (1.0 - acc.a) * piece(mix(sf, sb, done), sb, (1.0 - done) * l);
+#else
+    frag_colour = piece(sf, sb, l);
+#endif
+}
