@@ -13,12 +13,17 @@
 // the five tetrahedra of the cell. The segment is split there and pieces and surfaces are
 // composited front to back; ISO_ONLY leaves the pieces out. Premultiplied RGBA out, blended
 // (ONE, ONE_MINUS_SRC_ALPHA) back to front.
-in vec3 f_segment;
+#ifdef PERSPECTIVE
+#define VARYING noperspective in
+#else
+#define VARYING in
+#endif
+VARYING vec3 f_segment;  // PERSPECTIVE: the perspective-correct outputs come divided by w (rptint.vert)
 #if defined(PERSPECTIVE) || N_CLIP > 0
-in vec3 f_front;
+VARYING vec3 f_front;
 #endif
 #ifdef PERSPECTIVE
-noperspective in vec2 f_back;
+VARYING vec3 f_back;     // scalar_back / w_back, 1 / w_back, 1 / w
 #endif
 #if N_CLIP > 0
 uniform vec4 clip_plane[N_CLIP];
@@ -28,12 +33,8 @@ uniform sampler2D psi_texture;
 uniform float tf_size;
 uniform float psi_size;
 #ifdef GRADIENTS
-in vec3 f_gradient_front;
-#ifdef PERSPECTIVE
-noperspective in vec3 f_gradient_back;
-#else
-in vec3 f_gradient_back;
-#endif
+VARYING vec3 f_gradient_front;
+VARYING vec3 f_gradient_back;
 uniform float iso_value[N_ISO];  // normalised, ascending
 uniform vec4 iso_rgba[N_ISO];    // straight RGB, alpha = opacity of the surface
 uniform vec4 lighting;           // ambient, diffuse, specular, shininess
@@ -76,27 +77,30 @@ vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
 #endif
 
 void main() {
-    float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
 #ifdef PERSPECTIVE
-    float w_back = 1.0 / f_back.y;
-    sb = f_back.x * w_back;
-    l = length(f_front) * abs(w_back / max(-f_front.z, 1e-30) - 1.0);
-    vec3 dir = f_front / max(length(f_front), 1e-30);
+    float w = 1.0 / f_back.z, w_back = 1.0 / f_back.y;
+    vec3 front = f_front * w;
+    float sf = f_segment.x * w, sb = f_back.x * w_back;
+    float l = length(front) * abs(w_back / max(-front.z, 1e-30) - 1.0);
+    vec3 dir = front / max(length(front), 1e-30);
 #else
+    float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
+#if N_CLIP > 0
+    vec3 front = f_front;
+#endif
     vec3 dir = vec3(0.0, 0.0, -1.0);
 #endif
 #ifdef GRADIENTS
-    vec3 gf = f_gradient_front;
 #ifdef PERSPECTIVE
-    vec3 gb = f_gradient_back * w_back;
+    vec3 gf = f_gradient_front * w, gb = f_gradient_back * w_back;
 #else
-    vec3 gb = f_gradient_back;
+    vec3 gf = f_gradient_front, gb = f_gradient_back;
 #endif
 #endif
 #if N_CLIP > 0
     float t0 = 0.0, t1 = l;
     for (int k = 0; k < N_CLIP; ++k) {
-        float at = dot(clip_plane[k].xyz, f_front) + clip_plane[k].w;  // at the front point
+        float at = dot(clip_plane[k].xyz, front) + clip_plane[k].w;  // at the front point
         float rate = dot(clip_plane[k].xyz, dir);                      // along the ray
         if (rate > 0.0) t0 = max(t0, -at / rate);
         else if (rate < 0.0) t1 = min(t1, -at / rate);

@@ -57,21 +57,26 @@ uniform vec4 weight_back[10];   // ... and at its back point
 uniform vec4 thick_offset[10];  // xyz: the front point in cell-local index space; w: thickness
 #endif
 
-out vec3 f_segment;             // scalar_front, scalar_back, thickness
+// PERSPECTIVE: every output is written divided by the vertex's w and interpolated linearly in
+// screen space (gl_Position has w = 1), the fragment stage dividing by the interpolated 1 / w:
+// perspective-correct interpolation done by hand, because llvmpipe's clipper corrupts
+// `noperspective` outputs of triangles cut at the image border (NaN or negative 1 / w).
+#ifdef PERSPECTIVE
+#define VARYING noperspective out
+#else
+#define VARYING out
+#endif
+VARYING vec3 f_segment;         // scalar_front, scalar_back, thickness (PERSPECTIVE: / w)
 #if defined(PERSPECTIVE) || N_CLIP > 0
-out vec3 f_front;               // view-space front point
+VARYING vec3 f_front;           // view-space front point (PERSPECTIVE: / w)
 #endif
 #ifdef PERSPECTIVE
-noperspective out vec2 f_back;  // scalar_back / w_back, 1 / w_back
+VARYING vec3 f_back;            // scalar_back / w_back, 1 / w_back, 1 / w
 #endif
 #ifdef GRADIENTS
 uniform mat3 gradient_to_view;  // index-space differences -> view-space gradient
-out vec3 f_gradient_front;
-#ifdef PERSPECTIVE
-noperspective out vec3 f_gradient_back;  // gradient_back / w_back
-#else
-out vec3 f_gradient_back;
-#endif
+VARYING vec3 f_gradient_front;  // (PERSPECTIVE: / w)
+VARYING vec3 f_gradient_back;   // (PERSPECTIVE: / w_back)
 #endif
 
 float scalar_at(ivec3 p) { return texelFetch(scalars, p - tex_origin, 0).r * scalar_map.x + scalar_map.y; }
@@ -94,21 +99,24 @@ vec3 gradient_at(ivec3 p) {
 }
 
 void put(vec4 clip, vec3 front, vec3 segment, float w_back, vec3 g_front, vec3 g_back) {
+#ifdef PERSPECTIVE
+    float q = 1.0 / clip.w;
+    gl_Position = vec4(clip.xy * q, 0.0, 1.0);
+    f_segment = segment * q;
+    f_front = front * q;
+    f_back = vec3(segment.y / w_back, 1.0 / w_back, q);
+#else
     gl_Position = vec4(clip.xy, 0.0, clip.w);  // z = 0: no near/far clipping, the fragment stage clips
     f_segment = segment;
-#if defined(PERSPECTIVE) || N_CLIP > 0
+#if N_CLIP > 0
     f_front = front;
 #endif
-#ifdef PERSPECTIVE
-    f_back = vec2(segment.y / w_back, 1.0 / w_back);
+    float q = 1.0;
+    w_back = 1.0;
 #endif
 #ifdef GRADIENTS
-    f_gradient_front = g_front;
-#ifdef PERSPECTIVE
+    f_gradient_front = g_front * q;
     f_gradient_back = g_back / w_back;
-#else
-    f_gradient_back = g_back;
-#endif
 #endif
 }
 

@@ -53,14 +53,16 @@ from .hapt import MAX_ISO, parse_iso
 from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, basis_projection, ortho_pattern,
                            perspective_defines, perspective_pattern)
-from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_boxes, memory_bricks, order_memory_bricks
+from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
 from .rptint_order import Observer
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
-#: Cells per instance of the index pattern.
+#: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
+#: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
+ORTHO_MAX_INDICES = 60
 #: GL needed (core.gpu.requirements): vertex and fragment stages, 3-D textures, instancing, float
 #: targets -- macOS's 4.1 core profile.
 GL_REQUIRES = requires(410, "float_targets")
@@ -154,8 +156,7 @@ class RptintRenderer:
         levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
         self._brick_min = lo.astype(np.float64) / levels * a + b
         self._brick_max = hi.astype(np.float64) / levels * a + b
-        fixed = self._psi_tex_bytes() + self._target_reserve + 256 * 16 + self._index_bytes()
-        room = self.budget_bytes - fixed
+        room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution)
         try:
             self.bricks = memory_bricks(self.dims, self.bytes_per_voxel, room, self.max_3d, self.brick_cells)
         except ValueError as exc:
@@ -164,12 +165,12 @@ class RptintRenderer:
         if self.resident:
             self._upload(self.bricks[0])
 
-    def _psi_tex_bytes(self) -> int:
-        return self.psi_resolution ** 2 * 4
-
     @staticmethod
-    def _index_bytes() -> int:
-        return INSTANCE_CELLS * (PERSPECTIVE_INDICES + 60) * 4  # the larger (perspective) pattern, and the ortho one
+    def fixed_bytes(image_pixels: int, psi_resolution: int = 512) -> int:
+        """GPU bytes besides the scalars: psi table, transfer function, both index patterns,
+        the render target reserved for ``image_pixels``."""
+        return (psi_resolution ** 2 * 4 + 256 * 16 + image_pixels * 16
+                + INSTANCE_CELLS * (PERSPECTIVE_INDICES + 2 * ORTHO_MAX_INDICES) * 4)
 
     def _upload(self, brick):
         """Write a memory brick's points into the scalar texture (allocated at the largest
@@ -221,8 +222,9 @@ class RptintRenderer:
                 self._allocated["perspective_pattern"] = data.nbytes
             return self._persp_index
         if self._ortho_index is None:  # both halves (start parity 0, 1), 4 triangles per tet at most
-            self._ortho_index = self.ctx.buffer(reserve=INSTANCE_CELLS * 60 * 4 * 2, dynamic=True)
-            self._allocated["ortho_pattern"] = INSTANCE_CELLS * 60 * 4 * 2
+            size = INSTANCE_CELLS * 2 * ORTHO_MAX_INDICES * 4
+            self._ortho_index = self.ctx.buffer(reserve=size, dynamic=True)
+            self._allocated["ortho_pattern"] = size
         return self._ortho_index
 
     def _write_ortho_pattern(self, basis) -> int:
@@ -364,13 +366,7 @@ class RptintRenderer:
             visible = self.visible_bricks(table, iso_values, mode, cull)
         else:
             visible = np.ones(self._brick_min.shape, dtype=bool)
-        plan = []
-        for brick in order_memory_bricks(self.bricks, observer):
-            lo = np.maximum(clo, brick.cell_lo)
-            hi = np.minimum(chi, brick.cell_hi)
-            boxes = draw_boxes(visible, lo, hi, observer, self.brick_cells, odd=not persp)
-            if boxes:
-                plan.append((brick, boxes))
+        plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=not persp)
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
 
         ctx = self.ctx

@@ -92,21 +92,25 @@ def memory_bricks(dims, bytes_per_point: int, room: int, max_extent: int,
                   b: int = BRICK_CELLS) -> list[MemoryBrick]:
     """Cut the grid's cells into boxes of whole bricks whose textures fit ``room`` bytes and
     ``max_extent`` texels per axis: one box (the whole grid) when it fits; otherwise the x and
-    y extents are capped by ``max_extent`` and the z extent by what is left of ``room``.
-    Raises ValueError when not even one layer of bricks fits."""
+    y extents are capped by ``max_extent`` (halved until a layer of bricks fits ``room``) and the
+    z extent by what is left of ``room``. Raises ValueError when not even one brick fits."""
     cells = [int(n) - 1 for n in dims]
     whole = _texture_box((0, 0, 0), cells, dims)
     if whole.n_points * bytes_per_point <= room and max(whole.points) <= max_extent:
         return [whole]
-    span = [max(b, (max_extent - 3) // b * b) for _ in range(3)]
-    span[0], span[1] = min(span[0], cells[0]), min(span[1], cells[1])
-    layer = (span[0] + 3) * (span[1] + 3) * bytes_per_point  # one z point layer of a brick
-    zmax = min(room // max(layer, 1) - 3, max_extent - 3, cells[2])
-    span[2] = zmax // b * b if zmax < cells[2] else cells[2]
-    if span[2] < min(b, cells[2]):
-        raise ValueError(f"a brick layer of {span[0]}x{span[1]}x{b} cells needs "
-                         f"{(span[0] + 3) * (span[1] + 3) * (b + 3) * bytes_per_point:,} bytes; "
-                         f"the budget leaves {room:,}")
+    span = [min(c, max(b, (max_extent - 3) // b * b)) for c in cells]
+
+    def z_span(sx, sy) -> int:  # whole-brick z extent whose texture fits room and max_extent
+        z = min(room // ((sx + 3) * (sy + 3) * bytes_per_point) - 3, max_extent - 3)
+        return cells[2] if z >= cells[2] else z // b * b
+
+    while z_span(span[0], span[1]) < min(b, cells[2]):
+        if max(span[0], span[1]) <= b:
+            raise ValueError(f"a brick of {b}x{b}x{b} cells needs {(b + 3) ** 3 * bytes_per_point:,} "
+                             f"bytes; the budget leaves {room:,}")
+        a = 0 if span[0] >= span[1] else 1  # halve the larger of x, y (whole bricks)
+        span[a] = max(b, span[a] // 2 // b * b)
+    span[2] = z_span(span[0], span[1])
     out = []
     for z0 in range(0, cells[2], span[2]):
         for y0 in range(0, cells[1], span[1]):
@@ -179,3 +183,18 @@ def draw_boxes(visible: np.ndarray, cell_lo, cell_hi, observer: Observer, b: int
     if odd:
         boxes = [o for bx in boxes for o in bx.odd_boxes(observer)]
     return boxes
+
+
+def draw_plan(bricks: list[MemoryBrick], visible: np.ndarray, cell_lo, cell_hi, observer: Observer,
+              b: int = BRICK_CELLS, odd: bool = False) -> list[tuple[MemoryBrick, list[Box]]]:
+    """What a frame draws: the memory bricks in visibility order, each with the boxes of its
+    visible bricks within the cells ``cell_lo <= c < cell_hi`` (the clipping box), empty ones
+    left out."""
+    plan = []
+    for brick in order_memory_bricks(bricks, observer):
+        lo = np.maximum(np.asarray(cell_lo), brick.cell_lo)
+        hi = np.minimum(np.asarray(cell_hi), brick.cell_hi)
+        boxes = draw_boxes(visible, lo, hi, observer, b, odd=odd)
+        if boxes:
+            plan.append((brick, boxes))
+    return plan

@@ -1,7 +1,8 @@
 """The renders that must come out the same on a GL 4.1 context as on 4.5 (issue 12, section 3):
 HAPT on its 'attributes' path (resident and streamed; DVR psi/average, iso, DVR + iso;
 orthographic and perspective) and PT / PTINT / IPTINT (volume, iso-surfaces alone, both), on
-sample_data/spx.vtk at 48 x 48.
+sample_data/spx.vtk at 48 x 48; RPTINT (volume, iso-surfaces, both, clipped) on a block of
+sample_data/neghip.nhdr.
 
 Run in-process (``render_matrix()``) or as a script in a subprocess whose environment limits
 Mesa to 4.1 (``python tests/core/gl_matrix.py OUT.npz``): the script also writes the context's
@@ -63,6 +64,31 @@ def render_matrix() -> dict:
     finally:
         for r in (hapt, streamed, ptint):
             r.release()
+    out.update(_rptint_matrix(cams, tf))
+    return out
+
+
+def _rptint_matrix(cams, tf) -> dict:
+    from core.render.rptint import RptintRenderer
+    from core.volume.io import load_volume
+    from core.volume.model import RegularVolume
+
+    full = load_volume(ROOT / "sample_data" / "neghip.nhdr")
+    v = full.values[24:36, 20:32, 26:38]
+    grid = RegularVolume(dims=v.shape[::-1], spacing=full.spacing, origin=(0, 0, 0), scalars=v.ravel(),
+                         scalar_range=full.scalar_range).normalized()
+    iso = [(90.0, (1.0, 0.85, 0.4, 0.8)), (160.0, (0.3, 0.6, 1.0, 0.5))]
+    r = RptintRenderer(grid)
+    out = {}
+    try:
+        for cname, cam in cams.items():
+            out[f"rptint_dvr_{cname}"] = r.render(cam, tf)[0]
+            out[f"rptint_iso_{cname}"] = r.render(cam, tf, mode="iso", iso=iso)[0]
+            out[f"rptint_dvr+iso_{cname}"] = r.render(cam, tf, mode="dvr+iso", iso=iso)[0]
+            out[f"rptint_clipped_{cname}"] = r.render(cam, tf, clip_box=((0.1, 0, 0), (1, 0.7, 1)),
+                                                      clip_plane=((1, 1, 0), 0.3))[0]
+    finally:
+        r.release()
     return out
 
 
