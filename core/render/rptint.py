@@ -44,7 +44,7 @@ import time
 
 import numpy as np
 
-from ..gpu import RenderTarget, get_context, load_program
+from ..gpu import get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
@@ -110,14 +110,14 @@ class RptintRenderer:
                               f"raw); this is a {what}: use HAPT or PTINT")
         if int(brick_cells) < 1:
             raise RptintError(f"brick_cells must be >= 1, got {brick_cells}")
+        self.volume = volume
+        self.dims = tuple(int(n) for n in volume.dims)
+        self.brick_cells = int(brick_cells)
         self.ctx = ctx or get_context()
         try:
             check_context(GL_REQUIRES, self.ctx)
         except GLRequirementError as exc:
             raise RptintError(f"RPTINT {exc}") from None
-        self.volume = volume
-        self.dims = tuple(int(n) for n in volume.dims)
-        self.brick_cells = int(brick_cells)
         self.scalar_format = scalar_format
         self.budget_bytes = int(budget_bytes)
         self.psi_resolution = int(psi_resolution)
@@ -237,14 +237,6 @@ class RptintRenderer:
             self._ortho_index.write(data.tobytes())
             self._ortho_key = key
         return half
-
-    def _target_for(self, camera) -> RenderTarget:
-        if camera.width * camera.height * 16 > self._target_reserve:
-            raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
-                              f"({self._target_reserve // 16} pixels); pass max_image_pixels")
-        self._target = sized_target(self._target, camera, self.ctx)
-        self._allocated["render_target"] = camera.width * camera.height * 16
-        return self._target
 
     @property
     def gpu_bytes(self) -> int:
@@ -408,7 +400,12 @@ class RptintRenderer:
                     counts["draws"] += 1
                 counts["boxes"] += len(boxes)
 
-        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
+        if camera.width * camera.height * 16 > self._target_reserve:
+            raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
+                              f"({self._target_reserve // 16} pixels); pass max_image_pixels")
+        self._target = sized_target(self._target, camera, ctx)
+        self._allocated["render_target"] = camera.width * camera.height * 16
+        frame = draw_back_to_front(ctx, self._target, draw, background)
         timings = stage_timings(("plan_ms", "draw_ms", "readback_ms"), (t0, t1, frame.drawn, frame.read))
         timings.update({
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
@@ -481,32 +478,24 @@ class RptintRenderer:
             rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
             normal = np.linalg.inv(rot).T @ np.diag(1.0 / np.asarray(self.volume.spacing))
             prog["gradient_to_view"].write(mat(normal))
+            head = lt.direction is None  # a head light, or a directional light turned into view space
+            towards = np.array([0.0, 0.0, 1.0]) if head else rot @ np.asarray(lt.direction, dtype=np.float64)
+            prog["light_direction"].value = tuple(float(x) for x in towards / np.linalg.norm(towards))
+            prog["head_light"].value = int(head)
+            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
             prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
-            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
-            if lt.direction is None:
-                prog["head_light"].value = 1
-                prog["light_direction"].value = (0.0, 0.0, 1.0)
-            else:
-                d = rot @ np.asarray(lt.direction, dtype=np.float64)
-                prog["head_light"].value = 0
-                prog["light_direction"].value = tuple(float(x) for x in d / np.linalg.norm(d))
 
     def release(self):
-        for vao in self._vaos.values():
-            vao.release()
-        for prog in self._programs.values():
-            prog.release()
-        self._vaos.clear()
-        self._programs.clear()
-        for obj in (self._tf_tex, self._psi_tex, self._texture, self._ortho_index, self._persp_index):
+        """Free every GL object (the renderer cannot render afterwards)."""
+        for obj in [*self._vaos.values(), *self._programs.values(), self._tf_tex, self._psi_tex,
+                    self._texture, self._ortho_index, self._persp_index, self._target]:
             if obj is not None:
                 obj.release()
-        if self._target is not None:
-            self._target.release()
+        self._vaos.clear()
+        self._programs.clear()
         self._tf_tex = self._psi_tex = self._texture = self._ortho_index = self._persp_index = None
-        self._target = None
-        self._texture_key = None
+        self._target = self._texture_key = None
 
 
 def image_reserve(camera) -> int:

@@ -58,11 +58,6 @@ def brick_ranges(values: np.ndarray, b: int = BRICK_CELLS) -> tuple[np.ndarray, 
     return lo, hi
 
 
-def brick_edges(n_cells: int, b: int) -> np.ndarray:
-    """Cell edges of the bricks along an axis of ``n_cells`` cells: 0, b, 2b, ..., n_cells."""
-    return np.append(np.arange(0, n_cells, b), n_cells)
-
-
 @dataclass(frozen=True)
 class MemoryBrick:
     """Cells ``cell_lo <= c < cell_hi`` whose points (with a one-point apron for central
@@ -75,11 +70,10 @@ class MemoryBrick:
 
     @property
     def points(self) -> tuple:
-        return tuple(int(b - a) for a, b in zip(self.point_lo, self.point_hi))
+        """Texels (x, y, z) of its texture."""
+        return tuple(np.subtract(self.point_hi, self.point_lo).tolist())
 
-    @property
-    def n_points(self) -> int:
-        return int(np.prod(self.points))
+    n_points = property(lambda self: int(np.prod(self.points)), doc="Texels of its texture.")
 
 
 def _texture_box(cell_lo, cell_hi, dims) -> MemoryBrick:
