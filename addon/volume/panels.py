@@ -4,7 +4,8 @@
 Fields: data (file, time steps, field + reload), algorithm (only the renderers of core that the
 OpenGL context can run; the others are listed with the reason they are missing), what to show (volume / iso-surfaces / both), resolution, camera source, transfer function
 (colour ramp + preset + opacity scale + unit distance), up to four iso-values with colours, sort
-and integration modes, Render Preview / Render Animation, Live, the last frame time and error,
+and integration modes, the clipping box and plane (renderers that clip: RPTINT), Render Preview /
+Render Animation, Live, the last frame time and error,
 and the preview image (``template_ID`` + a large thumbnail).
 """
 from __future__ import annotations
@@ -51,8 +52,9 @@ def draw_volume_panel(layout, context):
     col.prop(s, "mode")
     col.prop(s, "resolution")
     col.prop(s, "camera_source")
-    col.prop(s, "sort")
     algo = renderers.BY_ID.get(s.algorithm)
+    if algo is None or not algo.grids:  # a grid is drawn in its own order, without sorting
+        col.prop(s, "sort")
     if algo is not None and algo.integrations:
         col.prop(s, "integration")
     if algo is not None and s.mode not in algo.modes:
@@ -93,6 +95,9 @@ def draw_volume_panel(layout, context):
         sub.prop(slot, "value", text="")
         sub.prop(slot, "color", text="")
 
+    if algo is not None and "clip_box" in algo.options:
+        _draw_clipping(layout, s)
+
     row = layout.row(align=True)
     row.scale_y = 1.3
     row.operator("volsample.preview_render", icon="RENDER_STILL")
@@ -109,6 +114,23 @@ def draw_volume_panel(layout, context):
     layout.template_ID(s, "image")
     if s.image is not None:
         layout.template_icon(icon_value=layout.icon(s.image), scale=10.0)
+
+
+def _draw_clipping(layout, s):
+    """The clipping tool (thesis 3.2): a box in fractions of the grid and a plane; with Live on,
+    every change re-renders."""
+    box = layout.box()
+    box.label(text="Clipping", icon="MOD_BOOLEAN")
+    box.prop(s, "clip_box")
+    col = box.column(align=True)
+    col.active = s.clip_box
+    col.prop(s, "clip_min")
+    col.prop(s, "clip_max")
+    box.prop(s, "clip_plane")
+    col = box.column(align=True)
+    col.active = s.clip_plane
+    col.prop(s, "clip_normal", text="")
+    col.prop(s, "clip_offset")
 
 
 class VOLSAMPLE_PT_volume_preview(bpy.types.Panel):

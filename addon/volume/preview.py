@@ -145,7 +145,14 @@ def render_arrays(context, obj, step: int | None = None):
         raise PreviewError("No volume renderer could be imported from the extension's core")
     entry = data_cache.entry_for(obj)
     step = data_cache.time_step(obj, context.scene) if step is None else int(step)
-    volume = entry.normalized(step)
+    algo = renderers.BY_ID.get(s.algorithm)
+    if algo is not None and algo.grids:  # a grid renderer draws the grid itself, no tetrahedra
+        volume = entry.grid(step)
+        if volume is None:
+            raise PreviewError(f"{algo.label} renders regular grids (.nrrd/.nhdr, .vti, "
+                               f"STRUCTURED_POINTS, raw); {obj.name} is not one: choose HAPT or PTINT")
+    else:
+        volume = entry.normalized(step)
     camera = preview_camera(context, obj, volume)
     tf = tf_ramp.transfer_function(s)
     iso = s.iso_list()
@@ -153,7 +160,8 @@ def render_arrays(context, obj, step: int | None = None):
     if mode != "dvr" and not iso:
         raise PreviewError("Enable at least one iso-value to show iso-surfaces")
     image, timings = renderers.render(s.algorithm, volume, camera, tf, mode=mode, iso=iso,
-                                      integration=s.integration, sort=s.sort, session=entry.session)
+                                      integration=s.integration, sort=s.sort, session=entry.session,
+                                      **s.clip_options())
     return np.asarray(image, dtype=np.float32), dict(timings or {}), step
 
 
@@ -434,7 +442,7 @@ def signature(context, obj) -> str:
     h = hashlib.sha1()
     parts = [s.algorithm, s.mode, s.resolution, s.opacity_scale, s.unit_distance, s.sort,
              s.integration, s.camera_source, s.load_options, s.filepath, s.sequence,
-             data_cache.time_step(obj, context.scene), repr(s.iso_list())]
+             data_cache.time_step(obj, context.scene), repr(s.iso_list()), repr(s.clip_options())]
     h.update(repr(parts).encode())
     tex = s.tf_texture
     if tex is not None and tex.color_ramp is not None:

@@ -115,6 +115,27 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
     live: bpy.props.BoolProperty(
         name="Live", description="Re-render shortly after the transfer function, iso-values, "
         "settings or camera change", default=False, update=_live_update)
+    # clipping (the thesis's clipping tool, 3.2; renderers with Algorithm.options "clip_box")
+    clip_box: bpy.props.BoolProperty(
+        name="Clipping Box", description="Keep only a box of the grid, given as fractions of its "
+        "extent along its own axes", default=False, update=_live_update)
+    clip_min: bpy.props.FloatVectorProperty(
+        name="From", description="Lower corner of the kept box (fractions of the grid's extent)",
+        size=3, min=0.0, max=1.0, default=(0.0, 0.0, 0.0), subtype="XYZ", update=_live_update)
+    clip_max: bpy.props.FloatVectorProperty(
+        name="To", description="Upper corner of the kept box (fractions of the grid's extent)",
+        size=3, min=0.0, max=1.0, default=(1.0, 1.0, 1.0), subtype="XYZ", update=_live_update)
+    clip_plane: bpy.props.BoolProperty(
+        name="Clipping Plane", description="Cut the volume by a plane; the side the normal points "
+        "to is removed", default=False, update=_live_update)
+    clip_normal: bpy.props.FloatVectorProperty(
+        name="Normal", description="Normal of the clipping plane in the object's local axes (it "
+        "points to the removed side)", size=3, default=(1.0, 0.0, 0.0), subtype="DIRECTION",
+        update=_live_update)
+    clip_offset: bpy.props.FloatProperty(
+        name="Offset", description="Distance of the plane from the volume's centre along the "
+        "normal, in halves of the volume's largest extent", default=0.0, soft_min=-1.8,
+        soft_max=1.8, update=_live_update)
     follow_frame: bpy.props.BoolProperty(
         name="Render on Frame Change", description="Time series: render the current time step "
         "when the scene frame changes", default=True)
@@ -132,6 +153,18 @@ class VOLSAMPLE_PG_volume(bpy.types.PropertyGroup):
     def iso_list(self):
         """Enabled iso-values as ``[(value in data units, (r, g, b, a)), ...]`` (the core's form)."""
         return [(float(s.value), tuple(float(c) for c in s.color)) for s in self.iso_slots() if s.enabled]
+
+    def clip_options(self) -> dict:
+        """The clipping settings in the core's form (``clip_box``, ``clip_plane``; None when off):
+        the box as per-axis fractions, the plane as (unit normal, offset) in the normalised
+        volume's coordinates, whose axes are the object's local axes."""
+        normal = tuple(float(c) for c in self.clip_normal)
+        length = sum(c * c for c in normal) ** 0.5
+        plane = None
+        if self.clip_plane and length > 0:
+            plane = (tuple(c / length for c in normal), float(self.clip_offset))
+        box = (tuple(self.clip_min), tuple(self.clip_max)) if self.clip_box else None
+        return {"clip_box": box, "clip_plane": plane}
 
     def options_dict(self) -> dict:
         try:

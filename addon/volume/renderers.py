@@ -14,6 +14,9 @@ normalised :class:`core.volume.model.TetVolume` with a :class:`core.volume.camer
   (thesis 3.3, appendices C, D): volume; IPTINT iso-surfaces alone or in the volume; GL 4.1.
 * Reference -- ``core.volume.reference.render_reference``: the exact CPU ray caster (thesis 3.1,
   appendix B), DVR only; no GL.
+* RPTINT -- ``core.render.rptint`` (thesis 3.2): regular grids only (``grids=True``: it is given
+  the normalised RegularVolume, never tetrahedra); DVR, iso, DVR + iso; clipping box and plane
+  (``options``); GL 4.1, no geometry shader.
 
 A new renderer is one entry in :func:`_algorithms`, appended at the end (the position is the
 number saved in .blend files), e.g.
@@ -39,6 +42,8 @@ class Algorithm:
     modes: tuple  # the modes it renders: 'dvr', 'iso', 'dvr+iso'
     integrations: tuple  # integration modes it honours (empty: fixed by the algorithm)
     requires: object = None  # core.gpu.GLRequirement; None: runs without OpenGL
+    grids: bool = False  # renders a normalised RegularVolume as it is (not tetrahedra)
+    options: tuple = ()  # further keyword options its render takes (e.g. "clip_box")
 
 
 def _core(module: str):
@@ -72,14 +77,41 @@ def _hapt_adapter(hapt):
     return render
 
 
-def release_session(session: dict) -> None:
+def release_session(session: dict, names=("hapt", "rptint")) -> None:
     """Release the GPU resources kept in a session (see :func:`render`)."""
-    r = session.pop("hapt", None)
-    session.pop("hapt_scalars", None)
-    session.pop("hapt_pixels", None)
-    if r is not None:
-        with _core("gpu").gl_scope():
-            r.release()
+    for name in names:
+        r = session.pop(name, None)
+        session.pop(f"{name}_scalars", None)
+        session.pop(f"{name}_pixels", None)
+        if r is not None:
+            with _core("gpu").gl_scope():
+                r.release()
+
+
+def _rptint_adapter(rptint):
+    def render(volume, camera, tf, *, mode, iso, integration, sort, session=None, clip_box=None,
+               clip_plane=None):
+        kw = dict(mode=mode, iso=list(iso) if mode != "dvr" else (), integration=integration,
+                  clip_box=clip_box, clip_plane=clip_plane)
+        if session is None:
+            return rptint.render_rptint(volume, camera, tf, **kw)
+        # one RptintRenderer per loaded grid (the scalar texture stays on the GPU); a time step of
+        # a series on the grid only replaces the scalars (thesis 3.2; 3.4, time-varying data)
+        r = session.get("rptint")
+        pixels = rptint.image_reserve(camera)
+        if r is not None and (not r.volume.same_grid(volume) or session.get("rptint_pixels", 0) < pixels):
+            release_session(session, ("rptint",))
+            r = None
+        if r is None:
+            r = session["rptint"] = rptint.RptintRenderer(volume, max_image_pixels=pixels)
+            session["rptint_pixels"] = pixels
+            session["rptint_scalars"] = volume.scalars
+        elif session.get("rptint_scalars") is not volume.scalars or r.scalar_range != tuple(volume.scalar_range):
+            r.set_scalars(volume.scalars, volume.scalar_range)
+            session["rptint_scalars"] = volume.scalars
+        return r.render(camera, tf, **kw)
+
+    return render
 
 
 def _ptint_adapter(render_ptint, variant):
@@ -104,6 +136,7 @@ def _reference_adapter(render_reference):
 def _algorithms() -> list[Algorithm]:
     hapt = _core("render.hapt")
     ptint = _core("render.ptint")
+    rptint = _core("render.rptint")
     render_reference = _core("volume.reference").render_reference
     return [  # append new renderers at the end: the position is the enum number saved in files
         Algorithm("HAPT", "HAPT", "Hardware-Assisted Projected Tetrahedra (thesis 3.4): "
@@ -120,6 +153,10 @@ def _algorithms() -> list[Algorithm]:
                   ptint.GL_REQUIRES),
         Algorithm("REFERENCE", "Reference", "Exact CPU ray caster (thesis 3.1, appendix B); slow, "
                   "volume only", _reference_adapter(render_reference), ("dvr",), ()),
+        Algorithm("RPTINT", "RPTINT", "Regular grids (thesis 3.2): the five tetrahedra of each cell "
+                  "placed from its indices, no tetrahedra stored; volume, lit iso-surfaces, clipping",
+                  _rptint_adapter(rptint), ("dvr", "iso", "dvr+iso"), ("psi", "average"),
+                  rptint.GL_REQUIRES, grids=True, options=("clip_box", "clip_plane")),
     ]
 
 
@@ -178,8 +215,9 @@ def enum_items(caps=None) -> list[tuple]:
 
 
 def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integration="psi",
-           sort="centroid", session: dict | None = None):
-    """Render with the named algorithm; ``iso`` = ``[(value in data units, (r, g, b, a)), ...]``.
+           sort="centroid", session: dict | None = None, **options):
+    """Render with the named algorithm; ``iso`` = ``[(value in data units, (r, g, b, a)), ...]``;
+    ``options`` (e.g. ``clip_box``) go to the algorithms that take them (``Algorithm.options``).
 
     ``session``: a dict owned by the caller (one per loaded volume) in which a renderer may keep
     its GPU resources between frames; free them with :func:`release_session`.
@@ -200,9 +238,10 @@ def render(algorithm_id: str, volume, camera, tf, *, mode="dvr", iso=(), integra
                          + (f"; use {' or '.join(others)}" if others else ""))
     if algo.integrations and integration not in algo.integrations:
         raise ValueError(f"{algo.label} has no {integration!r} integration")
+    extra = {k: v for k, v in options.items() if k in algo.options}
     if algo.requires is None:
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)
     with _core("gpu").gl_scope():
         return algo.render(volume, camera, tf, mode=mode, iso=iso, integration=integration,
-                           sort=sort, session=session)
+                           sort=sort, session=session, **extra)

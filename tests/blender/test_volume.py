@@ -534,7 +534,8 @@ def test_algorithm_menu_lists_what_core_has(spx):
     expected = []
     for ids, module, fn in ((["HAPT"], "render.hapt", "render_hapt"),
                             (["PTINT", "IPTINT", "PT"], "render.ptint", "render_ptint"),
-                            (["REFERENCE"], "volume.reference", "render_reference")):
+                            (["REFERENCE"], "volume.reference", "render_reference"),
+                            (["RPTINT"], "render.rptint", "render_rptint")):
         try:
             ok = callable(getattr(importlib.import_module(f"{PKG}.core.{module}"), fn, None))
         except ImportError:
