@@ -105,14 +105,12 @@ def _write_series(tmp_path, steps=3, dims=(8, 6, 7)):
 
 
 def test_render_animation_over_a_time_series_of_grids(scene, tmp_path):
-    core = _rptint()
     files = _write_series(tmp_path)
     obj = _import(files[0], use_sequence=True)
     s = obj.volsample_volume
+    s.resolution, s.algorithm, s.follow_frame = SIZE, "RPTINT", False
     assert s.n_frames == 3
-    s.resolution = SIZE
-    s.algorithm = "RPTINT"
-    s.follow_frame = False
+    core = _rptint()
     _look_at_camera(scene, (3.5, 2.5, 3.0), (9.0, -12.0, 7.0), lens=35.0)
     out = tmp_path / "anim" / "frame_"
     with bpy.context.temp_override(object=obj, active_object=obj):
