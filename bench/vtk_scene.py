@@ -3,7 +3,10 @@
 Builds, from our own objects, what VTK needs to render the same picture we do:
 
 * :func:`unstructured_grid` -- a ``vtkUnstructuredGrid`` of the TetVolume's tetrahedra with its
-  *normalised* scalars (our transfer functions are defined on s in [0, 1]).
+  *normalised* scalars (our transfer functions are defined on s in [0, 1]); :func:`image_data`
+  -- a ``vtkImageData`` of a RegularVolume for the GPU ray caster of image data (``'gpu'``:
+  ``vtkOpenGLGPUVolumeRayCastMapper`` with its defaults, trilinear samples; ``'gpu-fine'``: the
+  same with a fixed sample distance of a quarter of the smallest grid spacing).
 * :func:`opacity_values` -- the 256 scalar-opacity values and the unit distance to hand to a
   given VTK mapper so that it integrates OUR attenuation ``tau(s)`` (thesis eq 2.1; house
   convention ``tau = -ln(1 - min(a, .9999)) / unit_distance * opacity_scale``). VTK's mappers
@@ -18,6 +21,10 @@ Builds, from our own objects, what VTK needs to render the same picture we do:
     (``ProjectTetrahedra``: texture coordinate ``depth / unit_distance``), i.e. also
     ``tau = value / unit_distance``, but the value must lie in [0, 1]. We pass
     ``tau / max(tau)`` with unit distance ``1 / max(tau)``: the same tau, at 8-bit precision.
+
+  - ``'gpu'`` (``vtkOpenGLGPUVolumeRayCastMapper``): the value is the opacity of a slab of
+    thickness unit distance (it corrects it for its sample distance), our own convention: we pass
+    ``1 - exp(-tau * unit_distance)`` (the TF's alphas, with ``opacity_scale`` applied).
 
   ``raw=True`` hands VTK the TF's alphas unchanged with the TF's unit distance (the naive setup;
   for the PT mapper this renders tau = a / unit_distance instead of -ln(1 - a) / unit_distance,
@@ -54,7 +61,9 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 import numpy as np  # noqa: E402
 
-MAPPERS = ("pt", "ppi")
+MAPPERS = ("pt", "ppi", "gpu", "gpu-fine")
+#: 'gpu-fine': the GPU ray caster sampling every quarter of the grid's smallest spacing
+FINE_SAMPLES = 4
 
 
 def unstructured_grid(vol):
@@ -78,6 +87,22 @@ def unstructured_grid(vol):
     return ug
 
 
+def image_data(grid):
+    """vtkImageData of a RegularVolume (dims, spacing, origin) with point scalars
+    ``grid.normalized_scalars`` (x fastest, VTK's order), for the image-data mappers ('gpu')."""
+    import vtk
+    from vtk.util import numpy_support as ns
+
+    img = vtk.vtkImageData()
+    img.SetDimensions(*map(int, grid.dims))
+    img.SetSpacing(*map(float, grid.spacing))
+    img.SetOrigin(*map(float, grid.origin))
+    sc = ns.numpy_to_vtk(np.ascontiguousarray(grid.normalized_scalars, dtype=np.float32), deep=True)
+    sc.SetName("s")
+    img.GetPointData().SetScalars(sc)
+    return img
+
+
 def opacity_values(tf, mapper: str, raw: bool = False) -> tuple[np.ndarray, float]:
     """(256 scalar-opacity values, unit distance) that make ``mapper`` integrate ``tf``'s tau."""
     if mapper not in MAPPERS:
@@ -87,6 +112,8 @@ def opacity_values(tf, mapper: str, raw: bool = False) -> tuple[np.ndarray, floa
     tau = np.asarray(tf.attenuation(), dtype=np.float64)
     if mapper == "ppi":
         return tau * tf.unit_distance, float(tf.unit_distance)
+    if mapper.startswith("gpu"):  # vtkGPUVolumeRayCastMapper: the opacity of a slab of the unit distance
+        return -np.expm1(-tau * tf.unit_distance), float(tf.unit_distance)
     tau_max = float(tau.max())
     if tau_max <= 0:
         return np.zeros_like(tau), float(tf.unit_distance)
@@ -136,8 +163,13 @@ class VtkScene:
         self.vtk = vtk
         self.mapper_kind = mapper
         self.size = (int(size[0]), int(size[1])) if not np.isscalar(size) else (int(size), int(size))
-        grid = unstructured_grid(vol)
-        if mapper == "pt":
+        grid = image_data(vol) if mapper.startswith("gpu") else unstructured_grid(vol)
+        if mapper.startswith("gpu"):  # the GPU ray caster of image data, with VTK's defaults (as ParaView)
+            m = vtk.vtkOpenGLGPUVolumeRayCastMapper()
+            if mapper == "gpu-fine":  # ... or a fixed fine sampling
+                m.AutoAdjustSampleDistancesOff()
+                m.SetSampleDistance(float(min(vol.spacing)) / FINE_SAMPLES)
+        elif mapper == "pt":
             m = vtk.vtkProjectedTetrahedraMapper()
         elif mapper == "ppi":
             m = vtk.vtkUnstructuredGridVolumeRayCastMapper()
@@ -233,11 +265,15 @@ class VtkScene:
 
 
 class _Mesh:
-    """The arrays of a TetVolume that :func:`unstructured_grid` reads (picklable)."""
+    """The arrays of a TetVolume that :func:`unstructured_grid` reads, or of a RegularVolume that
+    :func:`image_data` reads (picklable)."""
 
     def __init__(self, vol):
-        self.positions = np.ascontiguousarray(vol.positions)
-        self.tets = np.ascontiguousarray(vol.tets)
+        if hasattr(vol, "tets"):
+            self.positions = np.ascontiguousarray(vol.positions)
+            self.tets = np.ascontiguousarray(vol.tets)
+        else:
+            self.dims, self.spacing, self.origin = tuple(vol.dims), tuple(vol.spacing), tuple(vol.origin)
         self.normalized_scalars = np.ascontiguousarray(vol.normalized_scalars)
         self.n_tets = int(vol.n_tets)
 

@@ -587,6 +587,48 @@ def test_command_line_renders_a_grid_without_tetrahedra(tmp_path):
     assert bad.returncode == 2 and "--clip-box" in bad.stderr
 
 
+def _write_formats(tmp_path, grid):
+    """The grid in every regular format the readers take: (path, load options) each."""
+    nx, ny, nz = grid.dims
+    (ox, oy, oz), (hx, hy, hz) = grid.origin, grid.spacing
+    values = grid.scalars.astype("<f4")
+    text = " ".join(f"{v:.9g}" for v in values)
+    vti = tmp_path / "g.vti"
+    vti.write_text(f'<?xml version="1.0"?><VTKFile type="ImageData" version="0.1" byte_order="LittleEndian">'
+                   f'<ImageData WholeExtent="0 {nx - 1} 0 {ny - 1} 0 {nz - 1}" Origin="{ox} {oy} {oz}" '
+                   f'Spacing="{hx} {hy} {hz}"><Piece Extent="0 {nx - 1} 0 {ny - 1} 0 {nz - 1}">'
+                   f'<PointData Scalars="f"><DataArray type="Float32" Name="f" format="ascii">{text}'
+                   f'</DataArray></PointData></Piece></ImageData></VTKFile>')
+    legacy = tmp_path / "g.vtk"
+    legacy.write_text(f"# vtk DataFile Version 3.0\ngrid\nASCII\nDATASET STRUCTURED_POINTS\n"
+                      f"DIMENSIONS {nx} {ny} {nz}\nORIGIN {ox} {oy} {oz}\nSPACING {hx} {hy} {hz}\n"
+                      f"POINT_DATA {values.size}\nSCALARS f float 1\nLOOKUP_TABLE default\n{text}\n")
+    raw = tmp_path / "g.raw"
+    raw.write_bytes(values.tobytes())
+    nrrd = tmp_path / "g.nrrd"
+    nrrd.write_bytes(f"NRRD0004\ntype: float\ndimension: 3\nsizes: {nx} {ny} {nz}\nspace dimension: 3\n"
+                     f"space directions: ({hx},0,0) (0,{hy},0) (0,0,{hz})\nspace origin: ({ox},{oy},{oz})\n"
+                     f"endian: little\nencoding: raw\n\n".encode() + values.tobytes())
+    return [(vti, {}), (legacy, {}), (nrrd, {}),
+            (raw, {"dims": f"{nx},{ny},{nz}", "dtype": "float32", "endian": "little",
+                   "spacing": f"{hx},{hy},{hz}", "origin": f"{ox},{oy},{oz}"})]
+
+
+@gl
+def test_every_regular_reader_feeds_rptint_the_same_grid(tmp_path):
+    from core.volume.io import load_volume
+
+    grid = make_grid((7, 5, 6), (0.3, 0.45, 0.25), (-0.9, -0.9, -0.6), gaussians)
+    cam = Camera.orbit(30, 20, size=40)
+    tf = TransferFunction.preset("hapt")
+    expect, _ = render_rptint(grid.normalized(), cam, tf)
+    for path, options in _write_formats(tmp_path, grid):
+        vol = load_volume(path, **options)
+        assert isinstance(vol, RegularVolume), path
+        img, _ = render_rptint(vol.normalized(), cam, tf)
+        assert np.abs(img - expect).max() < 1e-5, path
+
+
 def test_reading_a_grid_for_rptint_builds_no_tetrahedra(monkeypatch):
     """The grid path: the CLI hands rptint the RegularVolume as read; to_tets is never called."""
     from core.volume import cli_render
