@@ -77,6 +77,10 @@ vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
 #endif
 
 void main() {
+#ifdef FRAGMENT_FLOOR
+    frag_colour = vec4(0.001 * f_segment, 0.001);  // bench probe: raster + blend, no shading
+    return;
+#endif
 #ifdef PERSPECTIVE
     float w = 1.0 / f_back.z, w_back = 1.0 / f_back.y;
     vec3 front = f_front * w;

@@ -134,6 +134,8 @@ class RptintRenderer:
         self._texture_key = None
         self._ortho_index = self._persp_index = None
         self._ortho_key = None
+        #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
+        self.extra_defines: dict = {}
         self.set_scalars(volume.scalars, volume.scalar_range)
 
     # ------------------------------------------------------------------ data
@@ -195,10 +197,10 @@ class RptintRenderer:
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
                  n_cull: int):
-        key = (perspective, mode, integration, n_iso, n_clip, n_cull)
+        key = (perspective, mode, integration, n_iso, n_clip, n_cull, tuple(sorted(self.extra_defines.items())))
         if key in self._programs:
             return self._programs[key], self._vaos[key]
-        defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull)}
+        defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull), **self.extra_defines}
         if perspective:
             defines["PERSPECTIVE"] = 1
             defines.update(perspective_defines())
