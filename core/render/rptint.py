@@ -49,7 +49,7 @@ from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
                      tf_texture, transfer_table, transparent_tets)
-from .hapt import MAX_ISO, parse_iso
+from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, basis_projection, ortho_pattern,
                            perspective_defines, perspective_pattern)
@@ -488,21 +488,20 @@ class RptintRenderer:
             prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
 
+    #: the renderer's own GL objects besides its programs and vertex arrays
+    GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_ortho_index", "_persp_index", "_target")
+
     def release(self):
         """Free every GL object (the renderer cannot render afterwards)."""
-        for obj in [*self._vaos.values(), *self._programs.values(), self._tf_tex, self._psi_tex,
-                    self._texture, self._ortho_index, self._persp_index, self._target]:
+        owned = [getattr(self, name) for name in self.GL_OBJECTS]
+        for obj in [*self._vaos.values(), *self._programs.values(), *owned]:
             if obj is not None:
                 obj.release()
         self._vaos.clear()
         self._programs.clear()
-        self._tf_tex = self._psi_tex = self._texture = self._ortho_index = self._persp_index = None
-        self._target = self._texture_key = None
-
-
-def image_reserve(camera) -> int:
-    """Pixels of render target to reserve for ``camera`` (at least 1024 x 1024)."""
-    return max(1 << 20, int(camera.width) * int(camera.height))
+        for name in self.GL_OBJECTS:
+            setattr(self, name, None)
+        self._texture_key = None
 
 
 def render_rptint(volume, camera, tf, *, budget_bytes: int = 256 << 20, brick_cells: int = BRICK_CELLS,
