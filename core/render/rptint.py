@@ -347,7 +347,7 @@ class RptintRenderer:
         persp = bool(camera.is_perspective)
         g2w = self.grid_to_world()
         g2v = np.asarray(camera.view, dtype=np.float64) @ g2w
-        observer = Observer.of_camera(camera, self.volume.origin, self.volume.spacing)
+        observer = Observer.of_view(g2v, persp)
         clo, chi, box_planes = self.clip_cells(clip_box)
         plane_idx = self.clip_plane_index(clip_plane)
         cull = [] if plane_idx is None else [plane_idx]

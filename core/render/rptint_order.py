@@ -62,15 +62,14 @@ class Observer:
     eye: np.ndarray | None = None
 
     @classmethod
-    def of_camera(cls, camera, origin, spacing) -> "Observer":
-        """From a :class:`core.volume.camera.Camera` and the grid's world ``origin`` and
-        ``spacing`` (world = origin + spacing * index)."""
-        origin = np.asarray(origin, dtype=np.float64)
-        spacing = np.asarray(spacing, dtype=np.float64)
-        if camera.is_perspective:
-            eye = (np.asarray(camera.eye, dtype=np.float64) - origin) / spacing
-            return cls(toward=np.zeros(3), eye=eye)
-        return cls(toward=-np.asarray(camera.view_direction, dtype=np.float64) / spacing)
+    def of_view(cls, grid_to_view, perspective: bool) -> "Observer":
+        """From the map of index space to view space (any affine view, e.g. with an object's
+        non-uniform scale in it): the eye is the view-space origin, the orthographic viewing
+        vector the view's +z, both taken back to index space."""
+        m = np.linalg.inv(np.asarray(grid_to_view, dtype=np.float64))
+        if perspective:
+            return cls(toward=np.zeros(3), eye=m[:3, 3].copy())
+        return cls(toward=m[:3, 2].copy())
 
     @property
     def perspective(self) -> bool:
