@@ -63,6 +63,7 @@ bench-vtk: sysdeps venv $(VENV)/.bench-stamp
 	$(BENCH) bench/hapt_vs_vtk.py sample_data/spx.vtk > out/bench/hapt_vs_vtk_spx.json
 	$(BENCH) bench/reference_vs_vtk.py --size 512 > out/bench/reference_vs_vtk.json
 	$(BENCH) bench/load_volumes.py > out/bench/load_volumes.json
+	$(BENCH) bench/rptint_bench.py --dataset neghip > out/bench/rptint_neghip.json
 	$(PY) bench/tables.py out/bench
 
 bench: bench-vtk
@@ -70,6 +71,9 @@ bench: bench-vtk
 	$(BENCH) bench/hapt_iso_fragment.py > out/bench/hapt_iso_fragment.json
 	$(BENCH) bench/hapt_stream.py > out/bench/hapt_stream.json
 	$(BENCH) bench/hapt_profile.py > out/bench/hapt_profile.json
+	$(BENCH) bench/rptint_bench.py --dataset synthetic --n 128 --no-reference > out/bench/rptint_gauss128.json
+	$(BENCH) bench/rptint_bench.py --dataset synthetic --n 256 --no-reference > out/bench/rptint_gauss256.json
+	$(BENCH) bench/rptint_profile.py > out/bench/rptint_profile.json
 	$(BENCH) bench/sample_speed.py > out/bench/sample_speed.json
 	$(BENCH) bench/sample_edit_speed.py > out/bench/sample_edit_speed.json
 	$(PY) bench/tables.py out/bench

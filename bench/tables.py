@@ -84,7 +84,39 @@ def load_volumes(run: dict) -> list[str]:
     return lines
 
 
-TABLES = {"hapt_vs_vtk": hapt_vs_vtk, "reference_vs_vtk": reference_vs_vtk, "load_volumes": load_volumes}
+def rptint(run: dict) -> list[str]:
+    """bench/rptint_bench.py: speed and error beside HAPT and VTK's GPU ray caster, Table 5.5."""
+    psnr = run.get("psnr_vs_reference", {})
+    lines = [f"#### {run['dataset']} ({run['cells']:,} cells, {run['tets']:,} tets), {run['size']}^2, "
+             f"{run['frames']} views ({_load(run)})", "",
+             "| renderer | frame ms (median) | CPU ms / frame | frames | PSNR vs reference, footprint / all (dB) |",
+             "|---|---|---|---|---|"]
+    for key, label in (("rptint", "**RPTINT**"), ("hapt", "HAPT, the grid tetrahedralized"),
+                       ("vtk_gpu", "VTK GPU ray caster (defaults)"),
+                       ("vtk_gpu_fine", "VTK GPU ray caster (sample distance spacing / 4)")):
+        row = run.get(key)
+        if isinstance(row, str):
+            lines.append(f"| {label} | {row} | | | |")
+        elif row:
+            p = psnr.get(key, {})
+            lines.append(f"| {label} | {row['frame_ms']:g} | {row['cpu_ms']:g} | {row['n']} | "
+                         f"{p.get('footprint', '-')} / {p.get('all', '-')} |")
+    ratio = run.get("rptint_vs_hapt")
+    if ratio:
+        lines += ["", f"RPTINT / HAPT frame rate {ratio['fps_ratio_of_medians']}x (per view "
+                  f"{ratio['fps_ratio_median_per_view']}x, CPU {ratio['cpu_ratio_of_medians']}x); RPTINT GPU "
+                  f"bytes {run['rptint']['gpu_bytes']:,} ({run['rptint']['bytes_per_voxel']} B/voxel of scalars), "
+                  f"HAPT {ratio['hapt_gpu_bytes']:,}"]
+    lines += ["", "| Table 5.5 row | # verts | # tets | fps | M tets/s nominal (effective) | setup ms | "
+              "render ms (% of total) |", "|---|---|---|---|---|---|---|"]
+    for r in run.get("table55", []):
+        lines.append(f"| {r['row']} | {r['verts']:,} | {r['tets']:,} | {r['fps']:g} | {r['mtets_per_s']:g} "
+                     f"({r['effective_mtets_per_s']:g}) | {r['plan_ms']:g} | {r['draw_ms']:g} ({r['render_pct']:g} %) |")
+    return lines
+
+
+TABLES = {"hapt_vs_vtk": hapt_vs_vtk, "reference_vs_vtk": reference_vs_vtk, "load_volumes": load_volumes,
+          "rptint": rptint}
 
 
 def main(argv=None):
