@@ -14,7 +14,6 @@ import os
 
 import bpy
 
-from ..utils import register_classes, unregister_classes
 from . import renderers, tf_ramp
 
 
@@ -163,10 +162,3 @@ class VOLSAMPLE_PT_volume_preview_object(bpy.types.Panel):
 
 CLASSES = (VOLSAMPLE_PT_volume_preview, VOLSAMPLE_PT_volume_preview_object)
 
-
-def register():
-    register_classes(CLASSES)
-
-
-def unregister():
-    unregister_classes(CLASSES)

@@ -47,6 +47,7 @@ import numpy as np
 from ..gpu import get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
+from .errors import RenderError
 from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
                      tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
@@ -68,7 +69,7 @@ ORTHO_MAX_INDICES = 60
 GL_REQUIRES = requires(410, "float_targets")
 
 
-class RptintError(ValueError):
+class RptintError(RenderError):
     """Bad RPTINT input (not a regular grid, mode, iso-values, clipping, budget, camera)."""
 
 

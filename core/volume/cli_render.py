@@ -33,7 +33,7 @@ RENDERERS: dict[str, Callable] = {}
 #: name -> add_arguments(parser) adding that renderer's own flags to ``render``
 ARGUMENT_HOOKS: dict[str, Callable] = {}
 #: Modules (relative to ``core``) asked to register renderers through ``register_cli``.
-PLUGIN_MODULES = ("render.hapt", "render.ptint", "render.rptint_cli")
+PLUGIN_MODULES = ("render.cli",)
 #: Renderers that draw regular grids as grids (given the loaded RegularVolume, not tetrahedra).
 GRID_RENDERERS: set = set()
 
