@@ -209,6 +209,10 @@ def main(argv=None):
             covered = foot | ((img[..., 3] > 0) if img.shape[-1] == 4 else (rgb.max(-1) > 0))
             out["psnr_vs_reference"][name] = {"footprint": psnr(rgb, ref[..., :3], covered),
                                               "all": psnr(rgb, ref[..., :3])}
+    elif "hapt" in images:  # no exact reference (too slow at this size): RPTINT against HAPT, same mesh
+        out["psnr_rptint_vs_hapt"] = {"footprint": psnr(images["rptint"][..., :3], images["hapt"][..., :3],
+                                                        (images["rptint"][..., 3] > 0) | (images["hapt"][..., 3] > 0)),
+                                      "all": psnr(images["rptint"][..., :3], images["hapt"][..., :3])}
     rows = [table55_row("default TF", grid, samples["rptint"])]
     rgba = tf.rgba.copy()
     rgba[: int(0.3 * 255) + 1, 3] = 0.0  # transparent below 30 % of the range

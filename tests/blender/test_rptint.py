@@ -61,7 +61,7 @@ def test_rptint_previews_a_grid_without_tetrahedra(scene, tmp_path):
 
 def test_clipping_box_and_plane_from_the_panel_live(scene, tmp_path):
     from bl_ext.user_default.volsample.addon import bridge
-    from bl_ext.user_default.volsample.addon.volume import panels, preview
+    from bl_ext.user_default.volsample.addon.volume import live, panels
 
     obj = _grid_object(scene, tmp_path)
     s = obj.volsample_volume
@@ -82,8 +82,8 @@ def test_clipping_box_and_plane_from_the_panel_live(scene, tmp_path):
     s.clip_plane = True
     s.clip_normal = (0.0, 0.0, 2.0)  # normalised by the add-on: removes z > 0.25 (normalised units)
     s.clip_offset = 0.25
-    assert obj.name in preview._pending
-    preview.live_step(bpy.context, now=preview._pending[obj.name] + preview.DEBOUNCE_S + 0.01)
+    assert obj.name in live._pending
+    live.live_step(bpy.context, now=live._pending[obj.name] + live.DEBOUNCE_S + 0.01)
     live = bridge.array_from_image(bpy.data.images[obj.name])
     np.testing.assert_allclose(live, _expected(obj, clip_plane=((0, 0, 1), 0.25)), rtol=0, atol=1e-6)
     assert np.abs(live - whole).max() > 0.05
