@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU figures (issue 12, section 2): run on a machine with an NVIDIA GPU, headless through EGL,
-# in under 5 minutes. Needs the repository's .venv (`make venv`, plus requirements-bench.txt for
+# in under 5 minutes (plus up to 4 for RPTINT at the end; RPTINT=0 skips it). Needs the repository's .venv (`make venv`, plus requirements-bench.txt for
 # VTK) or PYTHON pointing at an interpreter with the same packages, and the NVIDIA driver's EGL
 # (libEGL_nvidia through libglvnd). Prints the card, then one JSON line per
 # (mesh, image size, renderer) from bench/gpu_figures.py; also written to out/bench/gpu_figures.jsonl.
@@ -33,3 +33,10 @@ fi
 export GLCONTEXT_DEVICE_INDEX=$device VTK_DEFAULT_EGL_DEVICE_INDEX=$device
 
 timeout 290 "$PYTHON" bench/gpu_figures.py --budget-s 240 "$@" | tee out/bench/gpu_figures.jsonl
+
+# RPTINT beside HAPT on the same grid tetrahedralized and VTK's GPU ray caster (issue 14): the
+# >= 3x goal is about a GPU, where setup and rasterisation are fixed-function. No exact reference
+# (CPU, minutes); RPTINT=0 skips it.
+if [ "${RPTINT:-1}" = 1 ]; then
+  timeout 240 "$PYTHON" bench/rptint_bench.py --dataset neghip --no-reference | tee out/bench/gpu_rptint_neghip.json
+fi
