@@ -14,6 +14,12 @@ line; this module imports them (never the reverse) and registers, through
   hash; default: the renderer's choice for the context), ``--budget-mb`` (GPU memory budget);
   its JSON adds cells_visited (cell segments walked, also as cells_drawn), rays, visible_faces,
   rays_terminated, lost_rays, eye_inside, bytes_per_tet, max_opacity, hash_size.
+* ``rptint`` (thesis 3.2), a grid renderer (given the regular grid as read, never tetrahedra):
+  ``--clip-box X0,Y0,Z0,X1,Y1,Z1`` (fractions of the grid's extent kept), ``--clip-plane
+  NX,NY,NZ,OFFSET`` (volume coordinates, normalised into [-1, 1]; the side ``n . p > offset`` is
+  removed), ``--brick-cells N`` (early-discard granularity), ``--scalar-format auto|float32``;
+  it reads ``--mode``, ``--iso``, ``--integration`` and ``--budget-mb`` too, and its JSON line
+  adds the effective M tets/s (the tetrahedra of the bricks drawn), bytes_per_voxel, resident.
 
 Shared flags: ``--iso V:R,G,B,A`` (repeatable, V in data units, up to 4), ``--frames N --rotate
 DEG`` (N frames, azimuth += DEG each, after one warm-up render; the image written is the first
@@ -30,7 +36,7 @@ import numpy as np
 from ..gpu import gl_info
 from ..volume.camera import Camera
 from ..volume.model import VolumeError
-from . import hapt, ptint, vfray
+from . import hapt, ptint, rptint, vfray
 from .errors import RenderError
 
 
@@ -63,7 +69,7 @@ def _csv_floats(n, what):
 
 def add_arguments(parser) -> None:
     """The GPU renderers' flags of ``render`` (see the module docstring)."""
-    g = parser.add_argument_group("GPU renderer options (hapt, pt, ptint, iptint)")
+    g = parser.add_argument_group("GPU renderer options (hapt, pt, ptint, iptint, rptint)")
     g.add_argument("--mode", choices=hapt.MODES, default="dvr",
                    help="hapt, iptint: volume, iso-surfaces or both (iptint: iso = surfaces alone)")
     g.add_argument("--iso", action="append", default=[], metavar="V:R,G,B,A",
@@ -72,7 +78,7 @@ def add_arguments(parser) -> None:
                    help="visibility order: centroid depths or MPVONC (exact)")
     g.add_argument("--frames", type=int, default=1)
     g.add_argument("--rotate", type=float, default=0.0, help="azimuth step per frame (degrees)")
-    h = parser.add_argument_group("hapt options")
+    h = parser.add_argument_group("hapt options (rptint: --integration, --budget-mb too)")
     h.add_argument("--integration", choices=hapt.INTEGRATIONS, default="psi")
     h.add_argument("--fetch", choices=hapt.FETCHES, default="attributes")
     h.add_argument("--budget-mb", type=float, default=256.0,
@@ -89,6 +95,19 @@ def add_arguments(parser) -> None:
                    help="early ray termination: stop a ray at this opacity (default %(default)s; 1: off)")
     v.add_argument("--hash-size", type=int, default=None,
                    help="computedFaces hash slots per invocation (power of two; 0: none)")
+
+
+def add_rptint_arguments(parser) -> None:
+    """RPTINT's own flags of ``render`` (see the module docstring)."""
+    g = parser.add_argument_group("rptint options (regular grids)")
+    g.add_argument("--clip-box", type=_csv_floats(6, "--clip-box"), default=None,
+                   metavar="X0,Y0,Z0,X1,Y1,Z1", help="keep this box, as fractions of the grid's extent")
+    g.add_argument("--clip-plane", type=_csv_floats(4, "--clip-plane"), default=None,
+                   metavar="NX,NY,NZ,OFFSET", help="remove n . p > offset (volume scaled into [-1, 1])")
+    g.add_argument("--brick-cells", type=int, default=rptint.BRICK_CELLS, metavar="N",
+                   help=f"cells per brick edge for the early discard (default {rptint.BRICK_CELLS})")
+    g.add_argument("--scalar-format", choices=rptint.FORMATS, default="auto",
+                   help="auto: 8/16-bit integers stored exactly in 1/2 bytes per voxel, else float32")
 
 
 def run_frames(volume, camera, tf, args, renderer, render_kw: dict, stage_keys: tuple,
@@ -126,7 +145,9 @@ def _new(volume, make):
     try:
         return make()
     except RenderError as exc:
-        raise VolumeError(f"{volume.source or volume.name}: {exc}") from exc
+        where = volume.source or volume.name
+        text = str(exc)
+        raise VolumeError(text if text.startswith(f"{where}:") else f"{where}: {text}") from exc
 
 
 def run_hapt(volume, camera, tf, args):
@@ -181,10 +202,26 @@ def run_vfray(volume, camera, tf, args):
     return first, {"cells_drawn": extra["cells_visited"], **extra}
 
 
+def run_rptint(volume, camera, tf, args):
+    """``render --algorithm rptint``: returns ``(first image, extra JSON fields)``."""
+    box = None if args.clip_box is None else (args.clip_box[:3], args.clip_box[3:])
+    plane = None if args.clip_plane is None else (args.clip_plane[:3], args.clip_plane[3])
+    iso = [parse_iso_arg(s) for s in args.iso]
+    r = _new(volume, lambda: rptint.RptintRenderer(
+        volume, budget_bytes=int(args.budget_mb * (1 << 20)), max_image_pixels=rptint.image_reserve(camera),
+        brick_cells=args.brick_cells, scalar_format=args.scalar_format))
+    kw = dict(mode=args.mode, iso=iso, integration=args.integration, clip_box=box, clip_plane=plane)
+    first, extra = run_frames(volume, camera, tf, args, r, kw, ("plan_ms", "draw_ms", "frame_ms"),
+                              lambda r: {"bytes_per_voxel": r.bytes_per_voxel, "resident": r.resident})
+    drawn = 5 * extra["cells_drawn"]
+    return first, {**extra, "effective_mtets_per_s": round(drawn / extra["frame_ms"] / 1e3, 3)}
+
+
 def register_cli(register_renderer) -> None:
     """Hook called by ``core.volume.cli_render``: ``render --algorithm
-    hapt|pt|ptint|iptint|vfray``."""
+    hapt|pt|ptint|iptint|vfray|rptint``."""
     register_renderer("hapt", run_hapt, add_arguments)
     for variant in ptint.VARIANTS:
         register_renderer(variant, _ptint_runner(variant))
     register_renderer("vfray", run_vfray)
+    register_renderer("rptint", run_rptint, add_rptint_arguments, grids=True)
