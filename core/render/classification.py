@@ -56,8 +56,13 @@ import numpy as np
 
 #: Number of triangles per class (index 0: nothing drawn).
 TRIANGLES_PER_CLASS = np.array([0, 3, 4, 2, 1], dtype=np.int64)
-#: Heights (pixels) below which three projected vertices count as collinear (module docstring).
-COLLINEAR_PX = 1.0 / 128.0
+#: Heights (pixels) below which three projected vertices count as collinear (module docstring):
+#: the rasteriser's own snapping step. Measured against the exact reference (HAPT, default view):
+#: 1/128 px cost neghip at 512^2 4 dB (61.1-61.5 against 65.2-65.3 dB at 1/256 and below: more
+#: snapped cells lose slivers that hold pixel centres), 1/512 let the fans fold again on the
+#: 48^3 CT-like grid at 96^2 (56.5 dB, 23/255 brighter) and neghip at 128^2 (61.2 dB);
+#: 1/256 is the best of the four on all of them (tests/core/test_cameras.py, test_hapt.py).
+COLLINEAR_PX = 1.0 / 256.0
 
 
 def _entry(signs_lambda: tuple[int, int, int, int]) -> tuple[int, tuple[int, int, int, int]]:
