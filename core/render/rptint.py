@@ -37,6 +37,11 @@ Cameras: orthographic (the thesis) and perspective. A perspective eye inside the
 the grid is refused (:class:`RptintError` says how to get out: move the camera, or shrink the
 clipping box); cells with a corner behind the eye plane are not drawn (outside the view unless
 the near plane is closer than a cell to the eye), cells across the near plane are cut there.
+
+Why one module of about 550 lines (issue 15's ~500): it is the renderer class alone -- GL
+objects, per-frame uniforms and the draw loop over bricks; the thesis's stages already live in
+:mod:`.rptint_basis`, :mod:`.rptint_order` and the shaders, and splitting the class would scatter
+the GL state it owns.
 """
 from __future__ import annotations
 

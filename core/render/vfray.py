@@ -41,6 +41,10 @@ grow with the image. Everything allocated is counted in :attr:`gpu_bytes` and ke
 ``budget_bytes``: a mesh whose data does not fit is refused with a :class:`VFRayError` naming the
 budget; the lists grow (within the budget) when a band needs more, and a band that cannot fit
 is refused the same way.
+
+Why one module of about 550 lines (issue 15's ~500): it is the renderer class alone -- the GL
+buffers it owns, the budget, and the host side of the three compute stages, whose work is in the
+shaders (one file per stage); splitting the class would scatter the GL state it owns.
 """
 from __future__ import annotations
 

@@ -57,17 +57,19 @@ import hashlib
 import json
 import os
 import time
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .frames import NORMAL_WEIGHTINGS, fallback_tangent, vertex_frames, vertex_normals
+from .frames import (NORMAL_WEIGHTINGS, fallback_tangent, orient_frames, rising_frames,
+                     vertex_frames, vertex_normals)
 from .heightmap import EmbreeIntersector, heightmaps as compute_heightmaps, surface_side
 from .mesh import clean_mesh, local_frame
 from .query import dual_distances as query_dual_distances
 from .region import pair_bound, region_descriptors
 from .sampling import DEFAULT_SPACING, estimated_sample_count, face_areas, surface_samples
+from .space_file import (FORMAT_VERSION, SAVED as _SAVED, DualSpaceFileError, _FORMAT_NAME,
+                         index_dtype as _index_dtype, read_space_file)
 from .zernike import magnitudes_and_first_moment, zernike_basis, zernike_indices
 
 __all__ = ["DualSpace", "StaleDualSpaceError", "DualSpaceFileError", "BuildCancelled",
@@ -81,8 +83,6 @@ DEFAULT_ORDER = 8
 DEFAULT_SAMPLING = "auto"
 SAMPLINGS = ("auto", "surface", "vertex")
 DEFAULT_THRESHOLD_FRACTION = 0.2
-FORMAT_VERSION = 2
-_FORMAT_NAME = "volsample-dual-space"
 # heightmaps cast and projected at once (a batch holds batch * grid^2 float32 heights)
 _HEIGHTMAP_BATCH = 1 << 15
 # surface sampling is used when its estimated sample count times this (the orientation factor of
@@ -125,59 +125,8 @@ def _validated(name, radius, grid, order, threads):
     return (radius, *out)
 
 
-def orient_frames(tangent_u, tangent_v, heightmaps):
-    """Fix the sign ambiguity of principal directions (u and -u are both principal) intrinsically:
-    turn each frame by 180 degrees (u, v -> -u, -v, heightmap rotated by 180 degrees, exact on
-    the symmetric grid) where the heightmap's first moment along u, sum h(u, v) u, is negative.
-    Rigid copies of a region then get the same frame relative to the surface.
-    Returns (tangent_u, tangent_v, heightmaps) (new arrays where flipped).
-    """
-    grid = heightmaps.shape[-1]
-    coord = (np.arange(grid) + 0.5) / grid * 2.0 - 1.0  # column j -> u
-    moment = np.einsum("nij,j->n", np.nan_to_num(heightmaps, nan=0.0), coord)
-    flip = moment < 0
-    if np.any(flip):
-        tangent_u = tangent_u.copy()
-        tangent_v = tangent_v.copy()
-        heightmaps = heightmaps.copy()
-        tangent_u[flip] *= -1.0
-        tangent_v[flip] *= -1.0
-        heightmaps[flip] = heightmaps[flip][:, ::-1, ::-1]
-    return tangent_u, tangent_v, heightmaps
-
-
-#: Smallest region-averaged first moment (in units of eps^3 / eps, i.e. about pi/4 x the slope
-#: of the heights) that defines a rising direction; below it the frame keeps its fallback tangent.
-RISING_MIN_MOMENT = 1e-3
-
-
-def rising_frames(normals, rising, fallback):
-    """Intrinsic tangent frames for surface sampling: u along ``rising`` (N, 3), the
-    region-averaged direction in which the samples' heights rise (their heightmaps' first moments
-    sum h (u, v) dA as 3-D tangent vectors), projected onto each vertex's tangent plane; the
-    ``fallback`` tangent where that projection is shorter than ``RISING_MIN_MOMENT``.
-    Like principal directions the frame turns with the surface (rigid copies get the same frame
-    relative to their shape), and it is oriented: the first moment along u is positive
-    (``orient_frames``'s rule).  Returns (tangent_u, tangent_v, defined) float64 / bool."""
-    n = np.asarray(normals, np.float64)
-    r = np.asarray(rising, np.float64)
-    r = r - np.einsum("ij,ij->i", r, n)[:, None] * n
-    length = np.linalg.norm(r, axis=1)
-    defined = length > RISING_MIN_MOMENT
-    tu = np.array(fallback, dtype=np.float64)
-    tu[defined] = r[defined] / length[defined, None]
-    tv = np.cross(n, tu)
-    tv /= np.linalg.norm(tv, axis=1, keepdims=True)
-    return tu, tv, defined
-
-
 class StaleDualSpaceError(ValueError):
     """The stored dual space was built for a different mesh (hash mismatch)."""
-
-
-class DualSpaceFileError(ValueError):
-    """A dual space file that cannot be used: the message names the file and what is wrong
-    (not an archive, an older format, missing or inconsistent arrays)."""
 
 
 class BuildCancelled(Exception):
@@ -193,23 +142,6 @@ def mesh_hash(vertices, faces) -> str:
     h.update(v.tobytes())
     h.update(f.tobytes())
     return h.hexdigest()
-
-
-# saved arrays: name -> (allowed dtypes on disk, dtype in memory, shape with symbolic sizes)
-_SAVED = {
-    "vertices": (("<f8",), np.float64, ("N", 3)),
-    "faces": (("<i4", "<i8"), np.int64, ("F", 3)),
-    "vertex_map": (("<i4", "<i8"), np.int64, ("N_in",)),
-    "source_vertex": (("<i4", "<i8"), np.int64, ("N",)),
-    "normals": (("<f4",), np.float32, ("N", 3)),
-    "tangent_u": (("<f4",), np.float32, ("N", 3)),
-    "tangent_v": (("<f4",), np.float32, ("N", 3)),
-    "descriptors": (("<f4", "<f2"), np.float32, ("N", "K")),
-}
-
-
-def _index_dtype(n):
-    return np.int32 if n < np.iinfo(np.int32).max else np.int64
 
 
 class _Stages:
@@ -512,7 +444,7 @@ class DualSpace:
         path = os.fspath(path)
         if (vertices is None) != (faces is None):
             raise ValueError(f"{path}: give both vertices and faces to check the mesh, or neither")
-        meta, arrays = _read_space_file(path)
+        meta, arrays = read_space_file(path, MAX_GRID, MAX_ORDER)
         if vertices is not None:
             current = mesh_hash(vertices, faces)
             if current != meta["mesh_hash"]:
@@ -548,144 +480,3 @@ def _sampled_region(vertices, samples, values, areas, eps, spacing, threads):
                                     sources=samples, weights=areas, threads=threads)
     return region_descriptors(vertices, at_samples, sigma=spacing / 2.0, cutoff=3.0,
                               sources=samples, weights=areas, threads=threads)
-
-
-# ---------------------------------------------------------------------- reading a space file
-_UNICODE = "a unicode string"
-
-
-def _read_member(zf, member, path, allowed, shape=None, limit=None):
-    """One .npy member of the archive, its header checked before any data is read: dtype in
-    ``allowed`` (dtype strings, or ``_UNICODE`` for any little-endian unicode string), C order, the declared size within the member's stored size (a
-    lying header cannot make us allocate), ``shape`` (ints, or None for any) when given."""
-    info = zf.getinfo(member)
-    name = member[:-4]
-    with zf.open(info) as fh:
-        try:
-            version = np.lib.format.read_magic(fh)
-            reader = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                      else np.lib.format.read_array_header_2_0)
-            declared, fortran, dtype = reader(fh)
-        except (ValueError, OSError, SyntaxError, EOFError) as exc:
-            raise DualSpaceFileError(f"{path}: array {name!r} has a corrupted header ({exc})") \
-                from None
-        ok = (dtype.str.startswith("<U") if allowed is _UNICODE else dtype.str in allowed)
-        if not ok or fortran:
-            expected = allowed if allowed is _UNICODE else " or ".join(allowed)
-            raise DualSpaceFileError(f"{path}: array {name!r} is {dtype.str}"
-                                     f"{' (Fortran order)' if fortran else ''}, expected "
-                                     f"{expected}")
-        if shape is not None and (len(declared) != len(shape)
-                                  or any(d != s for d, s in zip(declared, shape) if s is not None)):
-            raise DualSpaceFileError(f"{path}: array {name!r} has shape {declared}, expected "
-                                     f"{tuple('?' if s is None else s for s in shape)}")
-        nbytes = int(np.prod(declared, dtype=np.int64)) * dtype.itemsize
-        if nbytes > info.file_size or (limit is not None and nbytes > limit):
-            raise DualSpaceFileError(f"{path}: array {name!r} declares {nbytes} bytes but the "
-                                     f"file holds {info.file_size} (truncated or corrupted)")
-        out = np.empty(declared, dtype=dtype)
-        try:
-            got = fh.readinto(memoryview(out.reshape(-1).view(np.uint8))) if nbytes else 0
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
-            raise DualSpaceFileError(f"{path}: array {name!r} cannot be read ({exc})") from None
-        if got != nbytes:
-            raise DualSpaceFileError(f"{path}: array {name!r} is truncated ({got} of {nbytes} "
-                                     "bytes)")
-    return out
-
-
-def _read_space_file(path):
-    """(meta dict, arrays dict in memory dtypes) of a format-2 file, everything validated."""
-    try:
-        zf = zipfile.ZipFile(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such dual space file") from None
-    except IsADirectoryError:
-        raise DualSpaceFileError(f"{path}: is a folder, not a dual space file") from None
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise DualSpaceFileError(f"{path}: not a dual space file (not an .npz archive: {exc})") \
-            from None
-    with zf:
-        members = {m[:-4]: m for m in zf.namelist() if m.endswith(".npy")}
-        if "meta" not in members:
-            if "params" in members:  # format 1: params = [eps, radius, grid, order, version]
-                try:
-                    params = _read_member(zf, members["params"], path, ("<f8",), (5,))
-                    version = int(params[4])
-                except (DualSpaceFileError, ValueError, OverflowError):
-                    version = 1
-                raise DualSpaceFileError(
-                    f"{path}: dual space format {version} (an earlier VolSample, with per-vertex "
-                    f"heightmaps) is not read by this version (format {FORMAT_VERSION}); "
-                    "rebuild the similarity space")
-            raise DualSpaceFileError(f"{path}: not a dual space file (no 'meta' record)")
-        raw = _read_member(zf, members["meta"], path, _UNICODE, (), limit=1 << 24)
-        try:
-            meta = json.loads(str(raw[()]))
-            assert isinstance(meta, dict)
-        except (ValueError, AssertionError):
-            raise DualSpaceFileError(f"{path}: the 'meta' record is not valid JSON") from None
-        if meta.get("format") != _FORMAT_NAME:
-            raise DualSpaceFileError(f"{path}: not a dual space file (format "
-                                     f"{meta.get('format')!r})")
-        if meta.get("version") != FORMAT_VERSION:
-            raise DualSpaceFileError(f"{path}: dual space format {meta.get('version')!r} is not "
-                                     f"supported (expected {FORMAT_VERSION}); rebuild it")
-        meta = _check_meta(meta, path)
-        missing = [k for k in _SAVED if k not in members]
-        if missing:
-            raise DualSpaceFileError(f"{path}: dual space file lacks {', '.join(missing)}")
-        sizes = {"K": len(zernike_indices(meta["order"]))}
-        arrays = {}
-        for key in ("vertices", "faces", "vertex_map", "source_vertex", "normals", "tangent_u",
-                    "tangent_v", "descriptors"):
-            allowed, dtype, symbolic = _SAVED[key]
-            shape = tuple(sizes.get(s) if isinstance(s, str) else s for s in symbolic)
-            a = _read_member(zf, members[key], path, allowed, shape)
-            for s, d in zip(symbolic, a.shape):
-                if isinstance(s, str):
-                    sizes.setdefault(s, d)
-            arrays[key] = a.astype(dtype, copy=False)
-    _check_arrays(arrays, sizes, path)
-    return meta, arrays
-
-
-def _check_meta(meta, path):
-    try:
-        out = dict(meta)
-        out["eps"] = float(meta["eps"])
-        out["radius"] = float(meta["radius"])
-        out["grid"] = int(meta["grid"])
-        out["order"] = int(meta["order"])
-        out["spacing"] = float(meta["spacing"])
-        out["sampling"] = str(meta["sampling"])
-        out["mesh_hash"] = str(meta["mesh_hash"])
-        out["timings"] = dict(meta.get("timings") or {})
-        out["report"] = dict(meta.get("report") or {})
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DualSpaceFileError(f"{path}: the 'meta' record is incomplete ({exc})") from None
-    if not (np.isfinite(out["eps"]) and out["eps"] > 0 and 0 < out["radius"] < 1
-            and 2 <= out["grid"] <= MAX_GRID and 0 <= out["order"] <= MAX_ORDER
-            and out["sampling"] in ("surface", "vertex") and 0 < out["spacing"] <= 1):
-        raise DualSpaceFileError(f"{path}: the 'meta' record has invalid parameters (eps "
-                                 f"{out['eps']}, radius {out['radius']}, grid {out['grid']}, "
-                                 f"order {out['order']}, sampling {out['sampling']!r})")
-    return out
-
-
-def _check_arrays(a, sizes, path):
-    n, n_in = sizes["N"], sizes["N_in"]
-    if n == 0:
-        raise DualSpaceFileError(f"{path}: the dual space has no vertices")
-    problems = []
-    if len(a["faces"]) and (a["faces"].min() < 0 or a["faces"].max() >= n):
-        problems.append("face indices out of range")
-    if n_in and (a["vertex_map"].min() < -1 or a["vertex_map"].max() >= n):
-        problems.append("vertex_map out of range")
-    if a["source_vertex"].min() < 0 or a["source_vertex"].max() >= max(n_in, 1):
-        problems.append("source_vertex out of range")
-    for key in ("vertices", "normals", "tangent_u", "tangent_v", "descriptors"):
-        if not np.all(np.isfinite(a[key])):
-            problems.append(f"non-finite {key}")
-    if problems:
-        raise DualSpaceFileError(f"{path}: inconsistent dual space ({'; '.join(problems)})")

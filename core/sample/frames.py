@@ -227,3 +227,49 @@ def vertex_frames(vertices, faces, min_projection: float = 0.1, method="shape_op
     tangent_v = np.cross(normals, tangent_u)
     tangent_v /= np.linalg.norm(tangent_v, axis=1, keepdims=True)
     return normals, tangent_u, tangent_v, used
+
+
+def orient_frames(tangent_u, tangent_v, heightmaps):
+    """Fix the sign ambiguity of principal directions (u and -u are both principal) intrinsically:
+    turn each frame by 180 degrees (u, v -> -u, -v, heightmap rotated by 180 degrees, exact on
+    the symmetric grid) where the heightmap's first moment along u, sum h(u, v) u, is negative.
+    Rigid copies of a region then get the same frame relative to the surface.
+    Returns (tangent_u, tangent_v, heightmaps) (new arrays where flipped).
+    """
+    grid = heightmaps.shape[-1]
+    coord = (np.arange(grid) + 0.5) / grid * 2.0 - 1.0  # column j -> u
+    moment = np.einsum("nij,j->n", np.nan_to_num(heightmaps, nan=0.0), coord)
+    flip = moment < 0
+    if np.any(flip):
+        tangent_u = tangent_u.copy()
+        tangent_v = tangent_v.copy()
+        heightmaps = heightmaps.copy()
+        tangent_u[flip] *= -1.0
+        tangent_v[flip] *= -1.0
+        heightmaps[flip] = heightmaps[flip][:, ::-1, ::-1]
+    return tangent_u, tangent_v, heightmaps
+
+
+#: Smallest region-averaged first moment (in units of eps^3 / eps, i.e. about pi/4 x the slope
+#: of the heights) that defines a rising direction; below it the frame keeps its fallback tangent.
+RISING_MIN_MOMENT = 1e-3
+
+
+def rising_frames(normals, rising, fallback):
+    """Intrinsic tangent frames for surface sampling: u along ``rising`` (N, 3), the
+    region-averaged direction in which the samples' heights rise (their heightmaps' first moments
+    sum h (u, v) dA as 3-D tangent vectors), projected onto each vertex's tangent plane; the
+    ``fallback`` tangent where that projection is shorter than ``RISING_MIN_MOMENT``.
+    Like principal directions the frame turns with the surface (rigid copies get the same frame
+    relative to their shape), and it is oriented: the first moment along u is positive
+    (``orient_frames``'s rule).  Returns (tangent_u, tangent_v, defined) float64 / bool."""
+    n = np.asarray(normals, np.float64)
+    r = np.asarray(rising, np.float64)
+    r = r - np.einsum("ij,ij->i", r, n)[:, None] * n
+    length = np.linalg.norm(r, axis=1)
+    defined = length > RISING_MIN_MOMENT
+    tu = np.array(fallback, dtype=np.float64)
+    tu[defined] = r[defined] / length[defined, None]
+    tv = np.cross(n, tu)
+    tv /= np.linalg.norm(tv, axis=1, keepdims=True)
+    return tu, tv, defined
