@@ -62,7 +62,9 @@ def draw_volume_panel(layout, context):
         col.label(text=f"{algo.label} cannot show this: choose another algorithm", icon="ERROR")
     missing = [(a, reason) for a, reason in renderers.availability() if reason is not None]
     if algo is None:
-        col.label(text="The saved algorithm cannot run here: choose one", icon="ERROR")
+        saved = renderers.BY_ID.get(renderers.chosen(s))
+        name = f" ({saved.label})" if saved is not None else ""
+        col.label(text=f"The saved algorithm{name} cannot run here: choose one", icon="ERROR")
     if missing:
         sub = layout.column(align=True)
         sub.label(text="Not available with this OpenGL:", icon="INFO")

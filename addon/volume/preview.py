@@ -128,7 +128,7 @@ def render_arrays(context, obj, step: int | None = None):
         raise PreviewError("No volume renderer could be imported from the extension's core")
     entry = data_cache.entry_for(obj)
     step = data_cache.time_step(obj, context.scene) if step is None else int(step)
-    algo = renderers.BY_ID.get(s.algorithm)
+    algo = renderers.BY_ID.get(renderers.chosen(s))
     if algo is not None and algo.grids:  # a grid renderer draws the grid itself, no tetrahedra
         volume = entry.grid(step)
         if volume is None:
@@ -142,7 +142,7 @@ def render_arrays(context, obj, step: int | None = None):
     mode = s.mode
     if mode != "dvr" and not iso:
         raise PreviewError("Enable at least one iso-value to show iso-surfaces")
-    image, timings = renderers.render(s.algorithm, volume, camera, tf, mode=mode, iso=iso,
+    image, timings = renderers.render(renderers.chosen(s), volume, camera, tf, mode=mode, iso=iso,
                                       integration=s.integration, sort=s.sort, session=entry.session,
                                       max_opacity=s.ray_termination, **s.clip_options())
     return np.asarray(image, dtype=np.float32), dict(timings or {}), step

@@ -223,6 +223,19 @@ def availability(caps=None, no_context: str | None = None) -> list[tuple[Algorit
     return out
 
 
+def chosen(settings) -> str:
+    """The algorithm id a settings block holds, also when this context cannot run it (the enum
+    lists only runnable algorithms, so ``settings.algorithm`` then reads ''): the stored number
+    is the algorithm's position in :data:`ALGORITHMS`."""
+    value = settings.algorithm
+    if value:
+        return value
+    number = settings.get("algorithm")
+    if isinstance(number, int) and 0 <= number < len(ALGORITHMS):
+        return ALGORITHMS[number].id
+    return value
+
+
 def enum_items(caps=None) -> list[tuple]:
     """EnumProperty items of the algorithms that run on the context (id, label, description,
     number)."""

@@ -142,13 +142,13 @@ def test_vfray_without_compute_says_why(spx, monkeypatch):
         panels.draw_volume_panel(_Layout(log), bpy.context)
     labels = [n for kind, n in log if kind == "label"]
     assert any(t.startswith("VF-Ray: needs OpenGL 4.3") for t in labels), labels
-    assert any("saved algorithm cannot run here" in t for t in labels), labels  # it was VF-Ray
+    assert any("saved algorithm (VF-Ray) cannot run here" in t for t in labels), labels
     with pytest.raises(ValueError, match="VF-Ray cannot run here: it needs OpenGL 4.3"):
         renderers.render("VFRAY", None, None, None)
-    with pytest.raises(RuntimeError, match="not available; available: HAPT"):
+    with pytest.raises(RuntimeError, match="VF-Ray cannot run here: it needs OpenGL 4.3"):
         with bpy.context.temp_override(object=spx, active_object=spx):
             bpy.ops.volsample.preview_render()
-    assert "available: HAPT" in spx.volsample_volume.last_error
+    assert "VF-Ray cannot run here" in spx.volsample_volume.last_error
     from bl_ext.user_default.volsample.addon import bridge
 
     np.testing.assert_array_equal(bridge.array_from_image(bpy.data.images[spx.name]), first)
