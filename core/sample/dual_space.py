@@ -199,6 +199,8 @@ class DualSpace:
     _intersector: object = field(default=None, init=False, repr=False, compare=False)
     _sq_norms: object = field(default=None, init=False, repr=False, compare=False)
     _vector_areas: object = field(default=None, init=False, repr=False, compare=False)
+    _vertex_tree: object = field(default=None, init=False, repr=False, compare=False)
+    _edge_adjacency: object = field(default=None, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -392,6 +394,26 @@ class DualSpace:
             local = (np.asarray(self.vertices, dtype=np.float64) - origin) / scale
             self._vector_areas = vertex_vector_areas(local, self.faces)
         return self._vector_areas
+
+    def vertex_tree(self):
+        """(k-d tree of the cleaned vertices in ``intersector``'s local coordinates, origin,
+        scale), built once: the propagation plan takes its target balls' candidates from it."""
+        if self._vertex_tree is None:
+            from scipy.spatial import cKDTree
+
+            origin, scale, _ = self.intersector()
+            local = (np.asarray(self.vertices, dtype=np.float64) - origin) / scale
+            self._vertex_tree = (cKDTree(local), origin, scale)
+        return self._vertex_tree
+
+    def edge_adjacency(self):
+        """``exemplar.vertex_adjacency`` of the cleaned mesh (CSR), built once: regions are cut
+        from it without a pass over every face per propagation plan."""
+        if self._edge_adjacency is None:
+            from .exemplar import vertex_adjacency
+
+            self._edge_adjacency = vertex_adjacency(self.faces, self.n_vertices)
+        return self._edge_adjacency
 
     # ------------------------------------------------------------------ dual distances
     def descriptor_sq_norms(self) -> np.ndarray:

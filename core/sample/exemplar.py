@@ -71,12 +71,14 @@ def _connected_part(adjacency, ball, centre) -> np.ndarray:
     return ball[labels == labels[where[0]]]
 
 
-def _region_parts(faces, n_vertices, balls, centres):
+def _region_parts(faces, n_vertices, balls, centres, adjacency=None):
     """For each (ball, centre): the ball's vertices edge-connected to the centre inside the ball.
 
     Balls that do not share vertices (non-overlapping regions, the normal case) are handled with
     one global labelling: mesh edges whose two ends lie in the same ball give the graph (as in
-    :func:`_connected_part`), and one connected-components call separates the parts.  Overlapping balls fall back to one call each.
+    :func:`_connected_part`), and one connected-components call separates the parts.  Overlapping
+    balls fall back to one call each.  ``adjacency``: the mesh's ``vertex_adjacency`` when the
+    caller keeps it (the edges are then read from the balls' rows instead of from every face).
     """
     F = np.asarray(faces, dtype=np.int64)
     sizes = np.array([len(b) for b in balls], dtype=np.int64)
@@ -84,18 +86,32 @@ def _region_parts(faces, n_vertices, balls, centres):
     if flat.shape[0] == 0:
         return [np.zeros(0, dtype=np.int64) for _ in balls]
     if np.bincount(flat, minlength=n_vertices).max() > 1:
-        adjacency = vertex_adjacency(F, n_vertices)
+        if adjacency is None:
+            adjacency = vertex_adjacency(F, n_vertices)
         return [_connected_part(adjacency, np.asarray(b, dtype=np.int64), c) for b, c in zip(balls, centres)]
+    # the graph on the balls' vertices only (local ids): the same edges, a graph of the balls'
+    # size instead of the mesh's (connected components of 20K nodes, not of every vertex)
     label = -np.ones(n_vertices, dtype=np.int64)
     label[flat] = np.repeat(np.arange(len(balls)), sizes)
-    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    inside = (label[a] >= 0) & (label[a] == label[b])  # mesh edges with both ends in one ball
-    a, b = a[inside], b[inside]
-    graph = sp.csr_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(n_vertices, n_vertices))
+    local = -np.ones(n_vertices, dtype=np.int64)
+    local[flat] = np.arange(flat.shape[0])
+    if adjacency is not None:
+        sub = adjacency[flat][:, flat].tocoo()
+        same = label[flat[sub.row]] == label[flat[sub.col]]  # both ends in one ball
+        a, b = sub.row[same], sub.col[same]
+    else:
+        lf = label[F]
+        ends = []
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            inside = (lf[:, i] >= 0) & (lf[:, i] == lf[:, j])  # mesh edges with both ends in one ball
+            ends.append((local[F[inside, i]], local[F[inside, j]]))
+        a = np.concatenate([e[0] for e in ends])
+        b = np.concatenate([e[1] for e in ends])
+    m = flat.shape[0]
+    graph = sp.csr_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(m, m))
     _, comp = connected_components(graph, directed=False)
     centres = np.asarray(centres, dtype=np.int64)
-    keep = comp[flat] == np.repeat(comp[centres], sizes)
+    keep = comp == np.repeat(comp[local[centres]], sizes)
     owner = np.repeat(np.arange(len(balls)), sizes)
     kept = flat[keep]
     kept_owner = owner[keep]
@@ -105,22 +121,32 @@ def _region_parts(faces, n_vertices, balls, centres):
     return [np.sort(kept[bounds[t]:bounds[t + 1]]) for t in range(len(balls))]
 
 
-def _balls(points, centres, radius, block=16):
-    """Indices of the points within radius of each centre (brute force in blocks of centres; the
-    squared distances are expanded about the block's first centre, so they keep their digits on
-    a mesh far from the origin)."""
+def _balls(points, centres, radius, block=16, candidates=None):
+    """Indices (sorted) of the points within radius of each centre, brute force in blocks of
+    centres; the squared distances are expanded about the block's first centre, so they keep
+    their digits on a mesh far from the origin.  ``candidates``: per centre, a superset of its
+    ball (for example from a k-d tree with a slightly larger radius); only those are tested, by
+    the same expansion, so the balls are the same."""
     P = np.asarray(points, dtype=np.float64)
     C = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
     out = []
     r2 = radius * radius
     for s0 in range(0, C.shape[0], block):
         o = C[s0]
-        Q = P - o
-        c = C[s0:s0 + block] - o
-        qq = np.einsum("ij,ij->i", Q, Q)
-        d2 = qq[None, :] - 2.0 * (c @ Q.T) + np.einsum("ij,ij->i", c, c)[:, None]
-        for row in d2:
-            out.append(np.flatnonzero(row <= r2))
+        if candidates is None:
+            Q = P - o
+            c = C[s0:s0 + block] - o
+            qq = np.einsum("ij,ij->i", Q, Q)
+            d2 = qq[None, :] - 2.0 * (c @ Q.T) + np.einsum("ij,ij->i", c, c)[:, None]
+            for row in d2:
+                out.append(np.flatnonzero(row <= r2))
+            continue
+        for t in range(s0, min(s0 + block, C.shape[0])):
+            cand = np.sort(np.asarray(candidates[t], dtype=np.int64))
+            Q = P[cand] - o
+            c = C[t] - o
+            d2 = np.einsum("ij,ij->i", Q, Q) - 2.0 * (Q @ c) + np.dot(c, c)
+            out.append(cand[d2 <= r2])
     return out
 
 

@@ -170,9 +170,21 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     # target regions: ball of radius R, connected to the centre; the exemplar keeps its own values
     in_exemplar = np.zeros(n, dtype=bool)
     in_exemplar[exemplar.vertices] = True
-    balls = _balls(V, V[targets], R)
+    ball_candidates = None
+    cached_tree = getattr(space, "vertex_tree", None)
+    if callable(cached_tree):
+        # a superset of every ball from the space's k-d tree (radius widened far beyond the
+        # rounding of either frame), tested exactly below: the same balls, without a pass over
+        # every vertex per target
+        tree, t_origin, t_scale = cached_tree()
+        t_centres = (world_vertices[targets] - t_origin) / t_scale
+        ball_candidates = tree.query_ball_point(t_centres, exemplar.radius / t_scale * (1 + 1e-6) + 1e-12)
+    balls = _balls(V, V[targets], R, candidates=ball_candidates)
+    graph = None
     if adjacency is None:
-        parts = _region_parts(F, n, balls, targets)
+        cached_graph = getattr(space, "edge_adjacency", None)
+        graph = cached_graph() if callable(cached_graph) else None
+        parts = _region_parts(F, n, balls, targets, adjacency=graph)
     else:
         parts = [_connected_part(adjacency, b, c) for b, c in zip(balls, targets)]
     whole = parts
@@ -214,7 +226,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     plane = _plane_fit(e_uvw[:, 0], e_uvw[:, 1], e_uvw[:, 2])
     if align_margin > 0:
         wide = exemplar_region(local_space, exemplar.centre, radius=(1.0 + align_margin) * R,
-                               adjacency=adjacency)
+                               adjacency=adjacency if adjacency is not None else graph)
         w_uvw = local_coordinates(V[wide.vertices], e_origin, e_axes)
         wide_id = -np.ones(n, dtype=np.int64)
         wide_id[wide.vertices] = np.arange(wide.vertices.shape[0])
