@@ -115,14 +115,16 @@ class _HeightRaster:
         x = (u + self.radius) * s - 0.5
         y = (v + self.radius) * s - 0.5
         inside = (x >= 0) & (y >= 0) & (x <= n - 1) & (y <= n - 1)
-        x0 = np.clip(np.floor(x).astype(np.int64), 0, n - 2)
-        y0 = np.clip(np.floor(y).astype(np.int64), 0, n - 2)
-        fx = np.clip(x - x0, 0.0, 1.0)
-        fy = np.clip(y - y0, 0.0, 1.0)
-        v00 = g[y0, x0]
-        v01 = g[y0, x0 + 1]
-        v10 = g[y0 + 1, x0]
-        v11 = g[y0 + 1, x0 + 1]
+        x0 = np.minimum(np.maximum(np.floor(x).astype(np.int64), 0), n - 2)
+        y0 = np.minimum(np.maximum(np.floor(y).astype(np.int64), 0), n - 2)
+        fx = np.minimum(np.maximum(x - x0, 0.0), 1.0)
+        fy = np.minimum(np.maximum(y - y0, 0.0), 1.0)
+        flat = g.reshape(-1)  # the four cells by flat index (one gather each, not a 2-D one)
+        i00 = y0 * n + x0
+        v00 = flat[i00]
+        v01 = flat[i00 + 1]
+        v10 = flat[i00 + n]
+        v11 = flat[i00 + (n + 1)]
         top = v00 + (v01 - v00) * fx
         bottom = v10 + (v11 - v10) * fx
         val = top + (bottom - top) * fy

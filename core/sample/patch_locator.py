@@ -34,7 +34,7 @@ class PatchLocator:
         lo, hi = tri.min(axis=1), tri.max(axis=1)
         self.origin = lo.min(axis=0)
         extent = float(np.max(hi.max(axis=0) - self.origin))
-        self.nbins = int(max(1, min(512, np.sqrt(f / 2.0))))
+        self.nbins = int(max(1, min(512, np.sqrt(2.0 * f))))  # about one triangle per bin
         self.cell = max(extent, 1e-300) / self.nbins * (1 + 1e-9)
         i0 = np.clip(np.floor((lo - self.origin) / self.cell).astype(np.int64), 0, self.nbins - 1)
         i1 = np.clip(np.floor((hi - self.origin) / self.cell).astype(np.int64), 0, self.nbins - 1)
