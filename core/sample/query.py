@@ -198,22 +198,36 @@ def similar_regions(space, vertex, threshold=None, k=None, region_radius=None) -
         if k < 1:
             raise QueryError(f"k must be at least 1, got {k}")
         # walk the candidates in sorted, geometrically growing chunks, carrying the accepted
-        # centres: only the prefix that is needed gets sorted (argpartition)
+        # centres: only the prefix that is needed gets sorted (argpartition); the first two
+        # chunks come from one partition with two pivots (the second is needed in most queries)
         centres = np.zeros(0, dtype=np.int64)
         chunk = max(4096, 64 * k)
         remaining = np.flatnonzero(np.isfinite(dist))
-        while centres.shape[0] < k and remaining.shape[0]:
-            take = min(chunk, remaining.shape[0])
-            if take < remaining.shape[0]:
-                part = np.argpartition(dist[remaining], take - 1)
-                head, remaining = remaining[part[:take]], remaining[part[take:]]
+        heads, split = [], 5 * chunk
+        if remaining.shape[0] > split:
+            part = np.argpartition(dist[remaining], [chunk - 1, split - 1])
+            heads = [remaining[part[:chunk]], remaining[part[chunk:split]]]
+            rest, remaining = remaining, None
+            chunk *= 16
+        while centres.shape[0] < k and (heads or remaining is None or remaining.shape[0]):
+            if heads:
+                head = heads.pop(0)
             else:
-                head, remaining = remaining, remaining[:0]
+                if remaining is None:  # the rest of the two-pivot partition, when needed
+                    remaining = rest[part[split:]]
+                    if not remaining.shape[0]:
+                        break
+                take = min(chunk, remaining.shape[0])
+                if take < remaining.shape[0]:
+                    part_r = np.argpartition(dist[remaining], take - 1)
+                    head, remaining = remaining[part_r[:take]], remaining[part_r[take:]]
+                else:
+                    head, remaining = remaining, remaining[:0]
+                chunk *= 4
             head = head[np.argsort(dist[head], kind="stable")]
             more = non_overlapping_centres(positions, head, radius,
                                            exclude=np.concatenate([[v], centres]),
                                            limit=k - centres.shape[0])
             centres = np.concatenate([centres, more])
-            chunk *= 4
     return SimilarRegions(exemplar=v, centres=centres.astype(np.int64),
                           distances=dist[centres].astype(np.float64), region_radius=radius)
