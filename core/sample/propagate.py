@@ -207,6 +207,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     t1 = time.perf_counter()
     pair = np.asarray(space.heightmaps_at(np.concatenate([[exemplar.centre], targets])),
                       dtype=np.float64) / unit
+    timings["heightmaps_s"] = time.perf_counter() - t1
     G = pair.shape[-1]
     cc = (np.arange(G) + 0.5) / G * 2 - 1
     gu, gv = np.meshgrid(cc, cc)
@@ -220,6 +221,8 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         spread = np.deg2rad(np.arange(uniform_starts) * 360.0 / uniform_starts)
         starts = np.concatenate([starts, np.broadcast_to(spread, (T, uniform_starts))], axis=1)
     M = starts.shape[1]
+    timings["coarse_s"] = time.perf_counter() - t1 - timings["heightmaps_s"]
+    t_raster = time.perf_counter()
     # the exemplar's shape for the alignment: its heights (detrended by the region's plane for the
     # "plane" model) over a ball (1 + align_margin) R wide, so that target points shifted by the
     # translation still find exemplar surface under them (values are still read from the region)
@@ -241,6 +244,8 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     raster = _HeightRaster(w_locator, w_heights, (1.0 + align_margin) * R,
                            resolution=int(round(96 * (1.0 + align_margin))),
                            limit=max(0.5, align_margin) * R)
+    timings["raster_s"] = time.perf_counter() - t_raster
+    t_fine = time.perf_counter()
     # stage 1: every target x every start at once (rows t * M + m) on a sparse point subsample
     few, fvalid = _target_samples(uvw, owner, T, min(64, max_points))
     fheights = (np.where(fvalid, few[:, :, 2], np.nan) if offset
@@ -264,6 +269,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     else:
         alphas, costs = _rotation_scan(raster, pts, heights, pvalid, alphas, np.deg2rad(coarse_step),
                                        np.deg2rad(0.05), offset=offset)
+    timings["fine_s"] = time.perf_counter() - t_fine
     timings["rotation_s"] = time.perf_counter() - t1
     # map every target vertex into the exemplar plane and locate it on the exemplar triangles
     t2 = time.perf_counter()
