@@ -170,9 +170,21 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     # target regions: ball of radius R, connected to the centre; the exemplar keeps its own values
     in_exemplar = np.zeros(n, dtype=bool)
     in_exemplar[exemplar.vertices] = True
-    balls = _balls(V, V[targets], R)
+    ball_candidates = None
+    cached_tree = getattr(space, "vertex_tree", None)
+    if callable(cached_tree):
+        # a superset of every ball from the space's k-d tree (radius widened far beyond the
+        # rounding of either frame), tested exactly below: the same balls, without a pass over
+        # every vertex per target
+        tree, t_origin, t_scale = cached_tree()
+        t_centres = (world_vertices[targets] - t_origin) / t_scale
+        ball_candidates = tree.query_ball_point(t_centres, exemplar.radius / t_scale * (1 + 1e-6) + 1e-12)
+    balls = _balls(V, V[targets], R, candidates=ball_candidates)
+    graph = None
     if adjacency is None:
-        parts = _region_parts(F, n, balls, targets)
+        cached_graph = getattr(space, "edge_adjacency", None)
+        graph = cached_graph() if callable(cached_graph) else None
+        parts = _region_parts(F, n, balls, targets, adjacency=graph)
     else:
         parts = [_connected_part(adjacency, b, c) for b, c in zip(balls, targets)]
     whole = parts
@@ -195,6 +207,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     t1 = time.perf_counter()
     pair = np.asarray(space.heightmaps_at(np.concatenate([[exemplar.centre], targets])),
                       dtype=np.float64) / unit
+    timings["heightmaps_s"] = time.perf_counter() - t1
     G = pair.shape[-1]
     cc = (np.arange(G) + 0.5) / G * 2 - 1
     gu, gv = np.meshgrid(cc, cc)
@@ -208,13 +221,15 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         spread = np.deg2rad(np.arange(uniform_starts) * 360.0 / uniform_starts)
         starts = np.concatenate([starts, np.broadcast_to(spread, (T, uniform_starts))], axis=1)
     M = starts.shape[1]
+    timings["coarse_s"] = time.perf_counter() - t1 - timings["heightmaps_s"]
+    t_raster = time.perf_counter()
     # the exemplar's shape for the alignment: its heights (detrended by the region's plane for the
     # "plane" model) over a ball (1 + align_margin) R wide, so that target points shifted by the
     # translation still find exemplar surface under them (values are still read from the region)
     plane = _plane_fit(e_uvw[:, 0], e_uvw[:, 1], e_uvw[:, 2])
     if align_margin > 0:
         wide = exemplar_region(local_space, exemplar.centre, radius=(1.0 + align_margin) * R,
-                               adjacency=adjacency)
+                               adjacency=adjacency if adjacency is not None else graph)
         w_uvw = local_coordinates(V[wide.vertices], e_origin, e_axes)
         wide_id = -np.ones(n, dtype=np.int64)
         wide_id[wide.vertices] = np.arange(wide.vertices.shape[0])
@@ -229,6 +244,8 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     raster = _HeightRaster(w_locator, w_heights, (1.0 + align_margin) * R,
                            resolution=int(round(96 * (1.0 + align_margin))),
                            limit=max(0.5, align_margin) * R)
+    timings["raster_s"] = time.perf_counter() - t_raster
+    t_fine = time.perf_counter()
     # stage 1: every target x every start at once (rows t * M + m) on a sparse point subsample
     few, fvalid = _target_samples(uvw, owner, T, min(64, max_points))
     fheights = (np.where(fvalid, few[:, :, 2], np.nan) if offset
@@ -252,6 +269,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     else:
         alphas, costs = _rotation_scan(raster, pts, heights, pvalid, alphas, np.deg2rad(coarse_step),
                                        np.deg2rad(0.05), offset=offset)
+    timings["fine_s"] = time.perf_counter() - t_fine
     timings["rotation_s"] = time.perf_counter() - t1
     # map every target vertex into the exemplar plane and locate it on the exemplar triangles
     t2 = time.perf_counter()
