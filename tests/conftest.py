@@ -29,7 +29,6 @@ try:  # import order matters: bpy before pymeshlab
 except ImportError:  # core tests still run without Blender
     pass
 
-SHARED_DATA = ROOT.parent / "shared" / "data"
 SAMPLE_DATA = ROOT / "sample_data"
 
 # ---------------------------------------------------------------------- what may be skipped

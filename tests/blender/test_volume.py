@@ -18,16 +18,15 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared" / "data" / "volumes"
 PKG = "bl_ext.user_default.volsample"
 SIZE = 64
 
 
 def _data(name: str) -> Path:
-    for folder in (ROOT / "sample_data", SHARED):
-        if (folder / name).exists():
-            return folder / name
-    pytest.skip(f"{name} not found in sample_data/ or {SHARED}")
+    """A file of sample_data/ (it ships with the repository: missing is a failure, not a skip)."""
+    path = ROOT / "sample_data" / name
+    assert path.exists(), f"{path} is missing from the repository"
+    return path
 
 
 def _core():
@@ -921,8 +920,7 @@ def test_demo_writes_blend_and_previews(scene, tmp_path):
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
     from demo_volume import build_volume_demo
 
-    _data("bluntfinxyz.bin")
-    data_dir = str(ROOT / "sample_data") if (ROOT / "sample_data" / "bluntfinxyz.bin").exists() else str(SHARED)
+    data_dir = str(_data("bluntfinxyz.bin").parent)
     written = build_volume_demo(str(tmp_path), data_dir, resolution=SIZE)
     names = sorted(Path(p).name for p in written)
     assert names == ["volume_demo.blend", "volume_preview_bluntfin_hapt.png",

@@ -5,7 +5,7 @@ size="small")`` writes every case as a file (OBJ, PLY, STL or OFF, in the format
 defect) and returns a list of ``Case(name, path, expect)``: ``expect`` is "ok" (the build must give
 a dual space), "error" (a one-line error naming the file) or "either" (both are acceptable
 answers; the process must still exit cleanly).  ``write_case(folder, name)`` writes one.  Geometry
-is generated here, never read from ../shared.
+is generated here, never read from outside the repository.
 
 Sizes: ``"small"`` (the default, for the test suite) keeps every mesh at a few thousand vertices;
 ``"issue"`` makes the open jittered sheets the issue's 220 x 220 grid (48K vertices).

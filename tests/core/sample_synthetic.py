@@ -136,3 +136,14 @@ def query_precision_recall(surface: PlantedSurface, space, points=None, vertex_s
         precisions.append(float(np.mean(on_copy[found])))
         recalls.append(float(np.mean([found[vs].any() for vs in vertex_sets])))
     return precisions, recalls
+
+
+def surface_vertex(space, x, y):
+    """Vertex nearest the first surface point hit by a ray from +z at (x, y)."""
+    from core.sample.heightmap import EmbreeIntersector
+
+    scene = EmbreeIntersector(space.vertices, space.faces)
+    o = np.array([[x, y, 10.0]])
+    t = scene.distances(o, np.array([[0, 0, -1.0]]), 100.0)[0]
+    p = o[0] + t * np.array([0, 0, -1.0])
+    return int(np.argmin(np.linalg.norm(space.vertices - p, axis=1)))

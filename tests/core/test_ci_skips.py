@@ -19,7 +19,7 @@ CASES = {
     "module_skipped": "import pytest\npytestmark = pytest.mark.skipif(True, reason='data gone')\n"
                       "def test_a():\n    pass\n\ndef test_b():\n    pass\n",
     "optional_skip": "import pytest\n\ndef test_runs():\n    pass\n\n"
-                     "def test_extra():\n    pytest.skip('../shared/data/meshes/armadillo.obj not available')\n",
+                     "def test_extra():\n    pytest.skip('an extra real mesh is not available')\n",
 }
 
 

@@ -1,7 +1,6 @@
 """SAMPLE dual space (thesis 4.1): planted copies, real meshes, messy input, storage, CLI."""
 import json
 import os
-from pathlib import Path
 import subprocess
 import sys
 
@@ -13,10 +12,9 @@ from core.sample.dual_space import (DEFAULT_THRESHOLD_FRACTION, BuildCancelled, 
 from core.sample.mesh import MeshError, clean_mesh, load_mesh
 
 sys.path.insert(0, os.path.dirname(__file__))
-from sample_synthetic import planted_surface, query_precision_recall  # noqa: E402
+from sample_synthetic import planted_surface, query_precision_recall, surface_vertex  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-MESHES = str((Path(__file__).resolve().parents[2].parent / "shared" / "data") / "meshes")
 
 
 @pytest.fixture(scope="module")
@@ -298,17 +296,6 @@ def test_cli_build(tmp_path):
         assert os.path.basename(mesh) in run.stderr and len(run.stderr.strip().splitlines()) == 1
 
 
-def _surface_vertex(space, x, y):
-    """Vertex nearest the first surface point hit by a ray from +z at (x, y)."""
-    from core.sample.heightmap import EmbreeIntersector
-
-    scene = EmbreeIntersector(space.vertices, space.faces)
-    o = np.array([[x, y, 10.0]])
-    t = scene.distances(o, np.array([[0, 0, -1.0]]), 100.0)[0]
-    p = o[0] + t * np.array([0, 0, -1.0])
-    return int(np.argmin(np.linalg.norm(space.vertices - p, axis=1)))
-
-
 def test_real_mesh_bumpy_cube():
     # bumpy cube (sample_data/): six identical protrusions, tips at +-x, +-y, +-z
     v, f = load_mesh(os.path.join(ROOT, "sample_data", "bumpy-cube.obj"))
@@ -322,30 +309,6 @@ def test_real_mesh_bumpy_cube():
         assert np.all(found[tips])
         # everything under the threshold lies on a protrusion (within 2 eps of a tip)
         assert np.max(near_tip[found]) < 2 * space.eps
-
-
-@pytest.mark.skipif(not os.path.isdir(MESHES), reason="real meshes not available")
-def test_real_mesh_armadillo_eyes():
-    # armadillo (thesis k = 1 case): the nearest dual neighbour outside a vertex's own region
-    # (primal distance > eps) of the vertices around one eye lies on the other eye, for most of
-    # them (measured 65-75%; a random vertex would land there with probability ~ 1e-3).  Eye
-    # centres located on a ray-cast image of the face (front = +z): right eye near
-    # (x, y) = (0.022, 0.242), left eye near (-0.070, 0.237).
-    v, f = load_mesh(os.path.join(MESHES, "armadillo.obj"))
-    space = DualSpace.build(v, f)
-    p = space.vertices
-    desc = space.descriptors.astype(np.float64)
-    eyes = [_surface_vertex(space, 0.022, 0.242), _surface_vertex(space, -0.070, 0.237)]
-    for a, b in ((0, 1), (1, 0)):
-        around = np.flatnonzero(np.linalg.norm(p - p[eyes[a]], axis=1) < space.eps / 3)
-        assert len(around) >= 10
-        hits = 0
-        for i in around:
-            d = np.linalg.norm(desc - desc[i], axis=1)
-            far = np.linalg.norm(p - p[i], axis=1) > space.eps
-            nn = int(np.argmin(np.where(far, d, np.inf)))
-            hits += np.linalg.norm(p[nn] - p[eyes[b]]) < space.eps
-        assert hits / len(around) > 0.5, (a, hits, len(around))
 
 
 def test_frames_on_cylinder_and_plane():

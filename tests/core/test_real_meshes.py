@@ -53,6 +53,7 @@ margin, far above chance.
 import contextlib
 import io
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,9 @@ from core.sample.__main__ import main as sample_main
 from core.sample.dual_space import DualSpace
 from core.sample.mesh import MESH_EXTENSIONS, load_mesh
 from core.sample.query import similar_regions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sample_synthetic import surface_vertex  # noqa: E402
 
 MESHES = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "meshes"
 CYCLOIDAL = MESHES / "cycloidal.ply"
@@ -396,3 +400,27 @@ def test_cycloidal_lobes_find_each_other_on_the_disc_alone(gear, built):
     assert np.median(recall) >= 0.95, np.percentile(recall, [10, 50, 90])
     assert np.percentile(recall, 10) >= 0.85, np.percentile(recall, [10, 50, 90])
     assert np.mean(recall >= 0.75) >= 0.95, np.percentile(recall, [10, 50, 90])
+
+
+@pytest.mark.skipif(not (MESHES / "armadillo.obj").is_file(), reason="real meshes not available")
+def test_real_mesh_armadillo_eyes():
+    # armadillo (thesis k = 1 case): the nearest dual neighbour outside a vertex's own region
+    # (primal distance > eps) of the vertices around one eye lies on the other eye, for most of
+    # them (measured 65-75%; a random vertex would land there with probability ~ 1e-3).  Eye
+    # centres located on a ray-cast image of the face (front = +z): right eye near
+    # (x, y) = (0.022, 0.242), left eye near (-0.070, 0.237).
+    v, f = load_mesh(str(MESHES / "armadillo.obj"))
+    space = DualSpace.build(v, f)
+    p = space.vertices
+    desc = space.descriptors.astype(np.float64)
+    eyes = [surface_vertex(space, 0.022, 0.242), surface_vertex(space, -0.070, 0.237)]
+    for a, b in ((0, 1), (1, 0)):
+        around = np.flatnonzero(np.linalg.norm(p - p[eyes[a]], axis=1) < space.eps / 3)
+        assert len(around) >= 10
+        hits = 0
+        for i in around:
+            d = np.linalg.norm(desc - desc[i], axis=1)
+            far = np.linalg.norm(p - p[i], axis=1) > space.eps
+            nn = int(np.argmin(np.where(far, d, np.inf)))
+            hits += np.linalg.norm(p[nn] - p[eyes[b]]) < space.eps
+        assert hits / len(around) > 0.5, (a, hits, len(around))
