@@ -21,7 +21,6 @@ from core.volume.model import CurvilinearVolume, RegularVolume, TetVolume, Volum
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "sample_data"
-SHARED = (Path(__file__).resolve().parents[2].parent / "shared" / "data") / "volumes"
 PY = sys.executable
 
 
