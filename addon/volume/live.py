@@ -126,7 +126,7 @@ HANDLERS = (("depsgraph_update_post", _on_depsgraph_update), ("frame_change_post
 
 
 def on_unregister():
-    if bpy.app.timers.is_registered(_live_timer):
+    while bpy.app.timers.is_registered(_live_timer):  # registered by someone else too: all go
         bpy.app.timers.unregister(_live_timer)
     _pending.clear()
     preview.last_signature.clear()

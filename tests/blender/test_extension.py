@@ -83,7 +83,8 @@ def test_register_unregister_twice_without_leaks(extension):
 
     package = extension.__name__
     live._pending["x"] = 0.0  # a live re-render is pending: its timer runs
-    bpy.app.timers.register(live._live_timer, first_interval=60.0)
+    if not bpy.app.timers.is_registered(live._live_timer):  # an earlier test's may still wait
+        bpy.app.timers.register(live._live_timer, first_interval=60.0)
     before = _footprint(package)
     assert before["timer"] and before["properties"] and before["menus"]
     assert before["handlers"]["save_pre"] and before["handlers"]["load_post"]
