@@ -316,10 +316,12 @@ class VFRayRenderer:
         timings: frame_ms (from the call to the image in host memory), cells_visited (cell
         segments walked), rays (visible-set pixels and eye rays), visible_faces, tiles, runs,
         rays_terminated (stopped by early termination), lost_rays (0 unless the walk failed),
-        eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times
-        (transform_ms, faces_ms, project_ms, cast_ms, resolve_ms, readback_ms: each stage
-        finished before the next starts, so frame_ms is a little longer; for an image in several
-        bands the first band's, readback_ms then counts the others)."""
+        eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times, each stage
+        finished (glFinish) before the next starts, so frame_ms is a little longer: setup_ms (the
+        host's work before the first kernel), then each kernel's ``<name>_ms`` (transform, faces,
+        project, dispatch, visible, eye, cast, resolve; from the end of the previous stage, so
+        its uniforms and buffer writes count), counters_ms, readback_ms, summed over the bands
+        and attempts."""
         import moderngl
 
         if not 0.0 < max_opacity <= 1.0:
@@ -364,12 +366,15 @@ class VFRayRenderer:
                       uv_to_col=tuple(frame.uv_to_col), uv_to_row=tuple(frame.uv_to_row),
                       eye_tet=eye_tet, eye_scalar=eye_scalar, rays_per_group=rays_per_group,
                       eye_clip=-1e-6 * max(z_hi - z_lo, 1e-30))
-        stamps = [t_start]
+        stages: dict = {}  # profile: the milliseconds of each stage (finished before the next)
+        stamp = [t_start]
 
-        def stage_done():
+        def stage_done(key):
             if profile:
                 ctx.finish()
-                stamps.append(time.perf_counter())
+                now = time.perf_counter()
+                stages[key] = stages.get(key, 0.0) + (now - stamp[0]) * 1e3
+                stamp[0] = now
 
         def run(name, groups=None, indirect=None, perspective=persp, **extra):
             prog = self._program(name, perspective, clips if name == "cast" else ())
@@ -381,24 +386,23 @@ class VFRayRenderer:
             else:
                 prog.run_indirect(self._buffers["counters"], offset=4 * indirect)
             ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+            stage_done(f"{name}_ms")
 
+        stage_done("setup_ms")  # the host's work before the first kernel
         self._tf_tex.use(0)
         self._psi_tex.use(1)
         self._bind()
         self._program("transform", persp)["view"].write(camera.gl_matrix(view))
         self._buffers["counters"].write(np.zeros(N_COUNTERS, dtype=np.uint32).tobytes())
         run("transform", (self.volume.n_vertices + 63) // 64)
-        stage_done()
         face_groups = (self.n_ext_faces + 63) // 64
         run("faces", face_groups)  # first kernel: visible faces, for every band
-        stage_done()
         image = np.empty((h, w, 4), dtype=np.float32)
         totals = dict.fromkeys(("cells", "rays", "eye", "tiles", "terminated", "lost"), 0)
         attempts = 0
         for row0 in range(0, h, band_rows):
             rows = min(band_rows, h - row0)
             common.update(band_row0=row0, band_rows=rows)
-            first = row0 == 0
             for attempt in range(4):
                 attempts += 1
                 self._bind()
@@ -408,17 +412,15 @@ class VFRayRenderer:
                 self._buffers["counters"].write(np.zeros(N_COUNTERS - 1, dtype=np.uint32).tobytes(), offset=4)
                 self._buffers["heads"].write(self._empty_heads[:4 * w * rows])  # -1: no ray yet
                 run("project", face_groups)        # second kernel
-                stage_done() if first and not attempt else None
                 run("dispatch", 1, dispatch_mode=0)
                 run("visible", indirect=C_TILES)   # third kernel: the visible sets' rays ...
                 if eye_tet >= 0:                   # (and the rays from the eye)
                     run("eye", (w * rows + 63) // 64, perspective=True)
                 run("dispatch", 1, dispatch_mode=1)
                 run("cast", indirect=C_CAST)       # ... cast
-                stage_done() if first and not attempt else None
                 run("resolve", (w * rows + 63) // 64)
-                stage_done() if first and not attempt else None
                 got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
+                stage_done("counters_ms")
                 need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
                 short = {k: v for k, v in need.items() if v > self._capacity[k]}
                 if not short:
@@ -428,18 +430,15 @@ class VFRayRenderer:
             else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
                 raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
             self._buffers["image"].read_into(image[row0:row0 + rows], size=16 * w * rows)
+            stage_done("readback_ms")
             for key, at in (("rays", C_RAYS), ("eye", C_EYE), ("tiles", C_WORK),
                             ("terminated", C_TERMINATED), ("lost", C_LOST)):
                 totals[key] += int(got[at])
             totals["cells"] += int(got[C_CELLS_LO]) + (int(got[C_CELLS_HI]) << 32)
-        if profile:
-            stamps.append(time.perf_counter())
         if background is not None:
             image = composite_background(image, background)
         timings = {"frame_ms": (time.perf_counter() - t_start) * 1e3}
-        if profile:
-            names = ("transform_ms", "faces_ms", "project_ms", "cast_ms", "resolve_ms", "readback_ms")
-            timings.update({k: (b - a) * 1e3 for k, a, b in zip(names, stamps[:-1], stamps[1:])})
+        timings.update(stages)
         timings.update({
             "cells_visited": totals["cells"],
             "rays": totals["rays"] - totals["eye"],  # from the eye: a run + the walk on

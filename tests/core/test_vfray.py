@@ -449,6 +449,24 @@ def test_image_in_bands_and_wide_grids():
     assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).sum() > 1000
 
 
+def test_profile_times_every_stage_and_keeps_the_image():
+    # profile=True finishes each stage before the next and names it; the image is the same
+    vol = box(0.8, scalars=lambda p: (p[:, 0] + 0.8) / 1.6)
+    tf = TransferFunction.preset("hapt")
+    cam = Camera.orbit(30, 20, size=(64, 40))
+    r = VFRayRenderer(vol)
+    try:
+        plain, _ = r.render(cam, tf)
+        img, t = r.render(cam, tf, profile=True)
+    finally:
+        r.release()
+    np.testing.assert_array_equal(img, plain)
+    stages = ("setup", "transform", "faces", "project", "dispatch", "visible", "cast", "resolve",
+              "counters", "readback")
+    assert all(t[f"{k}_ms"] >= 0 for k in stages)
+    assert sum(t[f"{k}_ms"] for k in stages) <= t["frame_ms"] + 1e-6
+
+
 # ------------------------------------------------------------------ early termination
 def test_early_ray_termination_bounded_error_and_saving():
     g = np.linspace(-0.8, 0.8, 7)
