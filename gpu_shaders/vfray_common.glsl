@@ -121,8 +121,10 @@ Pixel make_pixel(int index) {
 // only and is exactly antisymmetric: orient(y, x) = !orient(x, y) -- the products commute and
 // `precise` forbids fusing them, so swapping x and y negates every term exactly. Ties are broken
 // by Simulation of Simplicity (the ray moved by (eps, eps^2)), then by the vertex indices.
-// Written without branches: a software rasteriser runs both sides of every branch.
-bool orient(vec3 x, vec3 y, int ix, int iy, vec2 uv) {
+// Written without branches: a software rasteriser runs both sides of every branch. ``area``: the
+// value whose sign decides (twice the signed area of the triangle (P, x, y) in the image plane;
+// perspective: the triple product d . (x cross y)), so ``area(y, x) = -area(x, y)`` exactly.
+bool orient_area(vec3 x, vec3 y, int ix, int iy, vec2 uv, out float area) {
 #ifdef PERSPECTIVE
     precise vec3 m = cross(x, y);
     precise float e = uv.x * m.x + uv.y * m.y - m.z;  // d . (x cross y), d = (u, v, -1)
@@ -132,8 +134,14 @@ bool orient(vec3 x, vec3 y, int ix, int iy, vec2 uv) {
     precise float e = ax * by - ay * bx;             // cross(x - P, y - P)
     float tie = x.y != y.y ? x.y - y.y : y.x - x.x;  // the eps, eps^2 terms of P = (u + eps, v + eps^2)
 #endif
+    area = e;
     // last: the edge runs along the ray; any antisymmetric rule
     return e != 0.0 ? e > 0.0 : (tie != 0.0 ? tie > 0.0 : ix < iy);
+}
+
+bool orient(vec3 x, vec3 y, int ix, int iy, vec2 uv) {
+    float area;
+    return orient_area(x, y, ix, iy, uv, area);
 }
 
 // ------------------------------------------------------------------ face creation
@@ -225,6 +233,7 @@ struct Walk {
     ivec3 slots;
     ivec3 ids;
     vec4 a, b, c;   // view xyz, s
+    vec3 area;      // orient_area of the edges (a, b), (b, c), (c, a): all >= 0
     float t, x;
     vec4 front;
     ivec2 kinks;
@@ -288,13 +297,16 @@ void set_scalar(inout Walk w, float x) {
 }
 
 // the ray's start: tetrahedron, the entry face's vertex slots in it (a, b, c), depth, scalar
-void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
+void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s, vec2 uv) {
     w.tet = tet;
     w.slots = slots;
     w.ids = ids;
     w.a = view_vertices[ids.x];
     w.b = view_vertices[ids.y];
     w.c = view_vertices[ids.z];
+    orient_area(w.a.xyz, w.b.xyz, ids.x, ids.y, uv, w.area.x);
+    orient_area(w.b.xyz, w.c.xyz, ids.y, ids.z, uv, w.area.y);
+    orient_area(w.c.xyz, w.a.xyz, ids.z, ids.x, uv, w.area.z);
     w.t = t;
     set_scalar(w, clamp(s, 0.0, 1.0) * (tf_size - 1.0));
     w.acc = vec4(0.0);
@@ -308,6 +320,7 @@ void start_walk(out Walk w, int tet, ivec3 slots, ivec3 ids, float t, float s) {
 struct Exit {
     vec4 x, y, d;  // the exit face (x, y, d), in the walk's winding
     ivec3 ids, slots;
+    vec3 area;     // orient_area of its edges (x, y), (y, d), (d, x)
     int face;      // its index in the tetrahedron (thesis order)
     float t, xs;   // depth and table coordinate where the ray crosses it
 };
@@ -317,8 +330,15 @@ Exit find_exit(Walk w, Pixel px) {
     int sd = 6 - w.slots.x - w.slots.y - w.slots.z;
     int id_d = tet_list[4 * w.tet + sd];
     e.d = view_vertices[id_d];
-    bool ga = orient(e.d.xyz, w.a.xyz, id_d, w.ids.x, px.uv);
+    float e_da, e_db, e_dc;
+    bool ga = orient_area(e.d.xyz, w.a.xyz, id_d, w.ids.x, px.uv, e_da);
+#if HASH_SIZE > 0
     bool g2 = orient(e.d.xyz, ga ? w.b.xyz : w.c.xyz, id_d, ga ? w.ids.y : w.ids.z, px.uv);
+#else
+    bool gb = orient_area(e.d.xyz, w.b.xyz, id_d, w.ids.y, px.uv, e_db);
+    bool gc = orient_area(e.d.xyz, w.c.xyz, id_d, w.ids.z, px.uv, e_dc);
+    bool g2 = ga ? gb : gc;
+#endif
     bool abd = ga && !g2, cad = !ga && g2;  // otherwise (b, c, d)
     int out_slot = abd ? w.slots.z : (cad ? w.slots.y : w.slots.x);  // the vertex left behind
     e.x = abd ? w.a : (cad ? w.c : w.b);
@@ -326,8 +346,8 @@ Exit find_exit(Walk w, Pixel px) {
     e.ids = ivec3(abd ? w.ids.xy : (cad ? w.ids.zx : w.ids.yz), id_d);
     e.slots = ivec3(abd ? w.slots.xy : (cad ? w.slots.zx : w.slots.yz), sd);
     e.face = (out_slot + 1) & 3;  // thesis order: face fi is opposite vertex v_(i+3)
-    vec3 zp, spl;
 #if HASH_SIZE > 0
+    vec3 zp, spl;
     int key = w.tet * 4 + e.face;
     float zc = (e.x.z + e.y.z + e.d.z) * (1.0 / 3.0);
     int slot = clamp(int((zc - hash_z_min) * hash_z_scale), 0, HASH_SIZE - 1);
@@ -340,10 +360,22 @@ Exit find_exit(Walk w, Pixel px) {
         cf_z_plane[slot] = zp;
         cf_s_plane[slot] = spl;
     }
-#else
-    create_face(e.x, e.y, e.d, zp, spl);
-#endif
     vec2 ts = eval_face(zp, spl, e.x, e.y, e.d, px.uv);
+    e.area = vec3(0.0);  // not used with the hash
+#else
+    // Without the hash (CPU rasterisers) the crossing comes from the orientation tests
+    // themselves: the areas of the exit face's three edges (the two to d computed here, the
+    // third carried from the entry face) are the barycentric coordinates of the ray's crossing
+    // (a vertex weighs the area of the edge opposite it; perspective: the triple products), so
+    // the depth and the scalar there are their convex combination -- the point of the face's
+    // plane equations, without creating them (docs/benchmarks.md, VF-Ray: 11-13% less CPU)
+    e.area = abd ? vec3(w.area.x, -e_db, e_da) : (cad ? vec3(w.area.z, -e_da, e_dc)
+                                                      : vec3(w.area.y, -e_dc, e_db));
+    float sum = e.area.x + e.area.y + e.area.z;
+    vec3 lam = sum > 0.0 ? e.area.yzx * (1.0 / sum) : vec3(1.0 / 3.0);  // weights of x, y, d
+    vec2 ts = vec2(-(lam.x * e.x.z + lam.y * e.y.z + lam.z * e.d.z),
+                   lam.x * e.x.w + lam.y * e.y.w + lam.z * e.d.w);
+#endif
     e.t = max(ts.x, w.t);
     e.xs = clamp(ts.y, 0.0, 1.0) * (tf_size - 1.0);
     return e;
@@ -360,6 +392,7 @@ bool cross_face(inout Walk w, Exit e) {
     w.a = e.x;
     w.b = e.y;
     w.c = e.d;
+    w.area = e.area;
     w.t = e.t;
     return inside;
 }
@@ -423,8 +456,8 @@ bool read_ray(uint index, out Walk w, out Pixel px) {
     ivec4 head = rays[2u * index], tail = rays[2u * index + 1u];
     bool walk = head.x != -1;
     ivec3 slots = ivec3(head.x >> 26, head.x >> 28, head.x >> 30) & 3;
-    start_walk(w, walk ? head.x & NEIGHBOUR_MASK : 0, slots, head.yzw, intBitsToFloat(tail.x),
-               intBitsToFloat(tail.y));
     px = make_pixel(tail.z);
+    start_walk(w, walk ? head.x & NEIGHBOUR_MASK : 0, slots, head.yzw, intBitsToFloat(tail.x),
+               intBitsToFloat(tail.y), px.uv);
     return walk;
 }

@@ -421,12 +421,14 @@ def test_hash_and_layout_do_not_change_the_image():
     p, t = random_convex(300, seed=8)
     vol = volume(p, t, (p[:, 2] + 1) / 2)
     tf = TransferFunction.preset("hapt")
-    cam = CAMS[0]
-    base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False)
-    for kw in (dict(hash_size=32), dict(hash_size=4, reorder=True), dict(local_size=8, rays_per_thread=1)):
-        img, t = vfray(vol, cam, tf, **kw)
-        np.testing.assert_allclose(img, base, atol=1e-5)  # face planes from reordered vertices
-        assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
+    # without the hash the crossings come from the orientation areas (barycentric), with it
+    # from the created face planes: the same points, orthographic and perspective
+    for cam in (CAMS[0], CAMS[2]):
+        base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False)
+        for kw in (dict(hash_size=32), dict(hash_size=4, reorder=True), dict(local_size=8, rays_per_thread=1)):
+            img, t = vfray(vol, cam, tf, **kw)
+            np.testing.assert_allclose(img, base, atol=1e-5)  # face planes from reordered vertices
+            assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
 
 
 def test_image_in_bands_and_wide_grids():
