@@ -66,6 +66,8 @@ layout(std430, binding = 13) readonly buffer Tables { vec4 tables[]; };
 #define C_EYE 9           // rays from the eye
 #define C_CAST 10         // 10, 11, 12: the indirect dispatch of the ray-casting kernel
 #define C_TILES 13        // 13, 14, 15: the indirect dispatch of the visible-set kernel
+#define C_BOX 16          // 16-19: the box (col0, row0, col1, row1) of the pixels with rays
+#define C_RESOLVE 20      // 20, 21, 22: the indirect dispatch of the resolve (over the box)
 
 uniform ivec2 image_size;
 uniform int band_row0;      // the rows of the image in this pass: heads[] and image[] hold them

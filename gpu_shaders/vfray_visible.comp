@@ -1,6 +1,6 @@
 #version 430
 // VF-Ray-GPU, third kernel, first half (thesis 3.1, "Third Kernel", Fig. 3.5): one workgroup per
-// work item (a tile of one visible face's projection). The visible set -- the tile's pixels
+// TILES_PER_GROUP work items (tiles of visible faces' projections), taken one after the other. The visible set -- the tile's pixels
 // whose rays cross the face, by the point-inside-triangle test of the orientation predicates --
 // joins the ray list, each ray as its start: the face's tetrahedron, the face in the walk's
 // winding, the depth and scalar where the ray crosses it (from the face's z and scalar planes
@@ -14,9 +14,7 @@ layout(local_size_x = LOCAL_SIZE) in;
 const uint TILE_PIXELS = uint(TILE_W * TILE_H);
 const uint PER_THREAD = TILE_PIXELS / uint(LOCAL_SIZE);  // <= 32: one bit mask per invocation
 
-void main() {
-    uint item = group_index();
-    if (item >= min(counters[C_WORK], work_capacity)) return;
+void visible_set(uint item) {
     uint lid = gl_LocalInvocationID.x;
     ivec4 work = work_items[item];
     VisFace vf = vis_faces[work.x];
@@ -46,6 +44,11 @@ void main() {
         winding_bits |= oab ? 1u << k : 0u;
     }
     if (inside_bits == 0u) return;
+    // the box of the pixels with rays, for the resolve (the tile's bounds: a superset)
+    atomicMin(counters[C_BOX], uint(c0));
+    atomicMin(counters[C_BOX + 1], uint(r0));
+    atomicMax(counters[C_BOX + 2], uint(work.z & 0xFFFF));
+    atomicMax(counters[C_BOX + 3], uint(work.z >> 16));
     // each ray's start: the entry face in the walk's winding (the other winding: orient(a, c) =
     // orient(c, b) = orient(b, a) = true), depth and scalar from the face's z and scalar planes
     uint index = atomicAdd(counters[C_RAYS], uint(bitCount(inside_bits)));
@@ -61,4 +64,13 @@ void main() {
                       oab ? ids : ids.xzy, ts.x, ts.y, px.index);
         index += 1u;
     }
+}
+
+// TILES_PER_GROUP consecutive tiles per workgroup, one after the other: most tiles hold a few
+// pixels (a visible face covers 4.6 on the blunt fin at 512^2), and a workgroup costs a software
+// rasteriser a call of its own
+void main() {
+    uint first = group_index() * uint(TILES_PER_GROUP);
+    uint end = min(first + uint(TILES_PER_GROUP), min(counters[C_WORK], work_capacity));
+    for (uint item = first; item < end; ++item) visible_set(item);
 }

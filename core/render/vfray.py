@@ -23,7 +23,9 @@ Per frame (one compute dispatch each, ``gpu_shaders/vfray_*.comp``):
    With a perspective eye inside the mesh, ``vfray_eye`` casts one ray per pixel from the
    tetrahedron containing the eye.
 4. ``vfray_resolve``: the runs of each pixel (one per entry of its ray into the mesh: non-convex
-   meshes enter several times) composited front to back by entry depth.
+   meshes enter several times) composited front to back by entry depth, over the box of the
+   pixels with rays only (the visible-set kernel's tiles bound it); the host reads back the
+   box's rows, the rest of the image is transparent.
 
 Degenerate hits (rays through vertices and edges) are decided by exact orientation predicates
 with Simulation of Simplicity instead of the thesis's ray perturbation: the decision for an edge
@@ -67,10 +69,14 @@ BINDINGS = ("positions", "scalars", "view_vertices", "tet_list", "con_tet", "ext
             "work_items", "counters", "rays", "ray_rgba", "heads", "image", "tables")
 TILE = (16, 16)
 DEFAULT_MAX_OPACITY = 0.995
-N_COUNTERS = 16
+N_COUNTERS = 24
 # counters[] (vfray_common.glsl)
 C_VISIBLE, C_WORK, C_RAYS, C_CELLS_LO, C_CELLS_HI, C_LOST, C_TERMINATED, C_EYE, C_CAST, C_TILES = (
     0, 1, 4, 5, 6, 7, 8, 9, 10, 13)
+C_BOX, C_RESOLVE = 16, 20
+#: tiles one workgroup of the visible-set kernel takes in turn (a workgroup costs a software
+#: rasteriser a call; most tiles hold a few pixels)
+TILES_PER_GROUP = 8
 #: the most workgroups a dispatch may have in x (GL's guaranteed minimum); more run as x by y
 MAX_GROUPS_X = 65535
 #: bytes per entry of the per-frame lists: a tile; a ray (its start and link, its run's colour)
@@ -248,8 +254,8 @@ class VFRayRenderer:
                 f"({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
                 f"over the GPU budget of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
         if self._image_size != (width, height):
-            self._empty_heads = np.full(pixels, -1, dtype=np.int32).tobytes()
-            self._new_buffer("heads", reserve=4 * pixels)
+            # -1: no ray yet; the resolve empties the lists it reads, so this is written once
+            self._new_buffer("heads", np.full(pixels, -1, dtype=np.int32).tobytes())
             self._new_buffer("image", reserve=16 * pixels)
             self._image_size = (width, height)
         if cap["work_items"] != self._capacity["work_items"]:
@@ -272,7 +278,8 @@ class VFRayRenderer:
         key = (name, perspective, clips)
         if key not in self._programs:
             defines = {"HASH_SIZE": self.hash_size, "LOCAL_SIZE": self.local_size,
-                       "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread}
+                       "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread,
+                       "TILES_PER_GROUP": TILES_PER_GROUP}
             if perspective:
                 defines["PERSPECTIVE"] = 1
             defines.update({c: 1 for c in clips})
@@ -397,7 +404,7 @@ class VFRayRenderer:
         run("transform", (self.volume.n_vertices + 63) // 64)
         face_groups = (self.n_ext_faces + 63) // 64
         run("faces", face_groups)  # first kernel: visible faces, for every band
-        image = np.empty((h, w, 4), dtype=np.float32)
+        image = np.zeros((h, w, 4), dtype=np.float32)  # outside the resolved boxes: transparent
         totals = dict.fromkeys(("cells", "rays", "eye", "tiles", "terminated", "lost"), 0)
         attempts = 0
         for row0 in range(0, h, band_rows):
@@ -409,8 +416,12 @@ class VFRayRenderer:
                 common.update(work_capacity=self._capacity["work_items"],
                               ray_capacity=self._capacity["rays"])
                 # every count but the visible faces' starts again
-                self._buffers["counters"].write(np.zeros(N_COUNTERS - 1, dtype=np.uint32).tobytes(), offset=4)
-                self._buffers["heads"].write(self._empty_heads[:4 * w * rows])  # -1: no ray yet
+                # every count but the visible faces' starts again; the box of the pixels with
+                # rays empty (the whole band when every pixel has an eye ray)
+                counts = np.zeros(N_COUNTERS, dtype=np.uint32)
+                counts[C_BOX:C_BOX + 4] = ((0, row0, w - 1, row0 + rows - 1) if eye_tet >= 0
+                                           else (0xFFFFFFFF, 0xFFFFFFFF, 0, 0))
+                self._buffers["counters"].write(counts[1:].tobytes(), offset=4)
                 run("project", face_groups)        # second kernel
                 run("dispatch", 1, dispatch_mode=0)
                 run("visible", indirect=C_TILES)   # third kernel: the visible sets' rays ...
@@ -418,7 +429,8 @@ class VFRayRenderer:
                     run("eye", (w * rows + 63) // 64, perspective=True)
                 run("dispatch", 1, dispatch_mode=1)
                 run("cast", indirect=C_CAST)       # ... cast
-                run("resolve", (w * rows + 63) // 64)
+                run("dispatch", 1, dispatch_mode=2)
+                run("resolve", indirect=C_RESOLVE)
                 got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
                 stage_done("counters_ms")
                 need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
@@ -429,7 +441,13 @@ class VFRayRenderer:
                 self._frame_lists(w, band_rows, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
             else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
                 raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
-            self._buffers["image"].read_into(image[row0:row0 + rows], size=16 * w * rows)
+            # the rows of the resolved box; its columns only
+            col0, box0, col1, box1 = (int(v) for v in got[C_BOX:C_BOX + 4])
+            if col1 >= col0 and box1 >= box0:
+                self._buffers["image"].read_into(image[box0:box1 + 1], size=16 * w * (box1 - box0 + 1),
+                                                 offset=16 * w * (box0 - row0))
+                image[box0:box1 + 1, :col0] = 0.0
+                image[box0:box1 + 1, col1 + 1:] = 0.0
             stage_done("readback_ms")
             for key, at in (("rays", C_RAYS), ("eye", C_EYE), ("tiles", C_WORK),
                             ("terminated", C_TERMINATED), ("lost", C_LOST)):

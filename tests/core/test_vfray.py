@@ -442,13 +442,28 @@ def test_image_in_bands_and_wide_grids():
         assert t1["bands"] == 1 and t["bands"] == -(-cam.height // 11)
         np.testing.assert_array_equal(banded, whole)
         assert (t["rays"], t["eye_rays"], t["cells_visited"]) == (t1["rays"], t1["eye_rays"], t1["cells_visited"])
-    # more than 65535 workgroups in one dispatch (the resolve of 2100^2 pixels) run as x by y
-    small = box(0.05)
-    cam = Camera.orbit(30, 20, size=2100)
-    img, t = vfray(small, cam, constant_tf(0.3), max_image_pixels=2100 * 2100)
-    assert t["bands"] == 1
-    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 0.05))
-    assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).sum() > 1000
+    # more than 65535 workgroups in one dispatch run as x by y: the casting kernel of a box
+    # that fills 1600^2 pixels (2.6 M rays, 32 a workgroup)
+    big = box(2.0, n=2)
+    cam = Camera.orbit(30, 20, size=1600, distance=10.0, radius=3.5)  # near plane outside
+    img, t = vfray(big, cam, constant_tf(0.3), max_image_pixels=1600 * 1600, budget_bytes=512 << 20)
+    assert t["bands"] == 1 and t["rays"] > 32 * 65535
+    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 2.0))
+    assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).all()
+    # only the box of the pixels with rays is resolved and read back, the rest is transparent:
+    # a frame that fills the image, then one whose footprint is small (the GPU image still
+    # holds the first frame outside it)
+    small = box(0.25)
+    r = VFRayRenderer(small)
+    try:
+        full, _ = r.render(Camera.orbit(30, 20, size=(300, 200), ortho_scale=0.1), constant_tf(0.3))
+        cam = Camera.orbit(30, 20, size=(300, 200))
+        img, t = r.render(cam, constant_tf(0.3), max_opacity=1.0)
+    finally:
+        r.release()
+    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 0.25))
+    assert (full[..., 3] > 0).all()
+    assert np.abs(img - exp).max() < 2e-5 and 500 < (exp[..., 3] > 0).sum() < 0.2 * exp[..., 3].size
 
 
 def test_profile_times_every_stage_and_keeps_the_image():
