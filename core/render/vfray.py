@@ -133,8 +133,8 @@ class VFRayRenderer:
 
     def __init__(self, volume, *, budget_bytes: int = 256 << 20, max_image_pixels: int = 1 << 20,
                  hash_size: int | None = None, local_size: int | None = None, rays_per_thread: int = 4,
-                 reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 512,
-                 ctx=None):
+                 reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 1024,
+                 psi_nearest: bool = True, ctx=None):
         self._buffers: dict = {}
         self._programs: dict = {}
         self._tf_tex = self._psi_tex = None
@@ -144,6 +144,10 @@ class VFRayRenderer:
         self.tf_tolerance = tf_tolerance
         #: extra GLSL defines for every kernel (bench probes), set before the first render
         self.extra_defines: dict = {}
+        #: the psi table looked up unfiltered (the entry nearest to gamma), as HAPT: a filtered
+        #: lookup costs a software rasteriser four texel reads (docs/benchmarks.md, VF-Ray:
+        #: 1024^2 nearest, 10% less CPU, footprint PSNR 101.8 -> 100.1 / 90.5 -> 89.9 dB)
+        self.psi_nearest = bool(psi_nearest)
         try:
             self._setup(volume, budget_bytes, max_image_pixels, hash_size, local_size,
                         rays_per_thread, reorder, psi_resolution, ctx)
@@ -207,7 +211,7 @@ class VFRayRenderer:
         self._new_buffer("ext_faces", self.mesh.ext_faces.tobytes())
         self._new_buffer("vis_faces", reserve=32 * max(1, self.n_ext_faces))
         self._new_buffer("counters", reserve=N_COUNTERS * 4)
-        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.psi_nearest)
         self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
         self._image_size = None
         self._capacity = {"work_items": 0, "rays": 0}

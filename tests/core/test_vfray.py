@@ -190,7 +190,7 @@ def test_linear_field_exact_integral(cam, preset):
     for row, col in list(zip(rows, cols))[:: max(1, rows.size // 80)]:
         exp = brute_ray(tf, 1.0, 0.0, t_out[row, col] - t_in[row, col])
         worst = max(worst, float(np.abs(img[row, col] - exp).max()))
-    # the psi table (512^2, bilinear) and float32 geometry; the reference reaches 5e-5
+    # the psi table (1024^2, nearest entry) and float32 geometry; the reference reaches 5e-5
     assert worst < 3e-4, worst
 
 
@@ -423,10 +423,11 @@ def test_hash_and_layout_do_not_change_the_image():
     tf = TransferFunction.preset("hapt")
     # without the hash the crossings come from the orientation areas (barycentric), with it
     # from the created face planes: the same points, orthographic and perspective
+    # (the psi table filtered: a nearest lookup may take the neighbouring entry for a rounding)
     for cam in (CAMS[0], CAMS[2]):
-        base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False)
+        base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False, psi_nearest=False)
         for kw in (dict(hash_size=32), dict(hash_size=4, reorder=True), dict(local_size=8, rays_per_thread=1)):
-            img, t = vfray(vol, cam, tf, **kw)
+            img, t = vfray(vol, cam, tf, psi_nearest=False, **kw)
             np.testing.assert_allclose(img, base, atol=1e-5)  # face planes from reordered vertices
             assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
 
