@@ -10,6 +10,13 @@ uniform vec3 uv_to_col;  // pixel coordinates (centres at col + .5) of an image-
 uniform vec3 uv_to_row;
 
 vec2 lo_px, hi_px;
+// the bounding box's margin in pixels: a pixel whose centre lies within it of the projection is
+// tested (the exact test is the third kernel's; the projection here and the pixel's ray there are
+// rounded differently, by far less than this). It was 1-2 pixels a side, several times the few
+// pixels of a typical face (docs/benchmarks.md, VF-Ray: the visible-set kernel 0.52-0.59x)
+#ifndef BOX_MARGIN
+#define BOX_MARGIN 0.25
+#endif
 
 void add_point(vec2 uv) {
     vec2 p = vec2(dot(vec3(uv, 1.0), uv_to_col), dot(vec3(uv, 1.0), uv_to_row));
@@ -50,10 +57,9 @@ void main() {
     add_point(c.xy);
 #endif
     if (!(hi_px.x >= lo_px.x)) return;  // nothing in front of the eye
-    // pixels whose centres (col + .5) the projection can cover, one pixel of margin (the exact
-    // test is the third kernel's)
-    vec2 lo_c = clamp(floor(lo_px - 0.5) - 1.0, vec2(0.0), vec2(image_size - 1));
-    vec2 hi_c = clamp(ceil(hi_px - 0.5) + 1.0, vec2(-1.0), vec2(image_size - 1));
+    // pixels whose centres (col + .5) the projection can cover, within BOX_MARGIN
+    vec2 lo_c = clamp(ceil(lo_px - 0.5 - BOX_MARGIN), vec2(0.0), vec2(image_size - 1));
+    vec2 hi_c = clamp(floor(hi_px - 0.5 + BOX_MARGIN), vec2(-1.0), vec2(image_size - 1));
     if (hi_px.x < 0.0 || hi_px.y < 0.0 || lo_px.x > float(image_size.x) || lo_px.y > float(image_size.y))
         return;
     ivec2 lo = ivec2(lo_c), hi = ivec2(hi_c);
