@@ -23,7 +23,9 @@ Per frame (one compute dispatch each, ``gpu_shaders/vfray_*.comp``):
    With a perspective eye inside the mesh, ``vfray_eye`` casts one ray per pixel from the
    tetrahedron containing the eye.
 4. ``vfray_resolve``: the runs of each pixel (one per entry of its ray into the mesh: non-convex
-   meshes enter several times) composited front to back by entry depth.
+   meshes enter several times) composited front to back by entry depth, over the box of the
+   pixels with rays only (the visible-set kernel's tiles bound it); the host reads back the
+   box's rows, the rest of the image is transparent.
 
 Degenerate hits (rays through vertices and edges) are decided by exact orientation predicates
 with Simulation of Simplicity instead of the thesis's ray perturbation: the decision for an edge
@@ -67,10 +69,14 @@ BINDINGS = ("positions", "scalars", "view_vertices", "tet_list", "con_tet", "ext
             "work_items", "counters", "rays", "ray_rgba", "heads", "image", "tables")
 TILE = (16, 16)
 DEFAULT_MAX_OPACITY = 0.995
-N_COUNTERS = 16
+N_COUNTERS = 24
 # counters[] (vfray_common.glsl)
 C_VISIBLE, C_WORK, C_RAYS, C_CELLS_LO, C_CELLS_HI, C_LOST, C_TERMINATED, C_EYE, C_CAST, C_TILES = (
     0, 1, 4, 5, 6, 7, 8, 9, 10, 13)
+C_BOX, C_RESOLVE = 16, 20
+#: tiles one workgroup of the visible-set kernel takes in turn (a workgroup costs a software
+#: rasteriser a call; most tiles hold a few pixels)
+TILES_PER_GROUP = 8
 #: the most workgroups a dispatch may have in x (GL's guaranteed minimum); more run as x by y
 MAX_GROUPS_X = 65535
 #: bytes per entry of the per-frame lists: a tile; a ray (its start and link, its run's colour)
@@ -127,8 +133,8 @@ class VFRayRenderer:
 
     def __init__(self, volume, *, budget_bytes: int = 256 << 20, max_image_pixels: int = 1 << 20,
                  hash_size: int | None = None, local_size: int | None = None, rays_per_thread: int = 4,
-                 reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 512,
-                 ctx=None):
+                 reorder: bool = True, tf_tolerance: float = TF_TOLERANCE, psi_resolution: int = 1024,
+                 psi_nearest: bool = True, ctx=None):
         self._buffers: dict = {}
         self._programs: dict = {}
         self._tf_tex = self._psi_tex = None
@@ -138,6 +144,10 @@ class VFRayRenderer:
         self.tf_tolerance = tf_tolerance
         #: extra GLSL defines for every kernel (bench probes), set before the first render
         self.extra_defines: dict = {}
+        #: the psi table looked up unfiltered (the entry nearest to gamma), as HAPT: a filtered
+        #: lookup costs a software rasteriser four texel reads (docs/benchmarks.md, VF-Ray:
+        #: 1024^2 nearest, 10% less CPU, footprint PSNR 101.8 -> 100.1 / 90.5 -> 89.9 dB)
+        self.psi_nearest = bool(psi_nearest)
         try:
             self._setup(volume, budget_bytes, max_image_pixels, hash_size, local_size,
                         rays_per_thread, reorder, psi_resolution, ctx)
@@ -201,7 +211,7 @@ class VFRayRenderer:
         self._new_buffer("ext_faces", self.mesh.ext_faces.tobytes())
         self._new_buffer("vis_faces", reserve=32 * max(1, self.n_ext_faces))
         self._new_buffer("counters", reserve=N_COUNTERS * 4)
-        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.psi_nearest)
         self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
         self._image_size = None
         self._capacity = {"work_items": 0, "rays": 0}
@@ -248,8 +258,8 @@ class VFRayRenderer:
                 f"({cap['work_items']:,} tiles, {cap['rays']:,} rays), "
                 f"over the GPU budget of {self.budget_bytes:,} bytes (budget_bytes / --budget-mb)")
         if self._image_size != (width, height):
-            self._empty_heads = np.full(pixels, -1, dtype=np.int32).tobytes()
-            self._new_buffer("heads", reserve=4 * pixels)
+            # -1: no ray yet; the resolve empties the lists it reads, so this is written once
+            self._new_buffer("heads", np.full(pixels, -1, dtype=np.int32).tobytes())
             self._new_buffer("image", reserve=16 * pixels)
             self._image_size = (width, height)
         if cap["work_items"] != self._capacity["work_items"]:
@@ -272,7 +282,8 @@ class VFRayRenderer:
         key = (name, perspective, clips)
         if key not in self._programs:
             defines = {"HASH_SIZE": self.hash_size, "LOCAL_SIZE": self.local_size,
-                       "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread}
+                       "TILE_W": TILE[0], "TILE_H": TILE[1], "RAYS_PER_THREAD": self.rays_per_thread,
+                       "TILES_PER_GROUP": TILES_PER_GROUP}
             if perspective:
                 defines["PERSPECTIVE"] = 1
             defines.update({c: 1 for c in clips})
@@ -316,10 +327,12 @@ class VFRayRenderer:
         timings: frame_ms (from the call to the image in host memory), cells_visited (cell
         segments walked), rays (visible-set pixels and eye rays), visible_faces, tiles, runs,
         rays_terminated (stopped by early termination), lost_rays (0 unless the walk failed),
-        eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times
-        (transform_ms, faces_ms, project_ms, cast_ms, resolve_ms, readback_ms: each stage
-        finished before the next starts, so frame_ms is a little longer; for an image in several
-        bands the first band's, readback_ms then counts the others)."""
+        eye_inside, gpu_bytes, bytes_per_tet; with ``profile`` the per-stage times, each stage
+        finished (glFinish) before the next starts, so frame_ms is a little longer: setup_ms (the
+        host's work before the first kernel), then each kernel's ``<name>_ms`` (transform, faces,
+        project, dispatch, visible, eye, cast, resolve; from the end of the previous stage, so
+        its uniforms and buffer writes count), counters_ms, readback_ms, summed over the bands
+        and attempts."""
         import moderngl
 
         if not 0.0 < max_opacity <= 1.0:
@@ -364,12 +377,15 @@ class VFRayRenderer:
                       uv_to_col=tuple(frame.uv_to_col), uv_to_row=tuple(frame.uv_to_row),
                       eye_tet=eye_tet, eye_scalar=eye_scalar, rays_per_group=rays_per_group,
                       eye_clip=-1e-6 * max(z_hi - z_lo, 1e-30))
-        stamps = [t_start]
+        stages: dict = {}  # profile: the milliseconds of each stage (finished before the next)
+        stamp = [t_start]
 
-        def stage_done():
+        def stage_done(key):
             if profile:
                 ctx.finish()
-                stamps.append(time.perf_counter())
+                now = time.perf_counter()
+                stages[key] = stages.get(key, 0.0) + (now - stamp[0]) * 1e3
+                stamp[0] = now
 
         def run(name, groups=None, indirect=None, perspective=persp, **extra):
             prog = self._program(name, perspective, clips if name == "cast" else ())
@@ -381,44 +397,46 @@ class VFRayRenderer:
             else:
                 prog.run_indirect(self._buffers["counters"], offset=4 * indirect)
             ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+            stage_done(f"{name}_ms")
 
+        stage_done("setup_ms")  # the host's work before the first kernel
         self._tf_tex.use(0)
         self._psi_tex.use(1)
         self._bind()
         self._program("transform", persp)["view"].write(camera.gl_matrix(view))
         self._buffers["counters"].write(np.zeros(N_COUNTERS, dtype=np.uint32).tobytes())
         run("transform", (self.volume.n_vertices + 63) // 64)
-        stage_done()
         face_groups = (self.n_ext_faces + 63) // 64
         run("faces", face_groups)  # first kernel: visible faces, for every band
-        stage_done()
-        image = np.empty((h, w, 4), dtype=np.float32)
+        image = np.zeros((h, w, 4), dtype=np.float32)  # outside the resolved boxes: transparent
         totals = dict.fromkeys(("cells", "rays", "eye", "tiles", "terminated", "lost"), 0)
         attempts = 0
         for row0 in range(0, h, band_rows):
             rows = min(band_rows, h - row0)
             common.update(band_row0=row0, band_rows=rows)
-            first = row0 == 0
             for attempt in range(4):
                 attempts += 1
                 self._bind()
                 common.update(work_capacity=self._capacity["work_items"],
                               ray_capacity=self._capacity["rays"])
                 # every count but the visible faces' starts again
-                self._buffers["counters"].write(np.zeros(N_COUNTERS - 1, dtype=np.uint32).tobytes(), offset=4)
-                self._buffers["heads"].write(self._empty_heads[:4 * w * rows])  # -1: no ray yet
+                # every count but the visible faces' starts again; the box of the pixels with
+                # rays empty (the whole band when every pixel has an eye ray)
+                counts = np.zeros(N_COUNTERS, dtype=np.uint32)
+                counts[C_BOX:C_BOX + 4] = ((0, row0, w - 1, row0 + rows - 1) if eye_tet >= 0
+                                           else (0xFFFFFFFF, 0xFFFFFFFF, 0, 0))
+                self._buffers["counters"].write(counts[1:].tobytes(), offset=4)
                 run("project", face_groups)        # second kernel
-                stage_done() if first and not attempt else None
                 run("dispatch", 1, dispatch_mode=0)
                 run("visible", indirect=C_TILES)   # third kernel: the visible sets' rays ...
                 if eye_tet >= 0:                   # (and the rays from the eye)
                     run("eye", (w * rows + 63) // 64, perspective=True)
                 run("dispatch", 1, dispatch_mode=1)
                 run("cast", indirect=C_CAST)       # ... cast
-                stage_done() if first and not attempt else None
-                run("resolve", (w * rows + 63) // 64)
-                stage_done() if first and not attempt else None
+                run("dispatch", 1, dispatch_mode=2)
+                run("resolve", indirect=C_RESOLVE)
                 got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
+                stage_done("counters_ms")
                 need = {"work_items": int(got[C_WORK]), "rays": int(got[C_RAYS])}
                 short = {k: v for k, v in need.items() if v > self._capacity[k]}
                 if not short:
@@ -427,19 +445,22 @@ class VFRayRenderer:
                 self._frame_lists(w, band_rows, h, **{k: int(v * 1.25) + 1024 for k, v in short.items()})
             else:  # pragma: no cover - each retry sizes the lists from the counts of the last one
                 raise VFRayError("VF-Ray frame lists did not settle after 4 attempts")
-            self._buffers["image"].read_into(image[row0:row0 + rows], size=16 * w * rows)
+            # the rows of the resolved box; its columns only
+            col0, box0, col1, box1 = (int(v) for v in got[C_BOX:C_BOX + 4])
+            if col1 >= col0 and box1 >= box0:
+                self._buffers["image"].read_into(image[box0:box1 + 1], size=16 * w * (box1 - box0 + 1),
+                                                 offset=16 * w * (box0 - row0))
+                image[box0:box1 + 1, :col0] = 0.0
+                image[box0:box1 + 1, col1 + 1:] = 0.0
+            stage_done("readback_ms")
             for key, at in (("rays", C_RAYS), ("eye", C_EYE), ("tiles", C_WORK),
                             ("terminated", C_TERMINATED), ("lost", C_LOST)):
                 totals[key] += int(got[at])
             totals["cells"] += int(got[C_CELLS_LO]) + (int(got[C_CELLS_HI]) << 32)
-        if profile:
-            stamps.append(time.perf_counter())
         if background is not None:
             image = composite_background(image, background)
         timings = {"frame_ms": (time.perf_counter() - t_start) * 1e3}
-        if profile:
-            names = ("transform_ms", "faces_ms", "project_ms", "cast_ms", "resolve_ms", "readback_ms")
-            timings.update({k: (b - a) * 1e3 for k, a, b in zip(names, stamps[:-1], stamps[1:])})
+        timings.update(stages)
         timings.update({
             "cells_visited": totals["cells"],
             "rays": totals["rays"] - totals["eye"],  # from the eye: a run + the walk on

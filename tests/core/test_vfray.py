@@ -190,7 +190,7 @@ def test_linear_field_exact_integral(cam, preset):
     for row, col in list(zip(rows, cols))[:: max(1, rows.size // 80)]:
         exp = brute_ray(tf, 1.0, 0.0, t_out[row, col] - t_in[row, col])
         worst = max(worst, float(np.abs(img[row, col] - exp).max()))
-    # the psi table (512^2, bilinear) and float32 geometry; the reference reaches 5e-5
+    # the psi table (1024^2, nearest entry) and float32 geometry; the reference reaches 5e-5
     assert worst < 3e-4, worst
 
 
@@ -421,12 +421,15 @@ def test_hash_and_layout_do_not_change_the_image():
     p, t = random_convex(300, seed=8)
     vol = volume(p, t, (p[:, 2] + 1) / 2)
     tf = TransferFunction.preset("hapt")
-    cam = CAMS[0]
-    base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False)
-    for kw in (dict(hash_size=32), dict(hash_size=4, reorder=True), dict(local_size=8, rays_per_thread=1)):
-        img, t = vfray(vol, cam, tf, **kw)
-        np.testing.assert_allclose(img, base, atol=1e-5)  # face planes from reordered vertices
-        assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
+    # without the hash the crossings come from the orientation areas (barycentric), with it
+    # from the created face planes: the same points, orthographic and perspective
+    # (the psi table filtered: a nearest lookup may take the neighbouring entry for a rounding)
+    for cam in (CAMS[0], CAMS[2]):
+        base, tb = vfray(vol, cam, tf, hash_size=0, reorder=False, psi_nearest=False)
+        for kw in (dict(hash_size=32), dict(hash_size=4, reorder=True), dict(local_size=8, rays_per_thread=1)):
+            img, t = vfray(vol, cam, tf, psi_nearest=False, **kw)
+            np.testing.assert_allclose(img, base, atol=1e-5)  # face planes from reordered vertices
+            assert t["rays"] == tb["rays"] and t["cells_visited"] == tb["cells_visited"]
 
 
 def test_image_in_bands_and_wide_grids():
@@ -440,13 +443,46 @@ def test_image_in_bands_and_wide_grids():
         assert t1["bands"] == 1 and t["bands"] == -(-cam.height // 11)
         np.testing.assert_array_equal(banded, whole)
         assert (t["rays"], t["eye_rays"], t["cells_visited"]) == (t1["rays"], t1["eye_rays"], t1["cells_visited"])
-    # more than 65535 workgroups in one dispatch (the resolve of 2100^2 pixels) run as x by y
-    small = box(0.05)
-    cam = Camera.orbit(30, 20, size=2100)
-    img, t = vfray(small, cam, constant_tf(0.3), max_image_pixels=2100 * 2100)
-    assert t["bands"] == 1
-    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 0.05))
-    assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).sum() > 1000
+    # more than 65535 workgroups in one dispatch run as x by y: the casting kernel of a box
+    # that fills 1600^2 pixels (2.6 M rays, 32 a workgroup)
+    big = box(2.0, n=2)
+    cam = Camera.orbit(30, 20, size=1600, distance=10.0, radius=3.5)  # near plane outside
+    img, t = vfray(big, cam, constant_tf(0.3), max_image_pixels=1600 * 1600, budget_bytes=512 << 20)
+    assert t["bands"] == 1 and t["rays"] > 32 * 65535
+    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 2.0))
+    assert np.abs(img - exp).max() < 2e-5 and (exp[..., 3] > 0).all()
+    # only the box of the pixels with rays is resolved and read back, the rest is transparent:
+    # a frame that fills the image, then one whose footprint is small (the GPU image still
+    # holds the first frame outside it)
+    small = box(0.25)
+    r = VFRayRenderer(small)
+    try:
+        full, _ = r.render(Camera.orbit(30, 20, size=(300, 200), ortho_scale=0.1), constant_tf(0.3))
+        cam = Camera.orbit(30, 20, size=(300, 200))
+        img, t = r.render(cam, constant_tf(0.3), max_opacity=1.0)
+    finally:
+        r.release()
+    exp = expected_constant(constant_tf(0.3), box_thickness(cam, 0.25))
+    assert (full[..., 3] > 0).all()
+    assert np.abs(img - exp).max() < 2e-5 and 500 < (exp[..., 3] > 0).sum() < 0.2 * exp[..., 3].size
+
+
+def test_profile_times_every_stage_and_keeps_the_image():
+    # profile=True finishes each stage before the next and names it; the image is the same
+    vol = box(0.8, scalars=lambda p: (p[:, 0] + 0.8) / 1.6)
+    tf = TransferFunction.preset("hapt")
+    cam = Camera.orbit(30, 20, size=(64, 40))
+    r = VFRayRenderer(vol)
+    try:
+        plain, _ = r.render(cam, tf)
+        img, t = r.render(cam, tf, profile=True)
+    finally:
+        r.release()
+    np.testing.assert_array_equal(img, plain)
+    stages = ("setup", "transform", "faces", "project", "dispatch", "visible", "cast", "resolve",
+              "counters", "readback")
+    assert all(t[f"{k}_ms"] >= 0 for k in stages)
+    assert sum(t[f"{k}_ms"] for k in stages) <= t["frame_ms"] + 1e-6
 
 
 # ------------------------------------------------------------------ early termination
