@@ -18,7 +18,14 @@
 #else
 #define VARYING in
 #endif
+#ifdef SILHOUETTE
+in vec4 f_planes;        // orthographic DVR, one triangle per tetrahedron (rptint.vert)
+in float f_scalar0;
+flat in vec4 f_side;
+flat in float f_gz;
+#else
 VARYING vec3 f_segment;  // PERSPECTIVE: the perspective-correct outputs come divided by w (rptint.vert)
+#endif
 #if defined(PERSPECTIVE) || N_CLIP > 0
 VARYING vec3 f_front;
 #endif
@@ -77,6 +84,24 @@ vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
 #endif
 
 void main() {
+#ifdef SILHOUETTE
+    // front = the deepest front-facing face plane, back = the shallowest back-facing one; a
+    // pixel whose front is not above its back misses the tetrahedron (its triangle encloses it)
+    float zf = min(min(f_side.x > 0.0 ? f_planes.x : 1e30, f_side.y > 0.0 ? f_planes.y : 1e30),
+                   min(f_side.z > 0.0 ? f_planes.z : 1e30, f_side.w > 0.0 ? f_planes.w : 1e30));
+    float zb = max(max(f_side.x < 0.0 ? f_planes.x : -1e30, f_side.y < 0.0 ? f_planes.y : -1e30),
+                   max(f_side.z < 0.0 ? f_planes.z : -1e30, f_side.w < 0.0 ? f_planes.w : -1e30));
+    if (zf <= zb) discard;
+#ifdef FRAGMENT_FLOOR
+    frag_colour = vec4(0.001 * vec3(zf, zb, f_scalar0), 0.001);  // bench probe: no shading
+    return;
+#endif
+    float sf = f_scalar0 + f_gz * zf, sb = f_scalar0 + f_gz * zb, l = zf - zb;
+#if N_CLIP > 0
+    vec3 front = f_front + vec3(0.0, 0.0, zf);
+#endif
+    vec3 dir = vec3(0.0, 0.0, -1.0);
+#else
 #ifdef FRAGMENT_FLOOR
     frag_colour = vec4(0.001 * f_segment, 0.001);  // bench probe: raster + blend, no shading
     return;
@@ -93,6 +118,7 @@ void main() {
     vec3 front = f_front;
 #endif
     vec3 dir = vec3(0.0, 0.0, -1.0);
+#endif
 #endif
 #ifdef GRADIENTS
 #ifdef PERSPECTIVE

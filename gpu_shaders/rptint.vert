@@ -49,6 +49,14 @@ const int TTT[81] = TTT_TABLE;
 // the 4 fan vertices F0..F3 of a tetrahedron per class (triangles (X, F_i, F_i+1)): positions in
 // the TTT permutation, 4 = X itself (a repeated vertex: an exactly degenerate triangle)
 const int FAN[20] = int[20](4, 4, 4, 4,  1, 2, 3, 1,  0, 2, 1, 3,  1, 3, 2, 4,  2, 3, 4, 4);
+#elif defined(SILHOUETTE)
+#define VERTS_PER_CELL 15
+uniform ivec4 tet_corner[10];   // per parity, the 5 tetrahedra in drawing order: corners 0-7
+uniform vec4 sil_offset[30];    // per tetrahedron, its enclosing triangle: view xy - corner 0's
+uniform vec4 sil_planes[30];    // ... the 4 face planes' depths there (minus corner 0's depth)
+uniform vec4 sil_weight[30];    // ... the corner-scalar weights of the field there, at depth 0
+uniform vec4 sil_side[10];      // per tetrahedron: +1 / -1 / 0 front / back-facing / edge-on face
+uniform vec4 sil_gradient_z[10];  // ... the corner-scalar weights of d scalar / d depth
 #else
 #define VERTS_PER_CELL 13
 uniform ivec4 tet_corner[10];   // per parity, the 5 tetrahedra in drawing order: corners 0-7
@@ -66,7 +74,14 @@ uniform vec4 thick_offset[10];  // xyz: the front point in cell-local index spac
 #else
 #define VARYING out
 #endif
+#ifdef SILHOUETTE
+out vec4 f_planes;              // the face planes' depths at this pixel, minus corner 0's
+out float f_scalar0;            // the scalar where this pixel's ray is at corner 0's depth
+flat out vec4 f_side;
+flat out float f_gz;            // d scalar / d depth
+#else
 VARYING vec3 f_segment;         // scalar_front, scalar_back, thickness (PERSPECTIVE: / w)
+#endif
 #if defined(PERSPECTIVE) || N_CLIP > 0
 VARYING vec3 f_front;           // view-space front point (PERSPECTIVE: / w)
 #endif
@@ -98,6 +113,7 @@ vec3 gradient_at(ivec3 p) {
 #endif
 }
 
+#ifndef SILHOUETTE
 void put(vec4 clip, vec3 front, vec3 segment, float w_back, vec3 g_front, vec3 g_back) {
 #ifdef PERSPECTIVE
     float q = 1.0 / clip.w;
@@ -128,12 +144,16 @@ void thin(ivec3 p) {
     put(clip, v.xyz, vec3(s, s, 0.0), clip.w, g, g);
 }
 
+#endif
+
 void main() {
     int local = gl_VertexID / VERTS_PER_CELL;
     int role = gl_VertexID - local * VERTS_PER_CELL;
     int n = gl_InstanceID * cells_per_instance + local;
     gl_Position = vec4(2.0, 2.0, 0.0, 1.0);  // outside the view: a cell not drawn
+#ifndef SILHOUETTE
     f_segment = vec3(0.0);
+#endif
     if (n >= box_size.x * box_size.y * box_size.z) return;
     ivec3 a = ivec3(n % box_size.x, (n / box_size.x) % box_size.y, n / (box_size.x * box_size.y));
     ivec3 cell;
@@ -211,6 +231,22 @@ void main() {
     float w_back = (proj * vec4(back, 1.0)).w;
     put(clip, front, vec3(a_front ? sa : sb, a_front ? sb : sa, distance(pa, pb)), w_back,
         a_front ? ga : gb, a_front ? gb : ga);
+#elif defined(SILHOUETTE)
+    // one triangle per tetrahedron: vertex role % 3 of the role / 3-th in drawing order
+    int tet = role / 3, t = 5 * parity + tet, u = 3 * t + role - 3 * tet;
+    ivec4 q = tet_corner[t];
+    vec4 s4 = vec4(scalar_at(cell + corner(q.x)), scalar_at(cell + corner(q.y)),
+                   scalar_at(cell + corner(q.z)), scalar_at(cell + corner(q.w)));
+    vec4 v = grid_to_view * vec4(c, 1.0) + vec4(sil_offset[u].xy, 0.0, 0.0);
+    vec4 clip = proj * v;
+    gl_Position = vec4(clip.xy, 0.0, clip.w);
+    f_planes = sil_planes[u];
+    f_scalar0 = dot(sil_weight[u], s4);
+    f_side = sil_side[t];
+    f_gz = dot(sil_gradient_z[t], s4);
+#if N_CLIP > 0
+    f_front = v.xyz;
+#endif
 #else
     if (role < 8) {
         thin(cell + corner(role));

@@ -57,8 +57,8 @@ from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target,
                      tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
-from .rptint_basis import (PERSPECTIVE_INDICES, basis_projection, ortho_pattern,
-                           perspective_defines, perspective_pattern)
+from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
+                           ortho_pattern, perspective_defines, perspective_pattern)
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
 from .rptint_order import Observer
 
@@ -142,6 +142,10 @@ class RptintRenderer:
         self._ortho_key = None
         #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
         self.extra_defines: dict = {}
+        #: orthographic DVR draws one enclosing triangle per tetrahedron (:func:`basis_silhouette`,
+        #: ``SILHOUETTE`` in the shaders); False: the basis fans (13 vertices, up to 18 triangles
+        #: per cell), kept for 'iso' / 'dvr+iso' and comparisons (bench/rptint_bench.py)
+        self.silhouette = True
         self.set_scalars(volume.scalars, volume.scalar_range)
 
     # ------------------------------------------------------------------ data
@@ -202,14 +206,17 @@ class RptintRenderer:
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
-                 n_cull: int):
-        key = (perspective, mode, integration, n_iso, n_clip, n_cull, tuple(sorted(self.extra_defines.items())))
+                 n_cull: int, silhouette: bool = False):
+        key = (perspective, mode, integration, n_iso, n_clip, n_cull, silhouette,
+               tuple(sorted(self.extra_defines.items())))
         if key in self._programs:
             return self._programs[key], self._vaos[key]
         defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull), **self.extra_defines}
         if perspective:
             defines["PERSPECTIVE"] = 1
             defines.update(perspective_defines())
+        if silhouette:
+            defines["SILHOUETTE"] = 1
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
         if mode != "dvr":
@@ -217,8 +224,11 @@ class RptintRenderer:
             if mode == "iso":
                 defines["ISO_ONLY"] = 1
         prog = load_program(self.ctx, vertex="rptint.vert", fragment="rptint.frag", defines=defines)
-        index = self._index_buffer(perspective)
-        vao = self.ctx.vertex_array(prog, [], index_buffer=index, index_element_size=4)
+        if silhouette:  # no index buffer: vertex 15 n + 3 t + k is corner k of tetrahedron t's triangle
+            vao = self.ctx.vertex_array(prog, [])
+        else:
+            index = self._index_buffer(perspective)
+            vao = self.ctx.vertex_array(prog, [], index_buffer=index, index_element_size=4)
         self._programs[key], self._vaos[key] = prog, vao
         return prog, vao
 
@@ -368,15 +378,19 @@ class RptintRenderer:
             visible = np.ones(self._brick_min.shape, dtype=bool)
         plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=not persp)
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
+        silhouette = None
+        if basis is not None and mode == "dvr" and self.silhouette:
+            silhouette = basis_silhouette(g2v, camera.projection, basis)
 
         ctx = self.ctx
-        prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull))
-        if basis is not None:
+        prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull),
+                                  silhouette is not None)
+        if basis is not None and silhouette is None:
             half = self._write_ortho_pattern(basis)
         self._tf_tex = tf_texture(ctx, table, self._tf_tex)
         self._allocated["tf_texture"] = table.nbytes
         self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                           iso_colours, lt)
+                           iso_colours, lt, silhouette)
         bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
@@ -400,6 +414,8 @@ class RptintRenderer:
                     cells = INSTANCE_CELLS if instances > 1 else n + (n % 2)
                     if persp:
                         vao.render(moderngl.TRIANGLES, vertices=cells * PERSPECTIVE_INDICES, instances=instances)
+                    elif silhouette is not None:
+                        vao.render(moderngl.TRIANGLES, vertices=cells * SILHOUETTE_VERTS, instances=instances)
                     else:
                         per_cell = half // (INSTANCE_CELLS // 2)  # indices per cell pair
                         vao.render(moderngl.TRIANGLES, vertices=cells // 2 * per_cell,
@@ -419,7 +435,8 @@ class RptintRenderer:
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
             "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
             "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.bytes_per_voxel,
-            "triangles_per_cell": None if basis is None else [int(x) for x in basis.n_triangles],
+            "triangles_per_cell": (None if basis is None else [5, 5] if silhouette is not None
+                                   else [int(x) for x in basis.n_triangles]),
         })
         return frame.image, timings
 
@@ -456,7 +473,7 @@ class RptintRenderer:
         return out
 
     def _set_uniforms(self, prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                      iso_colours, lt):
+                      iso_colours, lt, silhouette=None):
         def mat(m):
             return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
 
@@ -470,7 +487,16 @@ class RptintRenderer:
             prog["cull_plane"].write(np.asarray(cull, dtype=np.float32).tobytes())
         if view_planes:
             prog["clip_plane"].write(np.asarray(view_planes, dtype=np.float32).tobytes())
-        if basis is not None:
+        if silhouette is not None:
+            prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
+            off = np.zeros((30, 4))
+            off[:, :2] = silhouette.offset.reshape(30, 2)
+            for name, value in (("sil_offset", off), ("sil_planes", silhouette.planes),
+                                ("sil_weight", silhouette.scalar_weight), ("sil_side", silhouette.side),
+                                ("sil_gradient_z", silhouette.gradient_z)):
+                if name in prog:  # (a probe's fragment stage may leave some unused)
+                    prog[name].write(np.asarray(value, dtype=np.float32).tobytes())
+        elif basis is not None:
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
             prog["weight_front"].write(basis.weight_front.reshape(10, 4).astype(np.float32).tobytes())
             prog["weight_back"].write(basis.weight_back.reshape(10, 4).astype(np.float32).tobytes())

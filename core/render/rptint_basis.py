@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..volume.tetrahedralize import _CORNERS, FIVE_TET_TEMPLATES
-from .classification import affine_weights, classify, fan_triangles
+from .classification import TTT_CLASS, TTT_PERM, affine_weights, classify, cross_tests, fan_triangles, tests_to_index
 from .rptint_order import Observer, behind_central, within_cell_order
 
 #: Vertices per cell of the orthographic pattern: 8 corners, then 5 thick vertices.
@@ -35,6 +35,8 @@ ORTHO_VERTS = 13
 PERSPECTIVE_VERTS = 25
 #: Indices per cell of the perspective pattern: 5 fans of 4 triangles.
 PERSPECTIVE_INDICES = 60
+#: Vertices per cell of the orthographic silhouettes: 5 tetrahedra x 1 enclosing triangle.
+SILHOUETTE_VERTS = 15
 
 
 @dataclass
@@ -124,3 +126,103 @@ def perspective_defines() -> dict:
     offsets = ",".join(f"{d:.1f}" for d in FACE_OFFSETS.reshape(8))
     return {"TET_TEMPLATES": f"ivec4[10]({tets})", "FACE_NORMALS": f"vec3[8]({normals})",
             "FACE_OFFSETS": f"float[8]({offsets})", "TTT_TABLE": glsl_table()}
+
+
+@dataclass
+class BasisSilhouette:
+    """The orthographic silhouette of each basis tetrahedron (per parity (2) and tetrahedron in
+    drawing order (5), as :class:`BasisProjection`): ONE triangle enclosing its projection
+    (HAPT's ``hapt_silhouette.geom``, computed here once per frame for all cells of a parity),
+    and what the fragment stage needs to find the ray segment inside it. Depths are view-space
+    z relative to the cell's corner 0; everything is affine in screen space, so a vertex's value
+    interpolates exactly.
+
+    * ``offset`` (2, 5, 3, 2): the triangle's vertices, view-space xy relative to corner 0;
+    * ``planes`` (2, 5, 3, 4): the depth of each face plane (face i opposite corner i) there;
+    * ``side`` (2, 5, 4): +1 front-facing, -1 back-facing, 0 edge-on (bounds nothing);
+    * ``scalar_weight`` (2, 5, 3, 4): weights of the tetrahedron's corner scalars giving the
+      linear field at the vertex's xy and corner 0's depth (extrapolated outside);
+    * ``gradient_z`` (2, 5, 4): weights giving d scalar / d view depth.
+    """
+
+    offset: np.ndarray
+    planes: np.ndarray
+    side: np.ndarray
+    scalar_weight: np.ndarray
+    gradient_z: np.ndarray
+
+
+def basis_silhouette(grid_to_view: np.ndarray, projection: np.ndarray, basis: BasisProjection,
+                     rel_eps: float = 1e-9) -> BasisSilhouette:
+    """The enclosing triangle, face planes and scalar weights of the ten basis tetrahedra of
+    ``basis`` (orthographic; the same classes as the fans). Class 1 (t; a b c): the triangle a b
+    c; class 3 (t on uw, z): u w z; class 4 (t over t2, z1 z2): t z1 z2; class 2 (diagonals ab,
+    cd crossing at X): the triangle with its apex at the vertex farthest from X relative to its
+    diagonal, sides along the apex's two quad edges, base through the opposite vertex (at most
+    twice the quad's area; the fragments outside the tetrahedron find no segment and are
+    discarded). Class 0 (a flat projection): a triangle of zero area."""
+    g2v = np.asarray(grid_to_view, dtype=np.float64)
+    corners = _CORNERS.astype(np.float64) @ g2v[:3, :3].T  # view offsets of the cell's corners
+    proj = np.asarray(projection, dtype=np.float64)
+    tets = basis.tet_corners.reshape(10, 4)
+    v = corners[tets]  # (10, 4, 3)
+    ndc = v[:, :, :2] @ proj[:2, :2].T  # orthographic: affine in view xy, the shift cancels
+    tests = cross_tests(ndc)
+    xy = corners[:, :2] @ proj[:2, :2].T
+    scale = float(np.abs(xy - xy.mean(axis=0)).max()) or 1.0  # basis_projection's snapping
+    tests = np.where(np.abs(tests) <= rel_eps * scale * scale, 0.0, tests)
+    index = basis_indices(tests)
+    cls, perm = TTT_CLASS[index], TTT_PERM[index]
+    offset = np.zeros((10, 3, 2))
+    planes = np.zeros((10, 3, 4))
+    side = np.zeros((10, 4))
+    weight = np.zeros((10, 3, 4))
+    grad_z = np.zeros((10, 4))
+    for t in range(10):
+        q = [int(x) for x in perm[t]]
+        p = v[t]
+        edges = (p[1:] - p[0]).T  # columns e1 e2 e3
+        if abs(np.linalg.det(edges)) <= 1e-12 * np.prod(np.linalg.norm(edges, axis=0)) or cls[t] == 0:
+            offset[t] = p[0, :2]
+            continue
+        if cls[t] == 2:
+            lam = np.abs([tests[t, 3], -tests[t, 2], tests[t, 1], -tests[t, 0]])
+            wa, wb, wc, wd = (lam[i] for i in q)
+            mu_a, mu_c = wb / (wa + wb), wd / (wc + wd)
+            choices = [(mu_a, q[0], q[2], q[3]), (1 - mu_a, q[1], q[2], q[3]),
+                       (mu_c, q[2], q[0], q[1]), (1 - mu_c, q[3], q[0], q[1])]
+            mu, apex, u, w = max(choices, key=lambda c: c[0])
+            tri = [p[apex, :2], p[apex, :2] + (p[u, :2] - p[apex, :2]) / mu,
+                   p[apex, :2] + (p[w, :2] - p[apex, :2]) / mu]
+        elif cls[t] == 4:
+            tri = [p[q[0], :2], p[q[2], :2], p[q[3], :2]]
+        else:
+            tri = [p[q[1], :2], p[q[2], :2], p[q[3], :2]]
+        offset[t] = tri
+        # barycentric weights b(x) = B (x - p0) (rows 1-3), b0 = 1 - sum; at depth 0 (corner 0)
+        inv = np.linalg.inv(edges)
+        for k, xy in enumerate(tri):
+            x = np.array([xy[0], xy[1], 0.0]) - p[0]
+            b = inv @ x
+            weight[t, k] = [1.0 - b.sum(), *b]
+        dz = inv[:, 2]
+        grad_z[t] = [-dz.sum(), *dz]
+        for i in range(4):
+            a, b_, c = (i + 1) % 4, (i + 2) % 4, (i + 3) % 4
+            n = np.cross(p[b_] - p[a], p[c] - p[a])
+            if n @ (p[i] - p[a]) > 0:
+                n = -n
+            edge_on = tests[t, 3 - i] == 0.0 or abs(n[2]) <= 1e-9 * np.linalg.norm(n)
+            if edge_on:
+                continue
+            side[t, i] = np.sign(n[2])
+            for k, xy in enumerate(tri):
+                planes[t, k, i] = p[a, 2] - (n[0] * (xy[0] - p[a, 0]) + n[1] * (xy[1] - p[a, 1])) / n[2]
+    return BasisSilhouette(offset.reshape(2, 5, 3, 2), planes.reshape(2, 5, 3, 4), side.reshape(2, 5, 4),
+                           weight.reshape(2, 5, 3, 4), grad_z.reshape(2, 5, 4))
+
+
+def basis_indices(tests: np.ndarray) -> np.ndarray:
+    """Ternary Truth Table indices of (M, 4) cross tests (signs; 0 exactly zero)."""
+    s = np.sign(tests).astype(np.int64) + 1
+    return tests_to_index(s[:, 0], s[:, 1], s[:, 2], s[:, 3])
