@@ -18,7 +18,17 @@
 #else
 #define VARYING in
 #endif
-#ifdef SILHOUETTE
+#ifdef CELL
+in vec3 f_local;         // orthographic DVR, one triangle per cell (rptint.vert, core/render/rptint_cell.py)
+in vec4 f_planes;
+in float f_central;
+flat in vec4 f_kink;
+flat in vec4 f_plane_rate;
+flat in vec4 f_plane_inv_rate;
+flat in float f_rate;
+uniform vec3 cell_inv_direction;  // 1 / D (capped)
+uniform vec3 cell_edge_on;        // 1: the axis's faces are edge-on (the triangles' sides bound them)
+#elif defined(SILHOUETTE)
 in vec4 f_planes;        // orthographic DVR, one triangle per tetrahedron (rptint.vert)
 in float f_scalar0;
 flat in vec4 f_side;
@@ -54,22 +64,58 @@ vec4 tf_at(float s) {
     return texture(tf_texture, vec2((clamp(s, 0.0, 1.0) * (tf_size - 1.0) + 0.5) / tf_size, 0.5));
 }
 
-// one piece of the ray: scalar from s0 to s1 over the length l
-vec4 piece(float s0, float s1, float l) {
-#ifdef ISO_ONLY
-    return vec4(0.0);
-#else
-    vec4 F = tf_at(s0), B = tf_at(s1);
+#ifdef PSI_SERIES
+// psi = int_0^1 exp(-a(t)) dt, a(t) = p t + q t^2 (p = D_f, q = (D_b - D_f) / 2; D = tau l, the
+// optical depths at the two ends), by the Taylor series of exp to the 5th power of a:
+// psi ~ sum_n (-1)^n I_n / n!, I_n = int_0^1 a^n dt = sum_k C(n, k) p^k q^(n-k) / (2n - k + 1).
+// a rises from 0 to (D_f + D_b) / 2; the renderer compiles this in only where every segment has
+// D_f + D_b <= 1 (core/render/rptint.py PSI_SERIES_MAX), so a <= 1/2 and the remainder is below
+// a^6 / 6! <= 2.2e-5 (the nearest entry of the 1024^2 table is off by up to ~2e-4)
+float psi_series(float df, float db) {
+    float p = df, q = 0.5 * (db - df);
+    float p2 = p * p, q2 = q * q, pq = p * q, p3 = p2 * p, q3 = q2 * q;
+    float i1 = p / 2.0 + q / 3.0;
+    float i2 = p2 / 3.0 + pq / 2.0 + q2 / 5.0;
+    float i3 = p3 / 4.0 + 0.6 * p2 * q + 0.5 * p * q2 + q3 / 7.0;
+    float i4 = p2 * p2 / 5.0 + (2.0 / 3.0) * p2 * pq + (6.0 / 7.0) * p2 * q2 + 0.5 * pq * q2 + q2 * q2 / 9.0;
+    float i5 = p3 * p2 / 6.0 + (5.0 / 7.0) * p2 * p2 * q + 1.25 * p3 * q2 + (10.0 / 9.0) * p2 * q3
+             + 0.5 * p * q2 * q2 + q3 * q2 / 11.0;
+    return 1.0 - i1 + i2 / 2.0 - i3 / 6.0 + i4 / 24.0 - i5 / 120.0;
+}
+#endif
+
+// the integral over a length l between the TF samples F (front) and B (back)
+vec4 integrate(vec4 F, vec4 B, float l) {
     vec2 depth = vec2(F.a, B.a) * l;
     float zeta = exp(-0.5 * (depth.x + depth.y));
 #ifdef INTEGRATION_AVERAGE
     return vec4(0.5 * (F.rgb + B.rgb) * (1.0 - zeta), 1.0 - zeta);
 #else
+#ifdef PSI_SERIES
+    float psi = psi_series(depth.x, depth.y);
+#else
     float psi = texture(psi_texture, depth / (1.0 + depth) + 0.5 / psi_size).r;
+#endif
     return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
 #endif
+}
+
+// one piece of the ray: scalar from s0 to s1 over the length l
+vec4 piece(float s0, float s1, float l) {
+#ifdef ISO_ONLY
+    return vec4(0.0);
+#else
+    return integrate(tf_at(s0), tf_at(s1), l);
 #endif
 }
+
+#ifdef CELL
+// the five tetrahedra's field at depth z along this pixel's ray: the central one's linear field
+// plus a kink across each of its faces (core/render/rptint_cell.py)
+float cell_field(float z) {
+    return f_central + f_rate * z + dot(f_kink, min(f_planes + z * f_plane_rate, vec4(0.0)));
+}
+#endif
 
 #ifdef GRADIENTS
 vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
@@ -84,6 +130,40 @@ vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
 #endif
 
 void main() {
+#ifdef CELL
+    // the cube's entry (front, zf) and exit (back, zb) depths: slab test per axis
+    vec3 z0 = -f_local * cell_inv_direction, z1 = (1.0 - f_local) * cell_inv_direction;
+    vec3 lo = mix(min(z0, z1), vec3(-1e30), cell_edge_on), hi = mix(max(z0, z1), vec3(1e30), cell_edge_on);
+    float zb = max(max(lo.x, lo.y), lo.z), zf = min(min(hi.x, hi.y), hi.z);
+#if N_CLIP > 0
+    for (int k = 0; k < N_CLIP; ++k) {  // view space; the point at depth z is f_front + (0, 0, z)
+        float at = dot(clip_plane[k].xyz, f_front) + clip_plane[k].w;
+        float rate = clip_plane[k].z;
+        if (rate > 0.0) zb = max(zb, -at / rate);
+        else if (rate < 0.0) zf = min(zf, -at / rate);
+        else if (at < 0.0) zf = -1e30;
+    }
+#endif
+    if (zf <= zb) discard;
+#ifdef FRAGMENT_FLOOR
+    frag_colour = vec4(0.001 * vec3(zf, zb, f_central), 0.001);  // bench probe: no shading
+    return;
+#endif
+    // the central tetrahedron's part [cb, cf]: each face bounds it from below (rate >= 0) or above
+    vec4 zc = -f_planes * f_plane_inv_rate;
+    bvec4 lower = greaterThanEqual(f_plane_rate, vec4(0.0));
+    vec4 lo4 = mix(vec4(-1e30), zc, lower), hi4 = mix(zc, vec4(1e30), lower);
+    float cb = max(zb, max(max(lo4.x, lo4.y), max(lo4.z, lo4.w)));
+    float cf = min(zf, min(min(hi4.x, hi4.y), min(hi4.z, hi4.w)));
+    vec4 F = tf_at(cell_field(zf)), B = tf_at(cell_field(zb));
+    if (cf <= cb) {  // one corner tetrahedron
+        frag_colour = integrate(F, B, zf - zb);
+        return;
+    }
+    vec4 C1 = tf_at(cell_field(cf)), C2 = tf_at(cell_field(cb));
+    vec4 a = integrate(F, C1, zf - cf), b = integrate(C1, C2, cf - cb), c = integrate(C2, B, cb - zb);
+    frag_colour = a + (1.0 - a.a) * (b + (1.0 - b.a) * c);
+#else
 #ifdef SILHOUETTE
     // front = the deepest front-facing face plane, back = the shallowest back-facing one; a
     // pixel whose front is not above its back misses the tetrahedron (its triangle encloses it)
@@ -166,5 +246,6 @@ void main() {
     frag_colour = acc + (1.0 - acc.a) * piece(mix(sf, sb, done), sb, (1.0 - done) * l);
 #else
     frag_colour = piece(sf, sb, l);
+#endif
 #endif
 }

@@ -49,6 +49,18 @@ const int TTT[81] = TTT_TABLE;
 // the 4 fan vertices F0..F3 of a tetrahedron per class (triangles (X, F_i, F_i+1)): positions in
 // the TTT permutation, 4 = X itself (a repeated vertex: an exactly degenerate triangle)
 const int FAN[20] = int[20](4, 4, 4, 4,  1, 2, 3, 1,  0, 2, 1, 3,  1, 3, 2, 4,  2, 3, 4, 4);
+#elif defined(CELL)
+// one triangle (CELL_VERTS 3) or, with edge-on faces, two through grid points (CELL_VERTS 6)
+// per cell, its five tetrahedra integrated per fragment (core/render/rptint_cell.py)
+#define VERTS_PER_CELL CELL_VERTS
+uniform vec4 cell_offset[CELL_VERTS];   // xy: view offset from corner 0; w: the cube corner (6)
+uniform vec4 cell_local[CELL_VERTS];    // xyz: local coordinates at corner 0's depth
+uniform vec4 cell_plane_at[2 * CELL_VERTS];  // per parity and vertex: the central faces' planes
+uniform vec4 cell_plane_inv_rate[2];    // per parity: 1 / their change per unit depth (capped)
+uniform vec4 cell_plane_rate[2];
+uniform vec4 cell_weight_lo[2 * CELL_VERTS], cell_weight_hi[2 * CELL_VERTS];  // f_c at the vertex
+uniform vec4 cell_rate_lo[2], cell_rate_hi[2];  // d f_c / d depth
+uniform mat4 cell_kink_lo[2], cell_kink_hi[2];  // the kinks k_u
 #elif defined(SILHOUETTE)
 #define VERTS_PER_CELL 15
 uniform ivec4 tet_corner[10];   // per parity, the 5 tetrahedra in drawing order: corners 0-7
@@ -74,7 +86,15 @@ uniform vec4 thick_offset[10];  // xyz: the front point in cell-local index spac
 #else
 #define VARYING out
 #endif
-#ifdef SILHOUETTE
+#ifdef CELL
+out vec3 f_local;               // this pixel's ray in cell-local coordinates at corner 0's depth
+out vec4 f_planes;              // the central tetrahedron's face planes there
+out float f_central;            // the central tetrahedron's field there
+flat out vec4 f_kink;
+flat out vec4 f_plane_rate;
+flat out vec4 f_plane_inv_rate;
+flat out float f_rate;          // d f_c / d depth
+#elif defined(SILHOUETTE)
 out vec4 f_planes;              // the face planes' depths at this pixel, minus corner 0's
 out float f_scalar0;            // the scalar where this pixel's ray is at corner 0's depth
 flat out vec4 f_side;
@@ -113,7 +133,7 @@ vec3 gradient_at(ivec3 p) {
 #endif
 }
 
-#ifndef SILHOUETTE
+#if !defined(SILHOUETTE) && !defined(CELL)
 void put(vec4 clip, vec3 front, vec3 segment, float w_back, vec3 g_front, vec3 g_back) {
 #ifdef PERSPECTIVE
     float q = 1.0 / clip.w;
@@ -151,7 +171,7 @@ void main() {
     int role = gl_VertexID - local * VERTS_PER_CELL;
     int n = gl_InstanceID * cells_per_instance + local;
     gl_Position = vec4(2.0, 2.0, 0.0, 1.0);  // outside the view: a cell not drawn
-#ifndef SILHOUETTE
+#if !defined(SILHOUETTE) && !defined(CELL)
     f_segment = vec3(0.0);
 #endif
     if (n >= box_size.x * box_size.y * box_size.z) return;
@@ -231,6 +251,30 @@ void main() {
     float w_back = (proj * vec4(back, 1.0)).w;
     put(clip, front, vec3(a_front ? sa : sb, a_front ? sb : sa, distance(pa, pb)), w_back,
         a_front ? ga : gb, a_front ? gb : ga);
+#elif defined(CELL)
+    int u = CELL_VERTS * parity + role;
+    vec4 slo = vec4(scalar_at(cell), scalar_at(cell + ivec3(1, 0, 0)), scalar_at(cell + ivec3(0, 1, 0)),
+                    scalar_at(cell + ivec3(1, 1, 0)));
+    vec4 shi = vec4(scalar_at(cell + ivec3(0, 0, 1)), scalar_at(cell + ivec3(1, 0, 1)),
+                    scalar_at(cell + ivec3(0, 1, 1)), scalar_at(cell + ivec3(1, 1, 1)));
+    vec4 v0 = grid_to_view * vec4(c, 1.0);
+#if CELL_VERTS == 6
+    vec4 v = grid_to_view * vec4(vec3(cell + corner(int(cell_offset[role].w))), 1.0);  // shared bit for bit
+#else
+    vec4 v = v0 + vec4(cell_offset[role].xy, 0.0, 0.0);
+#endif
+    vec4 clip = proj * v;
+    gl_Position = vec4(clip.xy, 0.0, clip.w);
+    f_local = cell_local[role].xyz;
+    f_planes = cell_plane_at[u];
+    f_central = dot(cell_weight_lo[u], slo) + dot(cell_weight_hi[u], shi);
+    f_kink = cell_kink_lo[parity] * slo + cell_kink_hi[parity] * shi;
+    f_plane_rate = cell_plane_rate[parity];
+    f_plane_inv_rate = cell_plane_inv_rate[parity];
+    f_rate = dot(cell_rate_lo[parity], slo) + dot(cell_rate_hi[parity], shi);
+#if N_CLIP > 0
+    f_front = vec3(v.xy, v0.z);
+#endif
 #elif defined(SILHOUETTE)
     // one triangle per tetrahedron: vertex role % 3 of the role / 3-th in drawing order
     int tet = role / 3, t = 5 * parity + tet, u = 3 * t + role - 3 * tet;

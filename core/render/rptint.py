@@ -53,18 +53,24 @@ from ..gpu import get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .errors import RenderError
-from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
-                     tf_texture, transfer_table, transparent_tets)
+from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
+                     sized_target, stage_timings, tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
                            ortho_pattern, perspective_defines, perspective_pattern)
+from .rptint_cell import INV_CAP, basis_cell
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
 from .rptint_order import Observer
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
+#: how orthographic DVR draws a cell (``RptintRenderer.ortho_dvr``)
+ORTHO_DVR = ("cell", "silhouette", "fan")
+#: optical depth D_f + D_b up to which psi may come from its series (rptint.frag psi_series:
+#: error below 2.2e-5 there)
+PSI_SERIES_MAX = 1.0
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -108,7 +114,8 @@ class RptintRenderer:
 
     def __init__(self, volume: RegularVolume, *, budget_bytes: int = 256 << 20,
                  max_image_pixels: int = 1 << 20, brick_cells: int = BRICK_CELLS,
-                 scalar_format: str = "auto", psi_resolution: int = 512, ctx=None):
+                 scalar_format: str = "auto", psi_resolution: int = 1024, fine_tables: bool = True,
+                 ctx=None):
         if not isinstance(volume, RegularVolume):
             what = type(volume).__name__
             raise RptintError(f"{getattr(volume, 'source', None) or getattr(volume, 'name', 'volume')}: "
@@ -131,7 +138,16 @@ class RptintRenderer:
         self._allocated: dict = {}
         self._programs: dict = {}
         self._vaos: dict = {}
-        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        #: HAPT's unfiltered tables (docs/benchmarks.md, "Making HAPT faster"): the TF resampled at
+        #: TF_FINE_SAMPLES points and psi (1024^2) looked up NEAREST; False: both filtered
+        self.fine_tables = bool(fine_tables)
+
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.fine_tables)
+        #: psi from its Taylor series instead of the table (rptint.frag psi_series: more exact than
+        #: the table's nearest entry, and cheaper) in the frames where every segment's optical
+        #: depth D_f + D_b is at most this (twice the TF's largest attenuation times the cells'
+        #: longest diagonal); 0: always the table
+        self.psi_series = PSI_SERIES_MAX
         self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
         self._tf_tex = None
         self._target = None
@@ -142,10 +158,12 @@ class RptintRenderer:
         self._ortho_key = None
         #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
         self.extra_defines: dict = {}
-        #: orthographic DVR draws one enclosing triangle per tetrahedron (:func:`basis_silhouette`,
-        #: ``SILHOUETTE`` in the shaders); False: the basis fans (13 vertices, up to 18 triangles
-        #: per cell), kept for 'iso' / 'dvr+iso' and comparisons (bench/rptint_bench.py)
-        self.silhouette = True
+        #: how orthographic DVR draws a cell (:data:`ORTHO_DVR`): 'cell' -- one triangle, the five
+        #: tetrahedra integrated per fragment (:mod:`.rptint_cell`, ``CELL`` in the shaders);
+        #: 'silhouette' -- one enclosing triangle per tetrahedron (:func:`basis_silhouette`);
+        #: 'fan' -- the basis fans (13 vertices, up to 18 triangles), also what 'iso' and
+        #: 'dvr+iso' draw; the others are kept for comparisons (bench/rptint_bench.py)
+        self.ortho_dvr = "cell"
         self.set_scalars(volume.scalars, volume.scalar_range)
 
     # ------------------------------------------------------------------ data
@@ -168,7 +186,8 @@ class RptintRenderer:
         levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
         self._brick_min = lo.astype(np.float64) / levels * a + b
         self._brick_max = hi.astype(np.float64) / levels * a + b
-        room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution)
+        room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution,
+                                                    TF_FINE_SAMPLES if self.fine_tables else 256)
         try:
             self.bricks = memory_bricks(self.dims, self.bytes_per_voxel, room, self.max_3d, self.brick_cells)
         except ValueError as exc:
@@ -178,10 +197,10 @@ class RptintRenderer:
             self._upload(self.bricks[0])
 
     @staticmethod
-    def fixed_bytes(image_pixels: int, psi_resolution: int = 512) -> int:
+    def fixed_bytes(image_pixels: int, psi_resolution: int = 1024, tf_samples: int = TF_FINE_SAMPLES) -> int:
         """GPU bytes besides the scalars: psi table, transfer function, both index patterns,
         the render target reserved for ``image_pixels``."""
-        return (psi_resolution ** 2 * 4 + 256 * 16 + image_pixels * 16
+        return (psi_resolution ** 2 * 4 + tf_samples * 16 + image_pixels * 16
                 + INSTANCE_CELLS * (PERSPECTIVE_INDICES + 2 * ORTHO_MAX_INDICES) * 4)
 
     def _upload(self, brick):
@@ -206,17 +225,21 @@ class RptintRenderer:
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
-                 n_cull: int, silhouette: bool = False):
-        key = (perspective, mode, integration, n_iso, n_clip, n_cull, silhouette,
+                 n_cull: int, path: str = "fan", cell_verts: int = 0, series: bool = False):
+        key = (perspective, mode, integration, n_iso, n_clip, n_cull, path, cell_verts, series,
                tuple(sorted(self.extra_defines.items())))
         if key in self._programs:
             return self._programs[key], self._vaos[key]
         defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull), **self.extra_defines}
+        if series:
+            defines["PSI_SERIES"] = 1
         if perspective:
             defines["PERSPECTIVE"] = 1
             defines.update(perspective_defines())
-        if silhouette:
+        if path == "silhouette":
             defines["SILHOUETTE"] = 1
+        elif path == "cell":
+            defines.update(CELL=1, CELL_VERTS=int(cell_verts))
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
         if mode != "dvr":
@@ -224,7 +247,7 @@ class RptintRenderer:
             if mode == "iso":
                 defines["ISO_ONLY"] = 1
         prog = load_program(self.ctx, vertex="rptint.vert", fragment="rptint.frag", defines=defines)
-        if silhouette:  # no index buffer: vertex 15 n + 3 t + k is corner k of tetrahedron t's triangle
+        if path in ("silhouette", "cell"):  # no index buffer: vertex 15 n + 3 t + k is corner k of tetrahedron t's triangle
             vao = self.ctx.vertex_array(prog, [])
         else:
             index = self._index_buffer(perspective)
@@ -378,20 +401,26 @@ class RptintRenderer:
             visible = np.ones(self._brick_min.shape, dtype=bool)
         plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=not persp)
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
-        silhouette = None
-        if basis is not None and mode == "dvr" and self.silhouette:
-            silhouette = basis_silhouette(g2v, camera.projection, basis)
+        path = "perspective" if persp else "fan" if mode != "dvr" else self.ortho_dvr
+        if path not in ("perspective",) + ORTHO_DVR:
+            raise RptintError(f"ortho_dvr must be one of {ORTHO_DVR}, got {path!r}")
+        tables = (basis_silhouette(g2v, camera.projection, basis) if path == "silhouette"
+                  else basis_cell(g2v, camera.projection) if path == "cell" else None)
+        verts_per_cell = SILHOUETTE_VERTS if path == "silhouette" else tables.n_vertices if path == "cell" else 0
 
         ctx = self.ctx
         prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull),
-                                  silhouette is not None)
-        if basis is not None and silhouette is None:
+                                  path, verts_per_cell if path == "cell" else 0,
+                                  self._psi_by_series(table, g2v))
+        if path == "fan":
             half = self._write_ortho_pattern(basis)
-        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
-        self._allocated["tf_texture"] = table.nbytes
+        self._tf_tex = (fine_tf_texture(ctx, table, self._tf_tex) if self.fine_tables
+                        else tf_texture(ctx, table, self._tf_tex))
+        tf_samples = self._tf_tex.size[0]
+        self._allocated["tf_texture"] = tf_samples * 16
         self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                           iso_colours, lt, silhouette)
-        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
+                           iso_colours, lt, path, tables)
+        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
 
@@ -414,8 +443,8 @@ class RptintRenderer:
                     cells = INSTANCE_CELLS if instances > 1 else n + (n % 2)
                     if persp:
                         vao.render(moderngl.TRIANGLES, vertices=cells * PERSPECTIVE_INDICES, instances=instances)
-                    elif silhouette is not None:
-                        vao.render(moderngl.TRIANGLES, vertices=cells * SILHOUETTE_VERTS, instances=instances)
+                    elif path != "fan":
+                        vao.render(moderngl.TRIANGLES, vertices=cells * verts_per_cell, instances=instances)
                     else:
                         per_cell = half // (INSTANCE_CELLS // 2)  # indices per cell pair
                         vao.render(moderngl.TRIANGLES, vertices=cells // 2 * per_cell,
@@ -435,10 +464,21 @@ class RptintRenderer:
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
             "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
             "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.bytes_per_voxel,
-            "triangles_per_cell": (None if basis is None else [5, 5] if silhouette is not None
+            "triangles_per_cell": (None if persp else [verts_per_cell // 3] * 2 if path != "fan"
                                    else [int(x) for x in basis.n_triangles]),
         })
         return frame.image, timings
+
+    def _psi_by_series(self, table, g2v) -> bool:
+        """Whether every segment of this frame has an optical depth D_f + D_b <= psi_series: twice
+        the largest attenuation times the longest diagonal of a cell in view space (a segment
+        lies inside one cell)."""
+        if self.psi_series <= 0:
+            return False
+        m = np.asarray(g2v, dtype=np.float64)[:3, :3]
+        diagonals = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1], [1, 1, -1]], dtype=np.float64) @ m.T
+        longest = float(np.linalg.norm(diagonals, axis=1).max())
+        return 2.0 * float(np.max(table[:, 3])) * longest <= self.psi_series
 
     def _check_eye(self, observer: Observer, clo, chi, plane_idx) -> None:
         """Refuse a perspective eye inside the drawn part of the grid (see the module docstring)."""
@@ -473,7 +513,7 @@ class RptintRenderer:
         return out
 
     def _set_uniforms(self, prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                      iso_colours, lt, silhouette=None):
+                      iso_colours, lt, path="fan", tables=None):
         def mat(m):
             return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
 
@@ -487,16 +527,16 @@ class RptintRenderer:
             prog["cull_plane"].write(np.asarray(cull, dtype=np.float32).tobytes())
         if view_planes:
             prog["clip_plane"].write(np.asarray(view_planes, dtype=np.float32).tobytes())
-        if silhouette is not None:
+        if path == "silhouette":
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
             off = np.zeros((30, 4))
-            off[:, :2] = silhouette.offset.reshape(30, 2)
-            for name, value in (("sil_offset", off), ("sil_planes", silhouette.planes),
-                                ("sil_weight", silhouette.scalar_weight), ("sil_side", silhouette.side),
-                                ("sil_gradient_z", silhouette.gradient_z)):
-                if name in prog:  # (a probe's fragment stage may leave some unused)
-                    prog[name].write(np.asarray(value, dtype=np.float32).tobytes())
-        elif basis is not None:
+            off[:, :2] = tables.offset.reshape(30, 2)
+            _write_uniforms(prog, {"sil_offset": off, "sil_planes": tables.planes,
+                                   "sil_weight": tables.scalar_weight, "sil_side": tables.side,
+                                   "sil_gradient_z": tables.gradient_z})
+        elif path == "cell":
+            self._set_cell_uniforms(prog, tables)
+        elif not camera.is_perspective:
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
             prog["weight_front"].write(basis.weight_front.reshape(10, 4).astype(np.float32).tobytes())
             prog["weight_back"].write(basis.weight_back.reshape(10, 4).astype(np.float32).tobytes())
@@ -520,6 +560,30 @@ class RptintRenderer:
             prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
 
+    @staticmethod
+    def _set_cell_uniforms(prog, cell) -> None:
+        n = cell.n_vertices
+        off = np.zeros((n, 4))
+        off[:, :2] = cell.offset
+        if cell.corner is not None:
+            off[:, 3] = cell.corner
+        local = np.zeros((n, 4))
+        local[:, :3] = cell.local
+        with np.errstate(divide="ignore"):
+            rate = cell.plane_rate
+            inv = np.where(np.abs(rate) > 0, 1.0 / np.where(rate == 0, 1.0, rate), INV_CAP)
+        inv = np.clip(inv, -INV_CAP, INV_CAP)
+        weight = cell.central_weight.reshape(2 * n, 8)
+        kink = cell.kink  # (2, 4, 8): k = K s; a mat4 is written column by column
+        _write_uniforms(prog, {
+            "cell_offset": off, "cell_local": local, "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
+            "cell_plane_inv_rate": inv, "cell_plane_rate": rate,
+            "cell_weight_lo": weight[:, :4], "cell_weight_hi": weight[:, 4:],
+            "cell_rate_lo": cell.central_rate[:, :4], "cell_rate_hi": cell.central_rate[:, 4:],
+            "cell_kink_lo": np.transpose(kink[:, :, :4], (0, 2, 1)),
+            "cell_kink_hi": np.transpose(kink[:, :, 4:], (0, 2, 1)),
+            "cell_inv_direction": cell.inv_direction, "cell_edge_on": cell.edge_on.astype(np.float64)})
+
     #: the renderer's own GL objects besides its programs and vertex arrays
     GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_ortho_index", "_persp_index", "_target")
 
@@ -534,6 +598,14 @@ class RptintRenderer:
         for name in self.GL_OBJECTS:
             setattr(self, name, None)
         self._texture_key = None
+
+
+def _write_uniforms(prog, values: dict) -> None:
+    """Write float32 arrays into the uniforms of ``prog`` that it uses (a bench probe's
+    fragment stage may leave some out)."""
+    for name, value in values.items():
+        if name in prog:
+            prog[name].write(np.ascontiguousarray(value, dtype=np.float32).tobytes())
 
 
 def render_rptint(volume, camera, tf, *, budget_bytes: int = 256 << 20, brick_cells: int = BRICK_CELLS,

@@ -498,8 +498,16 @@ def test_scalar_types_are_stored_exactly(values, bpv):
     grid = RegularVolume(dims=(6, 5, 7), spacing=(0.3, 0.35, 0.25), origin=(-0.8, -0.7, -0.75), scalars=raw)
     tf = TransferFunction.preset("hapt")
     cam = Camera.orbit(30, 20, size=48)
-    img, t = render_rptint(grid, cam, tf)
-    ref, _ = render_rptint(grid, cam, tf, scalar_format="float32")
+    # the linearly filtered tables: the unfiltered TF's nearest sample may flip by one fine step
+    # when a scalar moves by a rounding error (the stored values are what this test checks)
+    images = []
+    for fmt in ("auto", "float32"):
+        r = RptintRenderer(grid, scalar_format=fmt, fine_tables=False)
+        try:
+            images.append(r.render(cam, tf))
+        finally:
+            r.release()
+    (img, t), (ref, _) = images
     assert t["bytes_per_voxel"] == bpv
     assert np.abs(img - ref).max() < 2e-5
 
