@@ -28,7 +28,7 @@ clipped to the half box x <= 0.5 (the thesis's "tooth-"); Table 5.6's split as `
 CPU part: order, bricks, basis hexahedron, index pattern) vs ``draw_ms`` (GPU, finished).
 
     python bench/rptint_bench.py [--dataset neghip|synthetic] [--n 256] [--size 512] [--frames 10]
-        [--hapt-frames 10] [--no-hapt] [--no-vtk] [--no-reference]
+        [--hapt-frames 10] [--no-hapt] [--no-vtk] [--no-reference] [--variants before,silhouette,...]
 
 Prints one JSON line.
 """
@@ -93,6 +93,19 @@ def table55_row(name, vol, timings) -> dict:
             "render_pct": round(100 * draw / ms, 1), "frames": len(timings)}
 
 
+#: ``--variants``: RPTINT configurations besides the default (constructor keywords, attributes):
+#: ``before`` -- the renderer before issue 14's speed work (the basis fans, the linearly filtered
+#: 256-entry TF and 512^2 psi table); ``fan``, ``silhouette`` -- those orthographic paths with
+#: today's tables (core/render/rptint.py ORTHO_DVR); ``psi_table`` -- the cell path with psi from
+#: the table instead of its series
+VARIANTS = {
+    "before": ({"psi_resolution": 512, "fine_tables": False}, {"ortho_dvr": "fan", "psi_series": 0}),
+    "fan": ({}, {"ortho_dvr": "fan"}),
+    "silhouette": ({}, {"ortho_dvr": "silhouette"}),
+    "psi_table": ({}, {"psi_series": 0}),
+}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", choices=("neghip", "synthetic"), default="neghip")
@@ -104,6 +117,9 @@ def main(argv=None):
     ap.add_argument("--no-hapt", action="store_true")
     ap.add_argument("--no-vtk", action="store_true")
     ap.add_argument("--no-reference", action="store_true")
+    ap.add_argument("--variants", default="",
+                    help="extra RPTINT configurations interleaved with the others, comma-separated: "
+                         + ", ".join(VARIANTS))
     args = ap.parse_args(argv)
 
     from core.gpu import gl_info
@@ -130,6 +146,16 @@ def main(argv=None):
 
     r = RptintRenderer(grid, max_image_pixels=args.size * args.size)
     renders = {"rptint": lambda c: r.render(c, tf)}
+    variants = {}
+    for name in filter(None, args.variants.split(",")):
+        if name not in VARIANTS:
+            raise SystemExit(f"unknown variant {name!r}: one of {', '.join(VARIANTS)}")
+        ctor, attrs = VARIANTS[name]
+        v = RptintRenderer(grid, max_image_pixels=args.size * args.size, **ctor)
+        for key, value in attrs.items():
+            setattr(v, key, value)
+        variants[f"rptint_{name}"] = v
+        renders[f"rptint_{name}"] = (lambda rr: lambda c: rr.render(c, tf))(v)
     tets = None
     if not args.no_hapt:
         need = grid.n_tets * TET_BYTES
@@ -192,6 +218,14 @@ def main(argv=None):
             "cpu_ratio_of_medians": round(out["hapt"]["cpu_ms"] / float(np.median(
                 [t["cpu_ms"] for t in samples["rptint"][:n]])), 2),
             "hapt_gpu_bytes": samples["hapt"][0]["gpu_bytes"], "views": n}
+        for name in variants:
+            out[f"{name}_vs_hapt"] = {
+                "fps_ratio_of_medians": round(out["hapt"]["frame_ms"] / float(np.median(
+                    [t["frame_ms"] for t in samples[name][:n]])), 2),
+                "cpu_ratio_of_medians": round(out["hapt"]["cpu_ms"] / float(np.median(
+                    [t["cpu_ms"] for t in samples[name][:n]])), 2)}
+    for name in variants:
+        out[name]["triangles_per_cell"] = samples[name][0]["triangles_per_cell"]
     for name in vtk_procs:
         out[f"rptint_vs_{name}_fps"] = round(out[name]["frame_ms"] / out["rptint"]["frame_ms"], 3)
 
@@ -229,6 +263,8 @@ def main(argv=None):
     for p in vtk_procs.values():
         p.close()
     r.release()
+    for v in variants.values():
+        v.release()
     out.update(load.summary())
     print(json.dumps(out))
 

@@ -23,13 +23,23 @@ Per frame (the thesis's four steps):
    to the clipping box, the clipping plane and the near plane, and lights iso-surfaces by the
    grid's gradients (IPTINT's per-fragment crossings of the five tetrahedra's linear fields).
 
+Orthographic DVR (``ortho_dvr``, docs/benchmarks.md "RPTINT"): by default each cell is ONE
+triangle enclosing its projection and the fragment integrates the ray through the cell's five
+tetrahedra itself (:mod:`.rptint_cell`: up to three pieces, exact for the same piecewise-linear
+field), one blended fragment per cell crossed instead of one per tetrahedron; 'silhouette' draws
+one enclosing triangle per tetrahedron (:func:`.rptint_basis.basis_silhouette`), 'fan' the basis
+fans (what perspective's per-cell classification and the iso modes use). The TF and psi are
+looked up unfiltered as in HAPT, and psi comes from its Taylor series when every segment's optical
+depth is small enough (``psi_series``).
+
 Clipping (the thesis's clipping tool, extended): ``clip_box`` = per-axis fractions of the grid's
 extent (cells wholly outside are not drawn, cells across a face are cut exactly, per fragment);
 ``clip_plane`` = ``(normal, offset)`` in the volume's coordinates, removing ``normal . p >
 offset`` (ParaView's Clip default: the side the normal points to goes).
 
 Memory: scalars 1 byte per voxel (8-bit data), 2 (16-bit integers) or 4 (anything else), plus
-the psi table (1 MB), the transfer function, the index pattern (~250 KB) and the image. A grid
+the psi table (4 MB), the transfer function (256 KB resampled), the index patterns of the fan
+and perspective paths (~250 KB each, when used) and the image. A grid
 over ``budget_bytes`` is drawn by memory bricks (whole bricks plus a one-point apron), each
 uploaded and drawn in visibility order.
 
@@ -38,10 +48,10 @@ the grid is refused (:class:`RptintError` says how to get out: move the camera, 
 clipping box); cells with a corner behind the eye plane are not drawn (outside the view unless
 the near plane is closer than a cell to the eye), cells across the near plane are cut there.
 
-Why one module of about 550 lines (issue 15's ~500): it is the renderer class alone -- GL
+Why one module of about 600 lines (issue 15's ~500): it is the renderer class alone -- GL
 objects, per-frame uniforms and the draw loop over bricks; the thesis's stages already live in
-:mod:`.rptint_basis`, :mod:`.rptint_order` and the shaders, and splitting the class would scatter
-the GL state it owns.
+:mod:`.rptint_basis`, :mod:`.rptint_cell`, :mod:`.rptint_order` and the shaders, and splitting
+the class would scatter the GL state it owns.
 """
 from __future__ import annotations
 
@@ -58,8 +68,8 @@ from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_t
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
-                           ortho_pattern, perspective_defines, perspective_pattern)
-from .rptint_cell import INV_CAP, basis_cell
+                           ortho_pattern, perspective_defines, perspective_pattern, silhouette_uniforms)
+from .rptint_cell import basis_cell, cell_uniforms
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
 from .rptint_order import Observer
 
@@ -529,13 +539,9 @@ class RptintRenderer:
             prog["clip_plane"].write(np.asarray(view_planes, dtype=np.float32).tobytes())
         if path == "silhouette":
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
-            off = np.zeros((30, 4))
-            off[:, :2] = tables.offset.reshape(30, 2)
-            _write_uniforms(prog, {"sil_offset": off, "sil_planes": tables.planes,
-                                   "sil_weight": tables.scalar_weight, "sil_side": tables.side,
-                                   "sil_gradient_z": tables.gradient_z})
+            _write_uniforms(prog, silhouette_uniforms(tables))
         elif path == "cell":
-            self._set_cell_uniforms(prog, tables)
+            _write_uniforms(prog, cell_uniforms(tables))
         elif not camera.is_perspective:
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
             prog["weight_front"].write(basis.weight_front.reshape(10, 4).astype(np.float32).tobytes())
@@ -559,30 +565,6 @@ class RptintRenderer:
             prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
             prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
-
-    @staticmethod
-    def _set_cell_uniforms(prog, cell) -> None:
-        n = cell.n_vertices
-        off = np.zeros((n, 4))
-        off[:, :2] = cell.offset
-        if cell.corner is not None:
-            off[:, 3] = cell.corner
-        local = np.zeros((n, 4))
-        local[:, :3] = cell.local
-        with np.errstate(divide="ignore"):
-            rate = cell.plane_rate
-            inv = np.where(np.abs(rate) > 0, 1.0 / np.where(rate == 0, 1.0, rate), INV_CAP)
-        inv = np.clip(inv, -INV_CAP, INV_CAP)
-        weight = cell.central_weight.reshape(2 * n, 8)
-        kink = cell.kink  # (2, 4, 8): k = K s; a mat4 is written column by column
-        _write_uniforms(prog, {
-            "cell_offset": off, "cell_local": local, "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
-            "cell_plane_inv_rate": inv, "cell_plane_rate": rate,
-            "cell_weight_lo": weight[:, :4], "cell_weight_hi": weight[:, 4:],
-            "cell_rate_lo": cell.central_rate[:, :4], "cell_rate_hi": cell.central_rate[:, 4:],
-            "cell_kink_lo": np.transpose(kink[:, :, :4], (0, 2, 1)),
-            "cell_kink_hi": np.transpose(kink[:, :, 4:], (0, 2, 1)),
-            "cell_inv_direction": cell.inv_direction, "cell_edge_on": cell.edge_on.astype(np.float64)})
 
     #: the renderer's own GL objects besides its programs and vertex arrays
     GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_ortho_index", "_persp_index", "_target")

@@ -222,6 +222,14 @@ def basis_silhouette(grid_to_view: np.ndarray, projection: np.ndarray, basis: Ba
                            weight.reshape(2, 5, 3, 4), grad_z.reshape(2, 5, 4))
 
 
+def silhouette_uniforms(sil: BasisSilhouette) -> dict:
+    """The shaders' uniforms of the silhouette path (rptint.vert ``SILHOUETTE``): name -> array."""
+    off = np.zeros((30, 4))
+    off[:, :2] = sil.offset.reshape(30, 2)
+    return {"sil_offset": off, "sil_planes": sil.planes, "sil_weight": sil.scalar_weight,
+            "sil_side": sil.side, "sil_gradient_z": sil.gradient_z}
+
+
 def basis_indices(tests: np.ndarray) -> np.ndarray:
     """Ternary Truth Table indices of (M, 4) cross tests (signs; 0 exactly zero)."""
     s = np.sign(tests).astype(np.int64) + 1

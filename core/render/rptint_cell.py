@@ -204,3 +204,28 @@ def _parallelogram(xy: np.ndarray) -> np.ndarray:
         raise ValueError(f"an edge-on cube should project to a parallelogram, got {len(picks)} vertices")
     a, b, c, d = picks
     return np.array([a, b, c, a, c, d], dtype=np.int64)
+
+
+def cell_uniforms(cell: BasisCell) -> dict:
+    """The shaders' uniforms of the cell path (rptint.vert / rptint.frag ``CELL``): name -> float
+    array in the layout GLSL reads (vec4 rows; a mat4 column by column)."""
+    n = cell.n_vertices
+    off = np.zeros((n, 4))
+    off[:, :2] = cell.offset
+    if cell.corner is not None:
+        off[:, 3] = cell.corner
+    local = np.zeros((n, 4))
+    local[:, :3] = cell.local
+    rate = cell.plane_rate
+    with np.errstate(divide="ignore"):
+        inv = np.where(rate != 0, 1.0 / np.where(rate == 0, 1.0, rate), INV_CAP)
+    weight = cell.central_weight.reshape(2 * n, 8)
+    return {
+        "cell_offset": off, "cell_local": local, "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
+        "cell_plane_inv_rate": np.clip(inv, -INV_CAP, INV_CAP), "cell_plane_rate": rate,
+        "cell_weight_lo": weight[:, :4], "cell_weight_hi": weight[:, 4:],
+        "cell_rate_lo": cell.central_rate[:, :4], "cell_rate_hi": cell.central_rate[:, 4:],
+        # k = K s: the mat4 columns are K's columns
+        "cell_kink_lo": np.transpose(cell.kink[:, :, :4], (0, 2, 1)),
+        "cell_kink_hi": np.transpose(cell.kink[:, :, 4:], (0, 2, 1)),
+        "cell_inv_direction": cell.inv_direction, "cell_edge_on": cell.edge_on.astype(np.float64)}
