@@ -144,7 +144,9 @@ void main() {
         else if (at < 0.0) zf = -1e30;
     }
 #endif
-    if (zf <= zb) discard;
+    // the shading inside the branch, not after a discard: llvmpipe skips a branch no lane takes
+    // (the fragments of the triangle outside the hexagon), it runs code after a discard for all
+    if (zf > zb) {
 #ifdef FRAGMENT_FLOOR
     frag_colour = vec4(0.001 * vec3(zf, zb, f_central), 0.001);  // bench probe: no shading
     return;
@@ -156,13 +158,14 @@ void main() {
     float cb = max(zb, max(max(lo4.x, lo4.y), max(lo4.z, lo4.w)));
     float cf = min(zf, min(min(hi4.x, hi4.y), min(hi4.z, hi4.w)));
     vec4 F = tf_at(cell_field(zf)), B = tf_at(cell_field(zb));
-    if (cf <= cb) {  // one corner tetrahedron
-        frag_colour = integrate(F, B, zf - zb);
-        return;
-    }
+    // a ray that misses the central tetrahedron stays in one corner tetrahedron: the middle and
+    // back pieces get no length and add exactly nothing (psi = zeta = 1 at zero depth); no
+    // branch, whose two sides llvmpipe would both run
+    if (cf <= cb) { cf = zb; cb = zb; }
     vec4 C1 = tf_at(cell_field(cf)), C2 = tf_at(cell_field(cb));
     vec4 a = integrate(F, C1, zf - cf), b = integrate(C1, C2, cf - cb), c = integrate(C2, B, cb - zb);
     frag_colour = a + (1.0 - a.a) * (b + (1.0 - b.a) * c);
+    } else discard;
 #else
 #ifdef SILHOUETTE
     // front = the deepest front-facing face plane, back = the shallowest back-facing one; a
