@@ -151,7 +151,6 @@ class RptintRenderer:
         #: HAPT's unfiltered tables (docs/benchmarks.md, "Making HAPT faster"): the TF resampled at
         #: TF_FINE_SAMPLES points and psi (1024^2) looked up NEAREST; False: both filtered
         self.fine_tables = bool(fine_tables)
-
         self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.fine_tables)
         #: psi from its Taylor series instead of the table (rptint.frag psi_series: more exact than
         #: the table's nearest entry, and cheaper) in the frames where every segment's optical
@@ -257,7 +256,7 @@ class RptintRenderer:
             if mode == "iso":
                 defines["ISO_ONLY"] = 1
         prog = load_program(self.ctx, vertex="rptint.vert", fragment="rptint.frag", defines=defines)
-        if path in ("silhouette", "cell"):  # no index buffer: vertex 15 n + 3 t + k is corner k of tetrahedron t's triangle
+        if path in ("silhouette", "cell"):  # no index buffer: the vertex stage knows each vertex's role
             vao = self.ctx.vertex_array(prog, [])
         else:
             index = self._index_buffer(perspective)
