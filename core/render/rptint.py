@@ -23,13 +23,23 @@ Per frame (the thesis's four steps):
    to the clipping box, the clipping plane and the near plane, and lights iso-surfaces by the
    grid's gradients (IPTINT's per-fragment crossings of the five tetrahedra's linear fields).
 
+Orthographic DVR (``ortho_dvr``, docs/benchmarks.md "RPTINT"): by default each cell is ONE
+triangle enclosing its projection and the fragment integrates the ray through the cell's five
+tetrahedra itself (:mod:`.rptint_cell`: up to three pieces, exact for the same piecewise-linear
+field), one blended fragment per cell crossed instead of one per tetrahedron; 'silhouette' draws
+one enclosing triangle per tetrahedron (:func:`.rptint_basis.basis_silhouette`), 'fan' the basis
+fans (what perspective's per-cell classification and the iso modes use). The TF and psi are
+looked up unfiltered as in HAPT, and psi comes from its Taylor series when every segment's optical
+depth is small enough (``psi_series``).
+
 Clipping (the thesis's clipping tool, extended): ``clip_box`` = per-axis fractions of the grid's
 extent (cells wholly outside are not drawn, cells across a face are cut exactly, per fragment);
 ``clip_plane`` = ``(normal, offset)`` in the volume's coordinates, removing ``normal . p >
 offset`` (ParaView's Clip default: the side the normal points to goes).
 
 Memory: scalars 1 byte per voxel (8-bit data), 2 (16-bit integers) or 4 (anything else), plus
-the psi table (1 MB), the transfer function, the index pattern (~250 KB) and the image. A grid
+the psi table (4 MB), the transfer function (256 KB resampled), the index patterns of the fan
+and perspective paths (~250 KB each, when used) and the image. A grid
 over ``budget_bytes`` is drawn by memory bricks (whole bricks plus a one-point apron), each
 uploaded and drawn in visibility order.
 
@@ -38,10 +48,10 @@ the grid is refused (:class:`RptintError` says how to get out: move the camera, 
 clipping box); cells with a corner behind the eye plane are not drawn (outside the view unless
 the near plane is closer than a cell to the eye), cells across the near plane are cut there.
 
-Why one module of about 550 lines (issue 15's ~500): it is the renderer class alone -- GL
+Why one module of about 600 lines (issue 15's ~500): it is the renderer class alone -- GL
 objects, per-frame uniforms and the draw loop over bricks; the thesis's stages already live in
-:mod:`.rptint_basis`, :mod:`.rptint_order` and the shaders, and splitting the class would scatter
-the GL state it owns.
+:mod:`.rptint_basis`, :mod:`.rptint_cell`, :mod:`.rptint_order` and the shaders, and splitting
+the class would scatter the GL state it owns.
 """
 from __future__ import annotations
 
@@ -53,18 +63,24 @@ from ..gpu import get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .errors import RenderError
-from .common import (bind_tables, draw_back_to_front, psi_texture, sized_target, stage_timings,
-                     tf_texture, transfer_table, transparent_tets)
+from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
+                     sized_target, stage_timings, tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
-from .rptint_basis import (PERSPECTIVE_INDICES, basis_projection, ortho_pattern,
-                           perspective_defines, perspective_pattern)
+from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
+                           ortho_pattern, perspective_defines, perspective_pattern, silhouette_uniforms)
+from .rptint_cell import basis_cell, cell_uniforms
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
 from .rptint_order import Observer
 
 MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
+#: how orthographic DVR draws a cell (``RptintRenderer.ortho_dvr``)
+ORTHO_DVR = ("cell", "silhouette", "fan")
+#: optical depth D_f + D_b up to which psi may come from its series (rptint.frag psi_series:
+#: error below 2.2e-5 there)
+PSI_SERIES_MAX = 1.0
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -108,7 +124,8 @@ class RptintRenderer:
 
     def __init__(self, volume: RegularVolume, *, budget_bytes: int = 256 << 20,
                  max_image_pixels: int = 1 << 20, brick_cells: int = BRICK_CELLS,
-                 scalar_format: str = "auto", psi_resolution: int = 512, ctx=None):
+                 scalar_format: str = "auto", psi_resolution: int = 1024, fine_tables: bool = True,
+                 ctx=None):
         if not isinstance(volume, RegularVolume):
             what = type(volume).__name__
             raise RptintError(f"{getattr(volume, 'source', None) or getattr(volume, 'name', 'volume')}: "
@@ -131,7 +148,15 @@ class RptintRenderer:
         self._allocated: dict = {}
         self._programs: dict = {}
         self._vaos: dict = {}
-        self._psi_tex = psi_texture(self.ctx, self.psi_resolution)
+        #: HAPT's unfiltered tables (docs/benchmarks.md, "Making HAPT faster"): the TF resampled at
+        #: TF_FINE_SAMPLES points and psi (1024^2) looked up NEAREST; False: both filtered
+        self.fine_tables = bool(fine_tables)
+        self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.fine_tables)
+        #: psi from its Taylor series instead of the table (rptint.frag psi_series: more exact than
+        #: the table's nearest entry, and cheaper) in the frames where every segment's optical
+        #: depth D_f + D_b is at most this (twice the TF's largest attenuation times the cells'
+        #: longest diagonal); 0: always the table
+        self.psi_series = PSI_SERIES_MAX
         self._allocated["psi_texture"] = self.psi_resolution ** 2 * 4
         self._tf_tex = None
         self._target = None
@@ -142,6 +167,12 @@ class RptintRenderer:
         self._ortho_key = None
         #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
         self.extra_defines: dict = {}
+        #: how orthographic DVR draws a cell (:data:`ORTHO_DVR`): 'cell' -- one triangle, the five
+        #: tetrahedra integrated per fragment (:mod:`.rptint_cell`, ``CELL`` in the shaders);
+        #: 'silhouette' -- one enclosing triangle per tetrahedron (:func:`basis_silhouette`);
+        #: 'fan' -- the basis fans (13 vertices, up to 18 triangles), also what 'iso' and
+        #: 'dvr+iso' draw; the others are kept for comparisons (bench/rptint_bench.py)
+        self.ortho_dvr = "cell"
         self.set_scalars(volume.scalars, volume.scalar_range)
 
     # ------------------------------------------------------------------ data
@@ -164,7 +195,8 @@ class RptintRenderer:
         levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
         self._brick_min = lo.astype(np.float64) / levels * a + b
         self._brick_max = hi.astype(np.float64) / levels * a + b
-        room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution)
+        room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution,
+                                                    TF_FINE_SAMPLES if self.fine_tables else 256)
         try:
             self.bricks = memory_bricks(self.dims, self.bytes_per_voxel, room, self.max_3d, self.brick_cells)
         except ValueError as exc:
@@ -174,10 +206,10 @@ class RptintRenderer:
             self._upload(self.bricks[0])
 
     @staticmethod
-    def fixed_bytes(image_pixels: int, psi_resolution: int = 512) -> int:
+    def fixed_bytes(image_pixels: int, psi_resolution: int = 1024, tf_samples: int = TF_FINE_SAMPLES) -> int:
         """GPU bytes besides the scalars: psi table, transfer function, both index patterns,
         the render target reserved for ``image_pixels``."""
-        return (psi_resolution ** 2 * 4 + 256 * 16 + image_pixels * 16
+        return (psi_resolution ** 2 * 4 + tf_samples * 16 + image_pixels * 16
                 + INSTANCE_CELLS * (PERSPECTIVE_INDICES + 2 * ORTHO_MAX_INDICES) * 4)
 
     def _upload(self, brick):
@@ -202,14 +234,21 @@ class RptintRenderer:
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
-                 n_cull: int):
-        key = (perspective, mode, integration, n_iso, n_clip, n_cull, tuple(sorted(self.extra_defines.items())))
+                 n_cull: int, path: str = "fan", cell_verts: int = 0, series: bool = False):
+        key = (perspective, mode, integration, n_iso, n_clip, n_cull, path, cell_verts, series,
+               tuple(sorted(self.extra_defines.items())))
         if key in self._programs:
             return self._programs[key], self._vaos[key]
         defines = {"N_CLIP": int(n_clip), "N_CULL": int(n_cull), **self.extra_defines}
+        if series:
+            defines["PSI_SERIES"] = 1
         if perspective:
             defines["PERSPECTIVE"] = 1
             defines.update(perspective_defines())
+        if path == "silhouette":
+            defines["SILHOUETTE"] = 1
+        elif path == "cell":
+            defines.update(CELL=1, CELL_VERTS=int(cell_verts))
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
         if mode != "dvr":
@@ -217,8 +256,11 @@ class RptintRenderer:
             if mode == "iso":
                 defines["ISO_ONLY"] = 1
         prog = load_program(self.ctx, vertex="rptint.vert", fragment="rptint.frag", defines=defines)
-        index = self._index_buffer(perspective)
-        vao = self.ctx.vertex_array(prog, [], index_buffer=index, index_element_size=4)
+        if path in ("silhouette", "cell"):  # no index buffer: the vertex stage knows each vertex's role
+            vao = self.ctx.vertex_array(prog, [])
+        else:
+            index = self._index_buffer(perspective)
+            vao = self.ctx.vertex_array(prog, [], index_buffer=index, index_element_size=4)
         self._programs[key], self._vaos[key] = prog, vao
         return prog, vao
 
@@ -368,16 +410,26 @@ class RptintRenderer:
             visible = np.ones(self._brick_min.shape, dtype=bool)
         plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=not persp)
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
+        path = "perspective" if persp else "fan" if mode != "dvr" else self.ortho_dvr
+        if path not in ("perspective",) + ORTHO_DVR:
+            raise RptintError(f"ortho_dvr must be one of {ORTHO_DVR}, got {path!r}")
+        tables = (basis_silhouette(g2v, camera.projection, basis) if path == "silhouette"
+                  else basis_cell(g2v, camera.projection) if path == "cell" else None)
+        verts_per_cell = SILHOUETTE_VERTS if path == "silhouette" else tables.n_vertices if path == "cell" else 0
 
         ctx = self.ctx
-        prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull))
-        if basis is not None:
+        prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull),
+                                  path, verts_per_cell if path == "cell" else 0,
+                                  self._psi_by_series(table, g2v))
+        if path == "fan":
             half = self._write_ortho_pattern(basis)
-        self._tf_tex = tf_texture(ctx, table, self._tf_tex)
-        self._allocated["tf_texture"] = table.nbytes
+        self._tf_tex = (fine_tf_texture(ctx, table, self._tf_tex) if self.fine_tables
+                        else tf_texture(ctx, table, self._tf_tex))
+        tf_samples = self._tf_tex.size[0]
+        self._allocated["tf_texture"] = tf_samples * 16
         self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                           iso_colours, lt)
-        bind_tables(prog, self._tf_tex, len(table), self._psi_tex, self.psi_resolution)
+                           iso_colours, lt, path, tables)
+        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
 
@@ -400,6 +452,8 @@ class RptintRenderer:
                     cells = INSTANCE_CELLS if instances > 1 else n + (n % 2)
                     if persp:
                         vao.render(moderngl.TRIANGLES, vertices=cells * PERSPECTIVE_INDICES, instances=instances)
+                    elif path != "fan":
+                        vao.render(moderngl.TRIANGLES, vertices=cells * verts_per_cell, instances=instances)
                     else:
                         per_cell = half // (INSTANCE_CELLS // 2)  # indices per cell pair
                         vao.render(moderngl.TRIANGLES, vertices=cells // 2 * per_cell,
@@ -419,9 +473,21 @@ class RptintRenderer:
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
             "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
             "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.bytes_per_voxel,
-            "triangles_per_cell": None if basis is None else [int(x) for x in basis.n_triangles],
+            "triangles_per_cell": (None if persp else [verts_per_cell // 3] * 2 if path != "fan"
+                                   else [int(x) for x in basis.n_triangles]),
         })
         return frame.image, timings
+
+    def _psi_by_series(self, table, g2v) -> bool:
+        """Whether every segment of this frame has an optical depth D_f + D_b <= psi_series: twice
+        the largest attenuation times the longest diagonal of a cell in view space (a segment
+        lies inside one cell)."""
+        if self.psi_series <= 0:
+            return False
+        m = np.asarray(g2v, dtype=np.float64)[:3, :3]
+        diagonals = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1], [1, 1, -1]], dtype=np.float64) @ m.T
+        longest = float(np.linalg.norm(diagonals, axis=1).max())
+        return 2.0 * float(np.max(table[:, 3])) * longest <= self.psi_series
 
     def _check_eye(self, observer: Observer, clo, chi, plane_idx) -> None:
         """Refuse a perspective eye inside the drawn part of the grid (see the module docstring)."""
@@ -456,7 +522,7 @@ class RptintRenderer:
         return out
 
     def _set_uniforms(self, prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
-                      iso_colours, lt):
+                      iso_colours, lt, path="fan", tables=None):
         def mat(m):
             return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
 
@@ -470,7 +536,12 @@ class RptintRenderer:
             prog["cull_plane"].write(np.asarray(cull, dtype=np.float32).tobytes())
         if view_planes:
             prog["clip_plane"].write(np.asarray(view_planes, dtype=np.float32).tobytes())
-        if basis is not None:
+        if path == "silhouette":
+            prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
+            _write_uniforms(prog, silhouette_uniforms(tables))
+        elif path == "cell":
+            _write_uniforms(prog, cell_uniforms(tables))
+        elif not camera.is_perspective:
             prog["tet_corner"].write(basis.tet_corners.reshape(10, 4).astype(np.int32).tobytes())
             prog["weight_front"].write(basis.weight_front.reshape(10, 4).astype(np.float32).tobytes())
             prog["weight_back"].write(basis.weight_back.reshape(10, 4).astype(np.float32).tobytes())
@@ -508,6 +579,14 @@ class RptintRenderer:
         for name in self.GL_OBJECTS:
             setattr(self, name, None)
         self._texture_key = None
+
+
+def _write_uniforms(prog, values: dict) -> None:
+    """Write float32 arrays into the uniforms of ``prog`` that it uses (a bench probe's
+    fragment stage may leave some out)."""
+    for name, value in values.items():
+        if name in prog:
+            prog[name].write(np.ascontiguousarray(value, dtype=np.float32).tobytes())
 
 
 def render_rptint(volume, camera, tf, *, budget_bytes: int = 256 << 20, brick_cells: int = BRICK_CELLS,
