@@ -36,7 +36,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-from bench_common import LoadMonitor, data_file  # noqa: E402
+from bench_common import LoadMonitor, data_file, median_row, timed  # noqa: E402
 
 
 def _volume():
@@ -45,18 +45,6 @@ def _volume():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return load_tet_volume(str(data_file("bluntfinxyz.bin")), field="density").normalized()
-
-
-def _row(ts):
-    keys = [k for k in ("frame_ms", "sort_ms", "draw_ms", "readback_ms", "cpu_ms") if k in ts[0]]
-    return {k: round(float(np.median([t[k] for t in ts])), 1) for k in keys}
-
-
-def _timed(render, cam):
-    c0 = time.process_time()
-    img, t = render(cam)
-    t["cpu_ms"] = (time.process_time() - c0) * 1e3
-    return img, t
 
 
 def _f16_renderer(vol):
@@ -127,12 +115,12 @@ def in_process(frames: int) -> dict:
     first = {}
     for k in range(frames):
         for name, (size, render) in variants.items():
-            img, t = _timed(render, cams[size][k])
+            img, t = timed(render, cams[size][k])
             samples[name].append(t)
             if k == 0:
                 first[name] = img
     out = {"gl_renderer": gl_info()["gl_renderer"], "tetrahedra": vol.n_tets}
-    out.update({name: _row(ts) for name, ts in samples.items()})
+    out.update({name: median_row(ts) for name, ts in samples.items()})
     n_frag = fragments_per_frame(base, cams[512][0], tf)
     out["fragments"] = {"per_frame": n_frag,
                         "per_cell": round(n_frag / vol.n_tets, 1),
@@ -170,10 +158,10 @@ def child_frames(frames: int) -> dict:
     tf = TransferFunction.preset("hapt")
     r = HaptRenderer(vol)
     r.render(Camera.orbit(12.0, 20.0, size=512), tf)
-    ts = [_timed(lambda c: r.render(c, tf), Camera.orbit(30.0 + 36.0 * k, 20.0, size=512))[1]
+    ts = [timed(lambda c: r.render(c, tf), Camera.orbit(30.0 + 36.0 * k, 20.0, size=512))[1]
           for k in range(frames)]
     r.release()
-    return _row(ts)
+    return median_row(ts)
 
 
 def main(argv=None):

@@ -8,8 +8,11 @@ with VTK PT, so that each one's ratio to VTK is measured under the same load:
 
 A variant's KEY=VALUE pairs are GLSL defines handed to the renderer's ``extra_defines`` (bench
 probes and switches of the shaders), except ``integration`` / ``null`` (render arguments) and
-``silhouette=0|1`` (the renderer's attribute: orthographic DVR by silhouette or by the fan) and
-``psi_resolution=N`` (a constructor argument).
+``silhouette=0|1`` (the renderer's attribute: orthographic DVR by silhouette or by the fan),
+``silhouette_stage=vertex|geometry`` (where the silhouette triangles come from),
+``psi_resolution=N`` (a constructor argument) and ``blas_products=1`` (the per-frame dot products
+of the sort and the near plane as numpy matrix products, as before ``core.volume.camera.dot_rows``:
+OpenBLAS's worker thread then spins after each frame's sort; docs/benchmarks.md).
 Environment variables (``LP_NUM_THREADS``) are per process: run the bench once per setting.
 ``--variant hapt`` (no pairs) is the renderer as shipped. Image error of each variant against
 ``core.volume.reference`` on the first view (footprint PSNR, RGB over black); ``--reference-cache
@@ -30,12 +33,16 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-from bench_common import LoadMonitor  # noqa: E402
-from hapt_vs_vtk import _median_row, _timed, psnr, scene  # noqa: E402
+from bench_common import LoadMonitor, interleaved, median_row, vtk_ratios  # noqa: E402
+from hapt_vs_vtk import psnr, scene  # noqa: E402
 
 RENDER_KEYS = ("integration", "null")
+#: bench switches handled here
+SWITCHES = ("blas_products",)
 #: renderer attributes a variant may set (0 / 1)
 ATTRIBUTES = ("silhouette",)
+#: renderer attributes a variant may set to a word
+WORD_ATTRIBUTES = ("silhouette_stage",)
 #: HaptRenderer constructor arguments a variant may set (integers)
 CONSTRUCTOR = ("psi_resolution",)
 
@@ -45,15 +52,58 @@ def parse_variant(text: str):
     defines, render_kw, attributes, constructor = {}, {}, {}, {}
     for pair in filter(None, rest.split(",")):
         key, _, value = pair.partition("=")
-        if key in RENDER_KEYS:
+        if key in SWITCHES:
+            render_kw[key] = bool(int(value))
+        elif key in RENDER_KEYS:
             render_kw[key] = value
         elif key in ATTRIBUTES:
             attributes[key] = bool(int(value))
+        elif key in WORD_ATTRIBUTES:
+            attributes[key] = value
         elif key in CONSTRUCTOR:
             constructor[key] = int(value)
         else:
             defines[key] = value or 1
     return name, defines, render_kw, attributes, constructor
+
+
+def _blas_products():
+    """The matrix-product versions of the per-frame dot products (before ``dot_rows``), to be
+    patched in around one render: (module, name, function) triples."""
+    import core.render.hapt as hapt
+    from core.render.hapt_sort import depth_order
+    from core.volume.camera import Camera
+
+    def centroid_order_fast(centroids, camera):
+        c = np.asarray(centroids, dtype=np.float32)
+        if camera.is_perspective:
+            d = c - camera.eye.astype(np.float32)
+            return depth_order(-np.einsum("ij,ij->i", d, d))
+        return depth_order(c @ (-camera.view_direction).astype(np.float32))
+
+    def near_distances(self, points):
+        plane = self.near_plane()
+        return np.asarray(points, dtype=np.float64) @ plane[:3] + plane[3]
+
+    return [(hapt, "centroid_order_fast", centroid_order_fast), (Camera, "near_distances", near_distances)]
+
+
+def _render(r, tf, kw):
+    """``render(cam)`` of one variant: ``r.render`` with the variant's render arguments, and the
+    ``blas_products`` switch patched in for the call."""
+    kw = dict(kw)
+    patches = _blas_products() if kw.pop("blas_products", False) else []
+
+    def render(cam):
+        saved = [(obj, name, getattr(obj, name)) for obj, name, _ in patches]
+        for obj, name, fn in patches:
+            setattr(obj, name, fn)
+        try:
+            return r.render(cam, tf, **kw)
+        finally:
+            for obj, name, fn in saved:
+                setattr(obj, name, fn)
+    return render
 
 
 def main(argv=None):
@@ -82,39 +132,18 @@ def main(argv=None):
         for key, value in attributes.items():
             setattr(r, key, value)
         variants[name] = (r, render_kw)
-    renders = {name: (lambda c, r=r, kw=kw: r.render(c, tf, **kw)) for name, (r, kw) in variants.items()}
-    for render in renders.values():
-        render(warm_cam)
-    if vtk_proc is not None:
-        vtk_proc.frame(warm_cam)
-    samples = {k: [] for k in (*renders, "vtk_pt")}
-    per_view = {k: [] for k in renders}
-    images = {}
-    for rnd in range(args.rounds):
-        for k, cam in enumerate(cams):
-            first = rnd == 0 and k == 0
-            for name, render in renders.items():
-                img, t = _timed(render, cam)
-                samples[name].append(t)
-                if first:
-                    images[name] = img
-            if vtk_proc is not None:
-                t, _ = vtk_proc.frame(cam)
-                samples["vtk_pt"].append(t)
-                for name in renders:
-                    per_view[name].append(t["frame_ms"] / samples[name][-1]["frame_ms"])
-            load.sample()
+    renders = {name: _render(r, tf, kw) for name, (r, kw) in variants.items()}
+    samples, per_view, images = interleaved(renders, cams, warm_cam, vtk_proc, rounds=args.rounds, load=load)
+    images.pop("vtk_pt", None)
     out.update(load.summary())
     out["gl_renderer"] = gl_info()["gl_renderer"]
     for name, ts in samples.items():
         if ts:
-            out[name] = _median_row(ts)
+            out[name] = median_row(ts)
     if vtk_proc is not None:
         vtk_proc.close()
         for name in renders:
-            out[name]["ratio_over_vtk"] = round(out["vtk_pt"]["frame_ms"] / out[name]["frame_ms"], 3)
-            out[name]["ratio_per_view_median"] = round(float(np.median(per_view[name])), 3)
-            out[name]["cpu_ratio_vtk_over"] = round(out["vtk_pt"]["cpu_ms"] / out[name]["cpu_ms"], 3)
+            out[name].update(vtk_ratios(out[name], out["vtk_pt"], per_view[name]))
     cache = Path(args.reference_cache) if args.reference_cache else None
     if cache is not None and cache.is_file():
         ref = np.load(cache)

@@ -54,7 +54,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-from bench_common import LoadMonitor, data_file  # noqa: E402
+from bench_common import LoadMonitor, data_file, interleaved, median_row, vtk_ratios  # noqa: E402
 
 
 def psnr(img_rgb, ref_rgb, mask=None):
@@ -134,21 +134,6 @@ def scene(bench: str, args):
     return vol, tf, cams, warm_cam, out, vtk_proc
 
 
-def _median_row(ts: list) -> dict:
-    keys = [k for k in ("sort_ms", "filter_ms", "draw_ms", "render_ms", "finish_ms", "readback_ms",
-                        "frame_ms", "cpu_ms") if k in ts[0]]
-    row = {k: round(float(np.median([t[k] for t in ts])), 1) for k in keys}
-    row["n"] = len(ts)
-    return row
-
-
-def _timed(render, cam):
-    c0 = time.process_time()
-    img, t = render(cam)
-    t["cpu_ms"] = (time.process_time() - c0) * 1e3
-    return img, t
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("path", nargs="?", default=None, help="volume (default: sample_data/bluntfinxyz.bin)")
@@ -182,50 +167,27 @@ def main(argv=None):
     else:
         configs["null"] = (HaptRenderer(vol), {"null": True})
     renders = {name: (lambda c, r=r, kw=kw: r.render(c, tf, **kw)) for name, (r, kw) in configs.items()}
-    for render in renders.values():  # warm-up: compile, upload; a view of its own
-        render(warm_cam)
-    if vtk_proc is not None:
-        vtk_proc.frame(warm_cam)
-    samples = {k: [] for k in (*renders, "hapt_same_view", "vtk_pt", "vtk_pt_same_view")}
-    ratios = []
-    images = {}
-    for rnd in range(args.rounds):
-        for k, cam in enumerate(cams):
-            first = rnd == 0 and k == 0
-            for name, render in renders.items():
-                img, t = _timed(render, cam)
-                samples[name].append(t)
-                if first:
-                    images[name] = img
-                if name == "hapt":  # the same view again: the visibility order is reused
-                    samples["hapt_same_view"].append(_timed(render, cam)[1])
-            if vtk_proc is not None:
-                t, img = vtk_proc.frame(cam, image=first)
-                samples["vtk_pt"].append(t)
-                ratios.append(t["frame_ms"] / samples["hapt"][-1]["frame_ms"])
-                if first:
-                    images["vtk_pt"] = img
-                t2, img2 = vtk_proc.frame(cam, image=first)
-                samples["vtk_pt_same_view"].append(t2)
-                if first:
-                    out["vtk_pt_second_frame_max_abs"] = round(float(np.abs(img2 - img).max() * 255), 2)
-            load.sample()
+    # the same view again: HAPT reuses its visibility order, VTK re-sorts
+    samples, per_view, images = interleaved(renders, cams, warm_cam, vtk_proc, rounds=args.rounds, load=load,
+                                            again=("hapt",), vtk_again=True)
+    if "vtk_pt_same_view" in images:
+        out["vtk_pt_second_frame_max_abs"] = round(
+            float(np.abs(images.pop("vtk_pt_same_view") - images["vtk_pt"]).max() * 255), 2)
     out.update(load.summary())
     out["gl_renderer"] = gl_info()["gl_renderer"]
     out["gpu_bytes"] = hapt.gpu_bytes
     for name, ts in samples.items():
         if ts:
-            out[name] = _median_row(ts)
+            out[name] = median_row(ts)
     hapt_ms = out["hapt"]["frame_ms"]
     out["mtets_per_s"] = round(vol.n_tets / hapt_ms / 1e3, 3)
     out["draw_over_null"] = round(out["hapt"]["draw_ms"] / out["null"]["draw_ms"], 2)
     if vtk_proc is not None:
-        v = out["vtk_pt"]
-        out["frame_rate_ratio_hapt_over_vtk"] = round(v["frame_ms"] / hapt_ms, 3)
-        out["frame_rate_ratio_per_view_median"] = round(float(np.median(ratios)), 3)
-        out["frame_rate_ratio_without_readback"] = round(
-            (v["frame_ms"] - v["readback_ms"]) / (hapt_ms - out["hapt"]["readback_ms"]), 3)
-        out["cpu_ratio_vtk_over_hapt"] = round(v["cpu_ms"] / out["hapt"]["cpu_ms"], 3)
+        ratios = vtk_ratios(out["hapt"], out["vtk_pt"], per_view["hapt"])
+        out["frame_rate_ratio_hapt_over_vtk"] = ratios["ratio_over_vtk"]
+        out["frame_rate_ratio_per_view_median"] = ratios["ratio_per_view_median"]
+        out["frame_rate_ratio_without_readback"] = ratios["ratio_without_readback"]
+        out["cpu_ratio_vtk_over_hapt"] = ratios["cpu_ratio_vtk_over"]
         vtk_proc.close()
 
     if not args.no_reference:
