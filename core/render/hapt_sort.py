@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..volume.camera import dot_rows
 from .errors import HaptError
 
 SORTS = ("centroid", "exact")
@@ -58,5 +59,5 @@ def centroid_order_fast(centroids: np.ndarray, camera) -> np.ndarray:
         d = c - camera.eye.astype(np.float32)
         key = -np.einsum("ij,ij->i", d, d)  # - squared eye distance
     else:
-        key = c @ (-camera.view_direction).astype(np.float32)  # - depth, up to a constant
+        key = dot_rows(c, -camera.view_direction)  # - depth, up to a constant (no BLAS: dot_rows)
     return depth_order(key)

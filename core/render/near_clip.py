@@ -86,8 +86,7 @@ def split_near(positions: np.ndarray, tets: np.ndarray, camera) -> NearSplit | N
     """The cells of the mesh (``positions`` (N, 3), ``tets`` (M, 4)) that ``camera``'s near plane
     hides or cuts, and the pieces of the cut ones; None when every vertex is on the visible side
     (the common case: nothing to do)."""
-    plane = camera.near_plane()
-    hv = np.asarray(positions, dtype=np.float64) @ plane[:3] + plane[3]
+    hv = camera.near_distances(positions)
     if hv.min() >= 0.0:
         return None
     m = len(tets)

@@ -19,6 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def dot_rows(points: np.ndarray, vector) -> np.ndarray:
+    """``points`` (N, 3) dotted with ``vector`` (3,) row by row, in ``points``' dtype, as three
+    numpy multiply-adds rather than a matrix product: numpy's OpenBLAS runs a product this size
+    on its worker threads, which then spin for about 0.1 s waiting for more, taking a core from
+    llvmpipe's rasteriser threads every frame on a 2-core machine (docs/benchmarks.md, "Making
+    HAPT faster")."""
+    p = np.asarray(points)
+    v = np.asarray(vector, dtype=p.dtype)
+    return p[:, 0] * v[0] + p[:, 1] * v[1] + p[:, 2] * v[2]
+
+
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     """World->view matrix of a camera at ``eye`` looking at ``target``."""
     eye = np.asarray(eye, dtype=np.float64)
@@ -162,7 +173,7 @@ class Camera:
     def near_distances(self, points) -> np.ndarray:
         """Signed distances (N,) of world points to :meth:`near_plane` (>= 0: visible side)."""
         plane = self.near_plane()
-        return np.asarray(points, dtype=np.float64) @ plane[:3] + plane[3]
+        return dot_rows(np.asarray(points, dtype=np.float64), plane[:3]) + plane[3]
 
     def without_far_plane(self) -> np.ndarray:
         """The projection with the same near plane and none at the far end (clip z < w for

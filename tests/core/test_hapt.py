@@ -462,6 +462,24 @@ def test_fast_centroid_order_is_back_to_front_by_camera_depth(fov):
     assert np.allclose(depth[order], depth[ref], atol=1e-5)
 
 
+def test_row_dot_products_equal_the_matrix_product():
+    """Camera.near_distances and the centroid sort take their per-vertex / per-cell dot products
+    as three multiply-adds (core.volume.camera.dot_rows: no multithreaded BLAS call per frame):
+    the matrix product's values, in the points' dtype."""
+    from core.volume.camera import dot_rows
+
+    rng = np.random.default_rng(5)
+    for dtype, tol in ((np.float32, 1e-5), (np.float64, 1e-12)):
+        p = rng.standard_normal((20000, 3)).astype(dtype)
+        v = rng.standard_normal(3)
+        out = dot_rows(p, v)
+        assert out.dtype == dtype
+        np.testing.assert_allclose(out, p @ v.astype(dtype), rtol=tol, atol=tol)
+    cam = Camera.orbit(37, 23, fov=40.0, size=32)
+    plane = cam.near_plane()
+    np.testing.assert_allclose(cam.near_distances(p), p @ plane[:3] + plane[3], rtol=1e-12, atol=1e-12)
+
+
 def test_resident_cells_match_streamed_and_view_order_is_reused():
     vol = _x_field_grid(4)
     tf = TransferFunction.preset("hapt")
