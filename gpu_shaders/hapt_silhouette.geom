@@ -1,22 +1,9 @@
 #version 410
-// HAPT geometry stage, orthographic direct volume rendering by silhouette (thesis 3.4
-// "Projection"; the classification of appendix D as in hapt_dvr.geom, pt_classify.glsl).
-// Instead of the 3-4 triangles of the thick-vertex fan, ONE triangle covering the cell's
-// projection is emitted: its silhouette for classes 1, 3, 4; for class 2 (a quad a c b d, the
-// diagonals ab and cd crossing at X) the triangle with apex at the vertex farthest from X (by
-// the Radon weights, relative to its diagonal), its sides along the apex's two quad edges and its
-// base through the opposite vertex, parallel to the other diagonal: at most twice the quad's
-// area. The fragments outside the cell's projection find no segment (front above back: the ray
-// misses the cell) and are discarded (hapt.frag). In an orthographic view every face plane's view
-// depth and the linear scalar along a pixel's ray are affine in screen space, so each vertex
-// carries the depths of the four face planes (relative to vertex 0's depth) and the scalar at
-// that reference depth; the fragment stage (hapt.frag, SILHOUETTE) takes the front point on the
-// nearest-to-the-back of the front-facing planes and the back point on the nearest-to-the-front
-// of the back-facing ones: the same segment (scalar_front, scalar_back, thickness) as the fan
-// interpolates, exactly. Faces whose projection the classification snapped to a line
-// (COLLINEAR_PX: a zero test) are edge-on and bound nothing. Cells of (near) zero volume are
-// dropped (their segments have no length). Orthographic only: in perspective the plane depths
-// are not affine in screen space (hapt_dvr.geom serves perspective and 'dvr+iso').
+// HAPT geometry stage, orthographic direct volume rendering by silhouette: one point per sorted
+// cell in, the one triangle covering its projection out (hapt_silhouette.glsl says which
+// triangle and what its corners carry; hapt.frag, SILHOUETTE, takes each pixel's segment from
+// the face planes). The vertex-stage twin, hapt_silhouette.vert, draws the same triangles
+// without a geometry stage.
 layout(points) in;
 layout(triangle_strip, max_vertices = 3) out;
 
@@ -32,97 +19,21 @@ flat out vec4 f_side;  // +1: front-facing face, -1: back-facing, 0: edge-on
 flat out float f_gz;   // d scalar / d depth
 
 #include "pt_classify.glsl"
-
-vec4 c[4];
-float z[4];     // view depths minus z0
-float s0[4];    // each vertex's scalar moved along the ray to depth z0
-vec4 ext;       // each face plane's depth at its opposite vertex
-vec4 side;
-float gz;
-
-void put(int k) {
-    gl_Position = vec4(c[k].xy, 0.0, 1.0);
-    vec4 d = vec4(z[k]);
-    d[k] = ext[k];
-    f_planes = d;
-    f_scalar0 = s0[k];
-    f_side = side;
-    f_gz = gz;
-    EmitVertex();
-}
-
-// the point at parameter t on the line from vertex k towards vertex m (t = 1: vertex m); every
-// attribute is affine in screen space, so it is the same mix of the two vertices' values
-void put_on(int k, int m, float t) {
-    gl_Position = vec4(mix(c[k].xy, c[m].xy, t), 0.0, 1.0);
-    vec4 dk = vec4(z[k]), dm = vec4(z[m]);
-    dk[k] = ext[k];
-    dm[m] = ext[m];
-    f_planes = mix(dk, dm, t);
-    f_scalar0 = mix(s0[k], s0[m], t);
-    f_side = side;
-    f_gz = gz;
-    EmitVertex();
-}
+#include "hapt_silhouette.glsl"
 
 void main() {
     vec3 v[4];
-    vec2 p[4];
     float s[4];
     for (int i = 0; i < 4; ++i) {
         v[i] = tet[0].view_s[i].xyz;
         s[i] = tet[0].view_s[i].w;
-        c[i] = proj * vec4(v[i], 1.0);
-        p[i] = c[i].xy;  // orthographic: w = 1
     }
-    vec4 tests = projection_tests(p);
-    int code = ttt_code(tests);
-    int cls = code & 15;
-    if (cls == 0) return;
-    int q0 = (code >> 4) & 3, q1 = (code >> 6) & 3, q2 = (code >> 8) & 3, q3 = (code >> 10) & 3;
-    // depths relative to vertex 0 (the cell's size, not its distance, sets the rounding)
-    vec3 e1 = v[1] - v[0], e2 = v[2] - v[0], e3 = v[3] - v[0];
-    vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
-    float det = dot(e1, c23);  // 6 x signed volume
-    if (abs(det) <= 1e-6 * length(e1) * length(e2) * length(e3)) return;
-    // the scalar's gradient: [e1 e2 e3]^T g = (s1 - s0, s2 - s0, s3 - s0)
-    vec3 g = ((s[1] - s[0]) * c23 + (s[2] - s[0]) * c31 + (s[3] - s[0]) * c12) / det;
-    gz = g.z;
-    for (int i = 0; i < 4; ++i) {
-        z[i] = v[i].z - v[0].z;
-        s0[i] = s[i] - gz * z[i];
-    }
-    // face i (opposite vertex i): its normal's z and its plane depth above vertex i; test 3 - i
-    // of projection_tests is the projected area of face i (zero: snapped edge-on)
-    vec4 area = tests.wzyx;
-    for (int i = 0; i < 4; ++i) {
-        int a = (i + 1) & 3, b = (i + 2) & 3, cc = (i + 3) & 3;
-        vec3 n = cross(v[b] - v[a], v[cc] - v[a]);
-        if (dot(n, v[i] - v[a]) > 0.0) n = -n;  // outward
-        bool edge_on = area[i] == 0.0 || n.z == 0.0;
-        side[i] = edge_on ? 0.0 : sign(n.z);
-        // the plane through a with normal n at vertex i's (x, y)
-        ext[i] = edge_on ? z[i] : z[a] - dot(n.xy, v[i].xy - v[a].xy) / n.z;
-    }
-    if (cls == 1) {         // (t; a, b, c): the triangle a b c
-        put(q1); put(q2); put(q3);
-    } else if (cls == 2) {  // edges ab x cd: the quad a c b d, in one triangle
-        // X = (w_a a + w_b b) / (w_a + w_b) = (w_c c + w_d d) / (w_c + w_d), w = |Radon weight|;
-        // mu = |apex X| / |apex opposite|; scaling by 1 / mu about the apex takes X to the
-        // opposite vertex and the other diagonal's line through it
-        float lam[4] = float[4](tests.w, -tests.z, tests.y, -tests.x);
-        float wa = abs(lam[q0]), wb = abs(lam[q1]), wc = abs(lam[q2]), wd = abs(lam[q3]);
-        float mu_a = wb / (wa + wb), mu_c = wd / (wc + wd);
-        int apex = q0, u = q2, w = q3;
-        float mu = mu_a;
-        if (1.0 - mu_a > mu) { apex = q1; mu = 1.0 - mu_a; }
-        if (mu_c > mu) { apex = q2; u = q0; w = q1; mu = mu_c; }
-        if (1.0 - mu_c > mu) { apex = q3; u = q0; w = q1; mu = 1.0 - mu_c; }
-        put(apex); put_on(apex, u, 1.0 / mu); put_on(apex, w, 1.0 / mu);
-    } else if (cls == 3) {  // t on edge uw, z off: the triangle u w z
-        put(q1); put(q2); put(q3);
-    } else {                // t over t2: the triangle t z1 z2
-        put(q0); put(q2); put(q3);
+    if (!silhouette_setup(v, s)) return;
+    for (int k = 0; k < 3; ++k) {
+        silhouette_corner(k, gl_Position, f_planes, f_scalar0);
+        f_side = sil_side;
+        f_gz = sil_gz;
+        EmitVertex();
     }
     EndPrimitive();
 }

@@ -5,10 +5,13 @@ each; the vertex stage (``hapt.vert``) transforms the four vertices; the geometr
 classifies the projection with the four cross products and the Ternary Truth Table
 (:mod:`core.render.classification`), computes the thick vertex and its
 (scalar_front, scalar_back, thickness) and emits 1-4 triangles (``hapt_dvr.geom``), or marching
-tetrahedra iso-surface triangles (``hapt_iso.geom``); orthographic DVR emits the projection's
-silhouette alone instead, 1 triangle or 1 quad, with the face planes' depths, from which each
-fragment takes its segment exactly (``hapt_silhouette.geom``: half the triangles of the fan for
-the same fragments, the faster path on llvmpipe, docs/benchmarks.md); the fragment stage integrates the segment
+tetrahedra iso-surface triangles (``hapt_iso.geom``); orthographic DVR draws one triangle per cell
+covering its projection instead, with the face planes' depths, from which each fragment takes its
+segment exactly (``hapt_silhouette.glsl``: a third of the fan's triangles for the same
+fragments), and by default without a geometry stage: three vertices per cell, each vertex-stage
+invocation reading the cell from textures and writing its own corner (``hapt_silhouette.vert``,
+:mod:`core.render.hapt_textures`; ``silhouette_stage='geometry'``: one point per cell through
+``hapt_silhouette.geom``, the same triangles; docs/benchmarks.md); the fragment stage integrates the segment
 by partial pre-integration or PT averaging (``hapt.frag``), blended back to front
 (ONE, ONE_MINUS_SRC_ALPHA) into an RGBA32F target.
 
@@ -66,6 +69,7 @@ from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_t
                      set_viewport_uniform, sized_target, stage_timings, transfer_table)
 from .errors import HaptError
 from .hapt_sort import SORTS, centroid_order_fast, depth_order, sort_cells
+from .hapt_textures import TEXTURE_WIDTH_LOG2, CellTextures
 from .hapt_upload import RECORD_BYTES, CellRecords
 from .iso import MAX_ISO, parse_iso
 from .near_clip import SplitCache, expanded_order
@@ -81,9 +85,10 @@ FETCHES = ("attributes", "ssbo")
 DEFAULT_LIGHTING = (0.25, 0.75, 0.3, 32.0)
 
 
-#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core
-GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets"),
-               "ssbo": requires(430, "geometry_shaders", "float_targets", "storage_buffers")}
+#: GL needed per vertex-fetch path (core.gpu.requirements): 'attributes' runs on macOS's 4.1 core;
+#: integer textures: the cell texture of orthographic DVR without a geometry stage (hapt_textures)
+GL_REQUIRES = {"attributes": requires(410, "geometry_shaders", "float_targets", "integer_textures"),
+               "ssbo": requires(430, "geometry_shaders", "float_targets", "integer_textures", "storage_buffers")}
 
 
 class HaptRenderer:
@@ -99,7 +104,7 @@ class HaptRenderer:
                  max_image_pixels: int = 1024 * 1024, resident: bool | None = None, ctx=None):
         # GPU objects made before a failure (e.g. the budget check) are released, not leaked
         self._programs = {}
-        self._tf_tex = self._psi_tex = self._target = self.records = None
+        self._tf_tex = self._psi_tex = self._target = self.records = self._textures = None
         try:
             self._setup(volume, fetch, budget_bytes, psi_resolution, chunk_cells, max_image_pixels,
                         resident, ctx)
@@ -122,10 +127,17 @@ class HaptRenderer:
         self.fetch = fetch
         #: extra GLSL defines for every program (bench probes), set before the first render
         self.extra_defines: dict = {}
-        #: orthographic DVR emits each cell's silhouette (hapt_silhouette.geom, 1-2 triangles);
-        #: False: the thick-vertex fan of hapt_dvr.geom (3-4 triangles), kept for perspective,
-        #: 'dvr+iso' and comparisons (bench/hapt_variants.py)
+        #: orthographic DVR draws one triangle per cell covering its projection
+        #: (hapt_silhouette.glsl); False: the thick-vertex fan of hapt_dvr.geom (3-4 triangles),
+        #: kept for perspective, 'dvr+iso' and comparisons (bench/hapt_variants.py)
         self.silhouette = True
+        #: where the silhouette triangles come from: 'vertex' (hapt_silhouette.vert, three
+        #: vertices per cell read from textures, no geometry stage) or 'geometry'
+        #: (hapt_silhouette.geom, one point per cell); the same triangles and fragments. Streamed
+        #: records, and a mesh whose textures do not fit the budget or the context's largest
+        #: texture, are drawn through 'geometry'.
+        self.silhouette_stage = "vertex"
+        self._textures_fit = None
         # psi looked up unfiltered: its error is weighted by the colour change along the segment
         # (C = F (1 - zeta) + (B - F)(psi - zeta)), so the nearest of 1024^2 entries images as
         # well as the filtered 512^2 table (docs/benchmarks.md, "Making HAPT faster")
@@ -164,12 +176,32 @@ class HaptRenderer:
     def set_scalars(self, normalized_scalars: np.ndarray):
         """Replace the per-vertex normalised scalars (one frame of a time series)."""
         self.records.set_scalars(normalized_scalars)
+        if self._textures is not None:
+            self._textures.set_scalars(normalized_scalars)
 
     # ------------------------------------------------------------------ GL objects
+    def _vertex_stage(self, mode: str, null, perspective: bool) -> bool:
+        """Whether this draw is the silhouette from the vertex stage (:attr:`silhouette_stage`),
+        the cell textures made on first use (when they fit the budget and the context)."""
+        if not (self.silhouette and self.silhouette_stage == "vertex" and mode == "dvr"
+                and not perspective and not null and self.records.resident):
+            return False
+        if self._textures_fit is None:
+            self._textures_fit = CellTextures.fits(self.ctx, self.volume, self._budget_left())
+            if self._textures_fit:
+                self._textures = CellTextures(self.ctx, self.volume, self.records.scalars, self._allocated)
+        return self._textures_fit
+
+    def _budget_left(self) -> int:
+        """Bytes of the budget not allocated nor reserved (the TF texture and the render target
+        have their reserves whether allocated yet or not)."""
+        held = sum(v for k, v in self._allocated.items() if k not in ("tf_texture", "render_target"))
+        return self.budget_bytes - held - TF_FINE_SAMPLES * 16 - self._target_reserve
+
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
-                 n_iso: int = MAX_ISO):
+                 n_iso: int = MAX_ISO, vertex_stage: bool = False):
         silhouette = self.silhouette and mode == "dvr" and not perspective and not null
-        key = (mode, integration, null, perspective, silhouette) + (
+        key = (mode, integration, null, perspective, silhouette, vertex_stage) + (
             (n_iso,) if mode != "dvr" and not null else ())
         if key in self._programs:
             return self._programs[key], key
@@ -193,6 +225,13 @@ class HaptRenderer:
             geom, frag = "hapt_null.geom", "hapt.frag"
         elif mode == "iso":
             geom, frag = "hapt_iso.geom", "hapt_iso.frag"
+        elif silhouette and vertex_stage:
+            defines.update(SILHOUETTE=1, TEXTURE_WIDTH_LOG2=TEXTURE_WIDTH_LOG2)
+            defines.pop("GLSL_VERSION", None)  # textures only: GLSL 4.10 with either fetch
+            defines.pop("FETCH_SSBO", None)
+            self._programs[key] = load_program(self.ctx, vertex="hapt_silhouette.vert", fragment="hapt.frag",
+                                               defines=defines)
+            return self._programs[key], key
         elif silhouette:
             geom, frag = "hapt_silhouette.geom", "hapt.frag"
             defines["SILHOUETTE"] = 1
@@ -276,13 +315,22 @@ class HaptRenderer:
         # (not for surfaces alone: the GL clipper cuts those exactly)
         split = self.near_split(camera) if mode != "iso" else None
         ids = expanded_order(order, split)
-        records = self.records.upload_pieces(split)
+        persp = bool(camera.is_perspective)
+        vertex_stage = self._vertex_stage(mode, null, persp)
+        if vertex_stage:
+            records = None
+            self._textures.put_pieces(split, self.records.piece_vertices(split), self._budget_left())
+        else:
+            records = self.records.upload_pieces(split)
         t2 = time.perf_counter()
 
         ctx = self.ctx
-        persp = bool(camera.is_perspective)
-        prog, key = self._program(mode, integration, null, persp, len(iso_values))
-        vao = self.records.vertex_array(key, prog)
+        prog, key = self._program(mode, integration, null, persp, len(iso_values), vertex_stage)
+        if vertex_stage:
+            vao = self._textures.vertex_array(key, prog)
+            self._textures.bind(prog)
+        else:
+            vao = self.records.vertex_array(key, prog)
         self._tf_tex = fine_tf_texture(ctx, table, self._tf_tex)
         tf_samples = self._tf_tex.size[0]
         self._allocated["tf_texture"] = tf_samples * 16
@@ -309,14 +357,18 @@ class HaptRenderer:
                 if name in prog:
                     prog[name].write(data[:prog[name].array_length].tobytes())
             prog["lighting"].value = tuple(float(x) for x in lighting)
-        self.records.bind()
-        frame = draw_back_to_front(ctx, self._target_for(camera),
-                                   lambda: self.records.draw(vao, ids, records), background)
+        if vertex_stage:
+            draw = lambda: self._textures.draw(vao, ids)  # noqa: E731
+        else:
+            self.records.bind()
+            draw = lambda: self.records.draw(vao, ids, records)  # noqa: E731
+        frame = draw_back_to_front(ctx, self._target_for(camera), draw, background)
         timings = stage_timings(("sort_ms", "filter_ms", "draw_ms", "readback_ms"),
                                 (t0, t1, t2, frame.drawn, frame.read))
         timings.update({
             "cells_drawn": int(len(ids)),
             "sort_cached": sort_cached,
+            "vertex_stage_silhouette": vertex_stage,
             "chunks": frame.value,
             "gpu_bytes": self.gpu_bytes,
             "near_cut_cells": 0 if split is None else int(split.cut.sum()),
@@ -328,6 +380,9 @@ class HaptRenderer:
     def release(self):
         if self.records is not None:  # its vertex arrays go before the programs
             self.records.release()
+        if self._textures is not None:
+            self._textures.release()
+            self._textures = None
         for prog in self._programs.values():
             prog.release()
         self._programs.clear()

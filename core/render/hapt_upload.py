@@ -123,6 +123,11 @@ class CellRecords:
             self._allocate_vertices(grow)
 
     # ------------------------------------------------------------------ data
+    @property
+    def scalars(self) -> np.ndarray:
+        """The per-vertex normalised scalars of the records (float32)."""
+        return self._scalars
+
     def set_scalars(self, normalized_scalars: np.ndarray) -> None:
         """Replace the per-vertex normalised scalars (one frame of a time series)."""
         s = np.asarray(normalized_scalars, dtype=np.float32)
@@ -147,18 +152,26 @@ class CellRecords:
         self.smin = self._scalars[self.volume.tets].min(axis=1)
         self.smax = self._scalars[self.volume.tets].max(axis=1)
 
+    def piece_vertices(self, split):
+        """(S, 4, 4) float32: the four vertices (position, normalised scalar) of each near-plane
+        piece of ``split``; None when it cuts no cell."""
+        if split is None or not len(split.parent):
+            return None
+        verts = np.empty((len(split.parent), 4, 4), dtype=np.float32)
+        verts[..., :3] = split.piece_positions(self.volume.positions, self.volume.tets)
+        verts[..., 3] = split.interpolate(self._scalars, self.volume.tets)
+        return verts
+
     def upload_pieces(self, split):
         """The records of all near-plane pieces of ``split`` (None when it cuts no cell): (S, 4, 4)
         float32 vertices ('attributes'), or, for 'ssbo', (S, 4) int32 indices of their vertices,
         which are written to the vertex buffer after the mesh's. Resident: written after the
         mesh's records too."""
-        if split is None or not len(split.parent):
+        verts = self.piece_vertices(split)
+        if verts is None:
             return None
-        n = len(split.parent)
+        n = len(verts)
         self._room_for_pieces(n)
-        verts = np.empty((n, 4, 4), dtype=np.float32)
-        verts[..., :3] = split.piece_positions(self.volume.positions, self.volume.tets)
-        verts[..., 3] = split.interpolate(self._scalars, self.volume.tets)
         if self.fetch == "attributes":
             records = verts
         else:

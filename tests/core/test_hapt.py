@@ -485,6 +485,9 @@ def test_resident_cells_match_streamed_and_view_order_is_reused():
     tf = TransferFunction.preset("hapt")
     cam = Camera.orbit(30, 20, size=48)
     res = HaptRenderer(vol)
+    # the same stage on both (streamed records draw through the geometry stage; the vertex
+    # stage's triangles are compared with it to float rounding in their own test)
+    res.silhouette_stage = "geometry"
     streamed = HaptRenderer(vol, resident=False)
     assert res.resident and not streamed.resident
     assert res.gpu_bytes < res.budget_bytes
@@ -592,3 +595,104 @@ def test_fine_transfer_function_is_the_linear_filter_to_half_a_fine_step():
     step = np.abs(np.diff(table, axis=0)).max(axis=0) * 255.0 / (TF_FINE_SAMPLES - 1)
     assert np.all(np.abs(looked_up - exact) <= 0.5 * step + 1e-6)
     tex.release()
+
+
+# ------------------------------------------------------------------ silhouette without a geometry stage
+def _bluntfin():
+    import warnings
+    from pathlib import Path
+
+    from core.volume.io import load_tet_volume
+
+    root = Path(__file__).resolve().parents[2] / "sample_data"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reader reports the 77 zero-volume cells it dropped
+        return load_tet_volume(root / "bluntfinxyz.bin", q=root / "bluntfinq.bin", field="density").normalized()
+
+
+def _near_cut(base: Camera, near: float, far: float = 9.0) -> Camera:
+    """``base`` (orthographic) with its near plane at ``near`` (a clip start inside the data)."""
+    proj = base.projection.copy()
+    proj[2, 2], proj[2, 3] = -2.0 / (far - near), -(far + near) / (far - near)
+    return Camera(base.view, proj, base.width, base.height)
+
+
+def test_vertex_stage_silhouette_draws_the_geometry_stage_s_triangles():
+    """Orthographic DVR without a geometry stage (hapt_silhouette.vert: three vertices per cell,
+    the cell read from the vertex and cell textures of core/render/hapt_textures.py) draws the
+    triangles of hapt_silhouette.geom (both run hapt_silhouette.glsl): on the blunt fin the same
+    image to float rounding in both integrations, as close to the exact reference; after a time
+    step's new scalars; with an orthographic near plane inside the volume (pieces written after
+    the mesh, the textures grown for a plane that cuts more cells); and in a budget too small for
+    the textures, drawn through the geometry stage instead."""
+    from core.volume.reference import render_reference
+
+    vol = _bluntfin()
+    tf = TransferFunction.preset("hapt")
+    vs, gs = HaptRenderer(vol), HaptRenderer(vol)
+    gs.silhouette_stage = "geometry"
+    assert vs.silhouette_stage == "vertex"  # the default
+    try:
+        for cam, integration in ((Camera.orbit(30, 20, size=96), "psi"), (Camera.orbit(100, -35, size=80), "average")):
+            a, ta = vs.render(cam, tf, integration=integration)
+            b, tb = gs.render(cam, tf, integration=integration)
+            assert ta["vertex_stage_silhouette"] and not tb["vertex_stage_silhouette"]
+            assert a[..., 3].max() > 0.5
+            assert np.abs(a - b).max() < 2e-4, integration
+        cam = Camera.orbit(30, 20, size=96)
+        ref = render_reference(vol, cam, tf)
+        mask = ref[..., 3] > 0
+
+        def psnr(img):
+            return 10 * np.log10(1.0 / np.mean((img[..., :3] - ref[..., :3])[mask] ** 2))
+
+        img_vs, img_gs = vs.render(cam, tf)[0], gs.render(cam, tf)[0]
+        assert psnr(img_vs) >= max(psnr(img_gs) - 0.01, 69.0)
+        # a time step: the vertex texture is rewritten
+        s = vol.normalized_scalars[::-1].copy()
+        vs.set_scalars(s)
+        gs.set_scalars(s)
+        a, b = vs.render(cam, tf)[0], gs.render(cam, tf)[0]
+        assert np.abs(a - img_vs).max() > 0.05 and np.abs(a - b).max() < 2e-4
+    finally:
+        vs.release()
+        gs.release()
+
+    grid = _x_field_grid(12)
+    vs, gs = HaptRenderer(grid), HaptRenderer(grid)
+    gs.silhouette_stage = "geometry"
+    try:
+        base = Camera.orbit(-40, 30, size=48)
+        cut, held = [], []
+        for near in (4.0, 5.2):  # the grid spans about 3.8 .. 6.6 along the view
+            cam = _near_cut(base, near)
+            a, ta = vs.render(cam, tf)
+            b, tb = gs.render(cam, tf)
+            assert ta["vertex_stage_silhouette"] and ta["cells_drawn"] == tb["cells_drawn"]
+            assert a[..., 3].max() > 0.1 and np.abs(a - b).max() < 2e-4, near
+            cut.append(ta["near_cut_cells"])
+            held.append(vs.gpu_bytes)
+        assert 0 < cut[0] < cut[1] and held[0] < held[1]  # more pieces than the first room held
+    finally:
+        vs.release()
+        gs.release()
+
+    from core.render.common import TF_FINE_SAMPLES
+
+    small = HaptRenderer(grid, psi_resolution=64, max_image_pixels=48 * 48)
+    # the records, psi and the reserves for the TF and the target, and 1 KB more
+    budget = small.gpu_bytes + TF_FINE_SAMPLES * 16 + 48 * 48 * 16 + 1024
+    small.release()
+    tight = HaptRenderer(grid, psi_resolution=64, max_image_pixels=48 * 48, budget_bytes=budget)
+    roomy = HaptRenderer(grid, psi_resolution=64, max_image_pixels=48 * 48)
+    try:
+        assert tight.resident
+        cam = Camera.orbit(30, 20, size=48)
+        a, ta = tight.render(cam, tf)
+        b, tb = roomy.render(cam, tf)
+        assert not ta["vertex_stage_silhouette"] and tb["vertex_stage_silhouette"]
+        assert tight.gpu_bytes <= budget
+        assert np.abs(a - b).max() < 2e-4 and a[..., 3].max() > 0.1
+    finally:
+        tight.release()
+        roomy.release()
