@@ -49,8 +49,9 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-from bench_common import LoadMonitor, data_file  # noqa: E402
-from hapt_vs_vtk import _median_row as median_row, _timed, psnr  # noqa: E402  (the same protocol)
+from bench_common import LoadMonitor, data_file, median_row  # noqa: E402  (the same protocol)
+from bench_common import timed as _timed  # noqa: E402
+from hapt_vs_vtk import psnr  # noqa: E402
 
 #: (centre x, y, z, 1 / width^2, weight) of the synthetic field's Gaussians, on [-1, 1]^3
 BLOBS = ((0.3, -0.2, 0.1, 6.0, 1.0), (-0.45, 0.35, -0.2, 10.0, 0.8), (0.0, 0.5, 0.55, 14.0, 0.6),
