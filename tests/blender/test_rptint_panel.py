@@ -125,7 +125,9 @@ def test_render_animation_over_a_time_series_of_grids(scene, tmp_path):
     cam = _expected_camera(scene, obj, grid)
     tf = core.volume.transfer_function.TransferFunction.preset("hapt")
     exp, _ = core.render.rptint.render_rptint(grid, cam, tf)
-    np.testing.assert_allclose(bridge.array_from_image(bpy.data.images[obj.name]), exp, rtol=0, atol=1e-6)
+    # the add-on normalises the series itself (rounding-level scalar differences); RPTINT's unfiltered
+    # TF (16384 samples) and psi (1024^2) lookups turn those into at most a table step at a pixel
+    np.testing.assert_allclose(bridge.array_from_image(bpy.data.images[obj.name]), exp, rtol=0, atol=2e-4)
 
 
 def test_a_tetrahedral_volume_is_refused_and_the_image_kept(spx):

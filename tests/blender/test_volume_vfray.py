@@ -111,8 +111,10 @@ def test_vfray_animation_of_a_time_series(scene, tmp_path):
     for frame in (1, 2, 3):  # the frame handler renders each time step with the kept renderer
         scene.frame_set(frame)
         got = bridge.array_from_image(bpy.data.images[obj.name])
+        # rounding-level differences of the series' normalisation become at most one step of
+        # VF-Ray's unfiltered psi table (1024^2) at a pixel
         np.testing.assert_allclose(got, _vfray_image(obj, volume=series.frame(frame - 1).normalized()),
-                                   rtol=0, atol=1e-6)
+                                   rtol=0, atol=2e-4)
     out = tmp_path / "anim" / "vf_"
     with bpy.context.temp_override(object=obj, active_object=obj):
         assert bpy.ops.volsample.preview_render_animation(filepath=str(out)) == {"FINISHED"}
