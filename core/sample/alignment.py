@@ -102,38 +102,49 @@ class _HeightRaster:
         w, hit = locator.interpolate(heights, pts)
         w = np.where(hit, w, np.nan)
         self.grid = w.reshape(resolution, resolution)
+        # the bilinear patch of every cell, (c0, c1, c2, c3) with value c0 + c1 fx + c2 fy
+        # + c3 fx fy, on the grid padded with one ring of NaN cells: a point off the raster lands
+        # on a NaN cell, so lookups need no inside test
+        g = np.full((resolution + 2, resolution + 2), np.nan)
+        g[1:-1, 1:-1] = self.grid
+        v00, v01, v10, v11 = g[:-1, :-1], g[:-1, 1:], g[1:, :-1], g[1:, 1:]
+        self.table = np.stack([v00, v01 - v00, v10 - v00, v11 - v10 - v01 + v00],
+                              axis=-1).reshape(-1, 4)
 
-    def sample(self, u, v):
-        return self.sample_gradient(u, v, gradient=False)
-
-    def sample_gradient(self, u, v, gradient=True):
-        """Bilinear value and its exact (u, v) derivatives from the same four cells (NaN where a
-        cell is missing or outside the raster)."""
-        s = self.res / (2 * self.radius)
-        g = self.grid
+    def sample_moved(self, ca, sa, tu, tv, u, v, gradient=True):
+        """The raster at the points (u, v) moved by the rotation (cos, sin) = (ca, sa) and the
+        translation (tu, tv) (per-row parameters broadcast against the points): value, and with
+        ``gradient`` its (u, v) derivatives and the rotated points (ru, rv) (what the Jacobian of
+        the rigid motion needs).  Bilinear on the cell's four samples, NaN where one of them is
+        missing or the point is off the raster (the samples are the cell centres)."""
+        table = self.table
         n = self.res
-        x = (u + self.radius) * s - 0.5
-        y = (v + self.radius) * s - 0.5
-        inside = (x >= 0) & (y >= 0) & (x <= n - 1) & (y <= n - 1)
-        x0 = np.minimum(np.maximum(np.floor(x).astype(np.int64), 0), n - 2)
-        y0 = np.minimum(np.maximum(np.floor(y).astype(np.int64), 0), n - 2)
-        fx = np.minimum(np.maximum(x - x0, 0.0), 1.0)
-        fy = np.minimum(np.maximum(y - y0, 0.0), 1.0)
-        flat = g.reshape(-1)  # the four cells by flat index (one gather each, not a 2-D one)
-        i00 = y0 * n + x0
-        v00 = flat[i00]
-        v01 = flat[i00 + 1]
-        v10 = flat[i00 + n]
-        v11 = flat[i00 + (n + 1)]
-        top = v00 + (v01 - v00) * fx
-        bottom = v10 + (v11 - v10) * fx
-        val = top + (bottom - top) * fy
+        s = n / (2 * self.radius)
+        ru = ca * u - sa * v
+        rv = sa * u + ca * v
+        # continuous index on the padded grid (+1 cell); fmax / fmin send NaN to a padding cell
+        x = np.fmin(np.fmax(ru * s + ((tu + self.radius) * s + 0.5), 0.0), n + 0.5)
+        y = np.fmin(np.fmax(rv * s + ((tv + self.radius) * s + 0.5), 0.0), n + 0.5)
+        x0 = x.astype(np.intp)
+        y0 = y.astype(np.intp)
+        fx = x - x0
+        fy = y - y0
+        y0 *= n + 1
+        y0 += x0
+        c = np.take(table, y0, axis=0)
+        c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+        dy = c3 * fx
+        dy += c2
+        val = c1 * fx
+        val += c0
+        val += dy * fy
         if not gradient:
-            return np.where(inside, val, np.nan)
-        gx = ((v01 - v00) * (1 - fy) + (v11 - v10) * fy) * s
-        gy = (bottom - top) * s
-        bad = ~inside
-        return np.where(bad, np.nan, val), np.where(bad, np.nan, gx), np.where(bad, np.nan, gy)
+            return val
+        gx = c3 * fy
+        gx += c1
+        gx *= s
+        dy *= s
+        return val, gx, dy, ru, rv
 
 
 def _plane_fit(u, v, w):
@@ -180,23 +191,6 @@ def _map_points(u, v, alpha, tx, ty):
     return ca * u - sa * v + tx, sa * u + ca * v + ty
 
 
-def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False):
-    """Brute-force rotation only, around centre_angles (vectorised over targets x angles x points)."""
-    T = pts.shape[0]
-    offsets = np.arange(-half_width, half_width + 0.5 * step, step)
-    ang = centre_angles[:, None] + offsets[None, :]  # (T, A)
-    qu, qv = _map_points(pts[:, None, :, 0], pts[:, None, :, 1], ang[:, :, None], 0.0, 0.0)
-    diff = raster.sample(qu, qv) - heights[:, None, :]
-    ok = np.isfinite(diff) & valid[:, None, :]
-    cnt = ok.sum(axis=2)
-    if offset:  # the best height offset between the two, in closed form (its mean)
-        diff = diff - (np.where(ok, diff, 0.0).sum(axis=2) / np.maximum(cnt, 1))[:, :, None]
-    cost = np.where(cnt > 0, np.where(ok, diff * diff, 0.0).sum(axis=2) / np.maximum(cnt, 1), np.inf)
-    best = np.argmin(cost, axis=1)
-    found = np.isfinite(cost[np.arange(T), best])
-    return np.where(found, ang[np.arange(T), best], centre_angles), cost[np.arange(T), best]
-
-
 def _coarse_candidates(cost, angles, m):
     """The m lowest local minima (circular) of each target's coarse cost curve: (T, m) angles
     (repeats of the best when a curve has fewer minima)."""
@@ -210,55 +204,116 @@ def _coarse_candidates(cost, angles, m):
     return angles[order]
 
 
-def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3, start_translation=None,
-                  offset=False):
+# rows per block of the fine search: its temporaries stay near 64 KB (in cache, and below the
+# allocator's mmap threshold: full-size temporaries cost a page fault per 4 KB on every pass)
+_BLOCK_POINTS = 8192
+
+
+def _blocks(rows, points):
+    step = max(1, _BLOCK_POINTS // max(points, 1))
+    return [slice(i, min(i + step, rows)) for i in range(0, rows, step)]
+
+
+def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False):
+    """Brute-force rotation only, around centre_angles (vectorised over targets x angles x points,
+    in blocks of rows)."""
+    T, P = pts.shape[0], pts.shape[1]
+    offsets = np.arange(-half_width, half_width + 0.5 * step, step)
+    ang = centre_angles[:, None] + offsets[None, :]  # (T, A)
+    A = ang.shape[1]
+    h = np.where(valid, heights, np.nan)
+    u = np.ascontiguousarray(pts[:, :, 0])
+    v = np.ascontiguousarray(pts[:, :, 1])
+    ca, sa = np.cos(ang), np.sin(ang)
+    cost = np.empty((T, A))
+    for b in _blocks(T, A * P):
+        val = raster.sample_moved(ca[b, :, None], sa[b, :, None], 0.0, 0.0, u[b, None, :],
+                                  v[b, None, :], gradient=False)
+        val -= h[b, None, :]
+        bad = np.isnan(val)
+        cnt = P - np.count_nonzero(bad, axis=2)
+        val[bad] = 0.0
+        ss = np.einsum("tap,tap->ta", val, val)
+        if offset:  # the best height offset between the two, in closed form (its mean)
+            sm = val.sum(axis=2)
+            ss -= sm * sm / np.maximum(cnt, 1)
+        cost[b] = np.where(cnt > 0, ss / np.maximum(cnt, 1), np.inf)
+    best = np.argmin(cost, axis=1)
+    found = np.isfinite(cost[np.arange(T), best])
+    return np.where(found, ang[np.arange(T), best], centre_angles), cost[np.arange(T), best]
+
+
+def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3,
+                       start_translation=None, offset=False):
     """Gauss-Newton (Levenberg damped) on (alpha, t_u, t_v) per target, all targets at once:
     minimise sum over points of (w_e(R(alpha) p + t) - h_t(p))^2.  The translation absorbs the
     offset between the target centre vertex and the point that corresponds to the exemplar centre
-    (vertices of re-triangulated copies never sit at exactly corresponding places)."""
-    T = pts.shape[0]
+    (vertices of re-triangulated copies never sit at exactly corresponding places).
+
+    A step is kept when it does not raise the cost and keeps the translation within
+    ``raster.limit``.  A target whose step was refused would compute the same step again (nothing
+    changed), so it leaves the loop; the others are evaluated in blocks of rows, and the normal
+    equations of a block come from one batched product of (J, r) with itself."""
+    T, P = pts.shape[0], pts.shape[1]
     a = alphas.astype(np.float64).copy()
     tu = np.zeros(T) if start_translation is None else start_translation[:, 0].astype(np.float64).copy()
     tv = np.zeros(T) if start_translation is None else start_translation[:, 1].astype(np.float64).copy()
-    u, v = pts[:, :, 0], pts[:, :, 1]
+    u = np.ascontiguousarray(pts[:, :, 0])
+    v = np.ascontiguousarray(pts[:, :, 1])
+    h = np.where(valid, heights, np.nan)
 
-    def cost_of(a, tu, tv):
-        qu, qv = _map_points(u, v, a[:, None], tu[:, None], tv[:, None])
-        val, gx, gy = raster.sample_gradient(qu, qv)
-        r = val - heights
-        ok = np.isfinite(r) & valid
-        cnt = ok.sum(axis=1)
-        if offset:  # height offset eliminated in closed form (variable projection)
-            r = r - (np.where(ok, r, 0.0).sum(axis=1) / np.maximum(cnt, 1))[:, None]
-        cost = np.where(cnt > 0, np.where(ok, r * r, 0.0).sum(axis=1) / np.maximum(cnt, 1), np.inf)
-        return cost, r, ok, gx, gy
+    def evaluate(rows, a, tu, tv):
+        """cost (R,), normal matrix (R, 3, 3) and gradient J^T r (R, 3) at the given parameters."""
+        R = rows.shape[0]
+        cost, JJ, Jr = np.empty(R), np.empty((R, 3, 3)), np.empty((R, 3))
+        ca, sa = np.cos(a), np.sin(a)
+        for b in _blocks(R, P):
+            r = rows[b]
+            val, gx, gy, ru, rv = raster.sample_moved(ca[b, None], sa[b, None], tu[b, None],
+                                                      tv[b, None], u[r], v[r])
+            val -= h[r]
+            bad = np.isnan(val)
+            cnt = P - np.count_nonzero(bad, axis=1)
+            den = np.maximum(cnt, 1)
+            val[bad] = 0.0
+            if offset:  # height offset eliminated in closed form (variable projection)
+                val -= (val.sum(axis=1) / den)[:, None]
+                val[bad] = 0.0
+            B = np.empty((val.shape[0], 4, P))
+            np.multiply(gy, ru, out=B[:, 0])
+            rv *= gx
+            B[:, 0] -= rv
+            B[:, 1] = gx
+            B[:, 2] = gy
+            B[:, 3] = val
+            np.copyto(B[:, :3], 0.0, where=bad[:, None, :])
+            G = np.matmul(B, B.transpose(0, 2, 1))
+            jj, jr = G[:, :3, :3], G[:, :3, 3]
+            if offset:  # the offset's column projected out: J minus its mean over the used points
+                sj = B[:, :3].sum(axis=2)
+                jj = jj - sj[:, :, None] * sj[:, None, :] / den[:, None, None]
+                jr = jr - sj * (val.sum(axis=1) / den)[:, None]
+            JJ[b], Jr[b] = jj, jr
+            cost[b] = np.where(cnt > 0, G[:, 3, 3] / den, np.inf)
+        return cost, JJ, Jr
 
-    cost, r, ok, gx, gy = cost_of(a, tu, tv)
+    rows = np.arange(T)
+    cost, JJ, Jr = evaluate(rows, a, tu, tv)
     for _ in range(iterations):
-        ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
-        J = np.stack([gx * (-sa * u - ca * v) + gy * (ca * u - sa * v), gx, gy], axis=2)  # (T, P, 3)
-        use = ok & np.all(np.isfinite(J), axis=2)
-        Jz = np.where(use[:, :, None], J, 0.0)
-        if offset:  # the offset's column projected out: J minus its mean over the used points
-            mean_j = Jz.sum(axis=1) / np.maximum(use.sum(axis=1), 1)[:, None]
-            Jz = np.where(use[:, :, None], Jz - mean_j[:, None, :], 0.0)
-        rz = np.where(use, r, 0.0)
-        JJ = np.einsum("tpi,tpj->tij", Jz, Jz)
-        Jr = np.einsum("tpi,tp->ti", Jz, rz)
-        diag = np.einsum("tii->ti", JJ)
-        A = JJ + damping * (diag[:, :, None] * np.eye(3)) + 1e-18 * np.eye(3)
-        step = -np.linalg.solve(A, Jr[:, :, None])[:, :, 0]
+        if not rows.shape[0]:
+            break
+        # rows whose last step was rejected would repeat it: they are done (frozen)
+        jj, jr = JJ[rows], Jr[rows]
+        diag = np.einsum("tii->ti", jj)
+        A = jj + damping * (diag[:, :, None] * np.eye(3)) + 1e-18 * np.eye(3)
+        step = -np.linalg.solve(A, jr[:, :, None])[:, :, 0]
         step = np.where(np.isfinite(step), step, 0.0)
-        na, ntu, ntv = a + step[:, 0], tu + step[:, 1], tv + step[:, 2]
-        # keep the translation inside half the region (a guard against run-away steps)
-        shift = np.hypot(ntu, ntv)
-        too_far = shift > raster.limit
-        new_cost, nr, nok, ngx, ngy = cost_of(na, ntu, ntv)
-        better = (new_cost <= cost) & ~too_far
-        a = np.where(better, na, a)
-        tu = np.where(better, ntu, tu)
-        tv = np.where(better, ntv, tv)
-        cost = np.where(better, new_cost, cost)
-        b2 = better[:, None]
-        r, ok, gx, gy = np.where(b2, nr, r), np.where(b2, nok, ok), np.where(b2, ngx, gx), np.where(b2, ngy, gy)
+        na, ntu, ntv = a[rows] + step[:, 0], tu[rows] + step[:, 1], tv[rows] + step[:, 2]
+        near = np.hypot(ntu, ntv) <= raster.limit
+        rows, na, ntu, ntv = rows[near], na[near], ntu[near], ntv[near]
+        new_cost, nJJ, nJr = evaluate(rows, na, ntu, ntv)
+        better = new_cost <= cost[rows]
+        rows = rows[better]
+        a[rows], tu[rows], tv[rows], cost[rows] = na[better], ntu[better], ntv[better], new_cost[better]
+        JJ[rows], Jr[rows] = nJJ[better], nJr[better]
     return a, np.stack([tu, tv], axis=1), cost

@@ -14,6 +14,8 @@ from .exemplar import PropagationError
 
 __all__ = ["PatchLocator"]
 
+BIN_DENSITY = 8.0
+
 
 class PatchLocator:
     """Point location in a triangulated 2-D patch, vectorised with a uniform bin grid.
@@ -34,21 +36,10 @@ class PatchLocator:
         lo, hi = tri.min(axis=1), tri.max(axis=1)
         self.origin = lo.min(axis=0)
         extent = float(np.max(hi.max(axis=0) - self.origin))
-        self.nbins = int(max(1, min(512, np.sqrt(2.0 * f))))  # about one triangle per bin
+        self.nbins = int(max(1, min(512, np.sqrt(BIN_DENSITY * f))))
         self.cell = max(extent, 1e-300) / self.nbins * (1 + 1e-9)
         i0 = np.clip(np.floor((lo - self.origin) / self.cell).astype(np.int64), 0, self.nbins - 1)
         i1 = np.clip(np.floor((hi - self.origin) / self.cell).astype(np.int64), 0, self.nbins - 1)
-        wx = i1[:, 0] - i0[:, 0] + 1
-        counts = wx * (i1[:, 1] - i0[:, 1] + 1)
-        tri_id = np.repeat(np.arange(f), counts)
-        local = np.arange(tri_id.shape[0]) - np.repeat(np.cumsum(counts) - counts, counts)
-        wxr = wx[tri_id]
-        bx = i0[tri_id, 0] + local % wxr
-        by = i0[tri_id, 1] + local // wxr
-        b = by * self.nbins + bx
-        order = np.argsort(b, kind="stable")
-        self.bin_tris = tri_id[order]
-        self.bin_start = np.searchsorted(b[order], np.arange(self.nbins * self.nbins + 1))
         # barycentric transform: [l1, l2] = Minv @ (p - a)
         a = tri[:, 0]
         e1 = tri[:, 1] - a
@@ -59,6 +50,20 @@ class PatchLocator:
         self.a = a
         self.minv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], axis=1),
                               np.stack([-e1[:, 1], e1[:, 0]], axis=1)], axis=1) / det[:, None, None]
+        # one row per triangle for the point tests: a (2), Minv row-major (4)
+        self._rows = np.concatenate([a, self.minv.reshape(-1, 4)], axis=1)
+        # degenerate triangles never win a point (their score would be -inf): left out of the bins
+        wx = i1[:, 0] - i0[:, 0] + 1
+        counts = np.where(self.valid, wx * (i1[:, 1] - i0[:, 1] + 1), 0)
+        tri_id = np.repeat(np.arange(f), counts)
+        local = np.arange(tri_id.shape[0]) - np.repeat(np.cumsum(counts) - counts, counts)
+        wxr = wx[tri_id]
+        bx = i0[tri_id, 0] + local % wxr
+        by = i0[tri_id, 1] + local // wxr
+        b = by * self.nbins + bx
+        order = np.argsort(b, kind="stable")
+        self.bin_tris = tri_id[order]
+        self.bin_start = np.searchsorted(b[order], np.arange(self.nbins * self.nbins + 1))
         self._tree = None
 
     def weights(self, points):
@@ -74,33 +79,31 @@ class PatchLocator:
             b = g[pts, 1] * self.nbins + g[pts, 0]
             start = self.bin_start[b]
             cnt = self.bin_start[b + 1] - start
-            pair_pt = np.repeat(pts, cnt)
-            offs = np.arange(pair_pt.shape[0]) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            pair_tri = self.bin_tris[np.repeat(start, cnt) + offs]
-            d = p[pair_pt] - self.a[pair_tri]
-            l12 = np.einsum("kij,kj->ki", self.minv[pair_tri], d)
-            l0 = 1.0 - l12[:, 0] - l12[:, 1]
-            score = np.minimum(l0, np.minimum(l12[:, 0], l12[:, 1]))
-            score = np.where(self.valid[pair_tri], score, -np.inf)
-            # best triangle per point (the first of the highest score): the pairs of a point are
-            # contiguous (pair_pt is sorted), so a maximum per group, no sort
             busy = cnt > 0
-            group_size = cnt[busy]
-            if group_size.shape[0]:
-                starts = np.cumsum(group_size) - group_size
-                best = np.maximum.reduceat(score, starts)
-                top = np.flatnonzero(score == np.repeat(best, group_size))
-                group = np.repeat(np.arange(group_size.shape[0]), group_size)[top]
-                first = np.ones(top.shape[0], dtype=bool)
-                first[1:] = group[1:] != group[:-1]
-                sel = top[first]
-            else:
-                sel = np.zeros(0, dtype=np.int64)
+            pts, start, cnt = pts[busy], start[busy], cnt[busy]
+            # (point, triangle of its bin) pairs, a point's pairs contiguous
+            first = np.cumsum(cnt) - cnt
+            pair_pt = np.repeat(pts, cnt)
+            pair_tri = self.bin_tris[np.arange(pair_pt.shape[0]) + np.repeat(start - first, cnt)]
+            row = np.take(self._rows, pair_tri, axis=0)
+            dx = p[pair_pt, 0] - row[:, 0]
+            dy = p[pair_pt, 1] - row[:, 1]
+            l1 = row[:, 2] * dx + row[:, 3] * dy
+            l2 = row[:, 4] * dx + row[:, 5] * dy
+            l0 = 1.0 - l1 - l2
+            score = np.minimum(l0, np.minimum(l1, l2))
+            # best triangle per point (the first of the highest score): a maximum per group, no
+            # sort; the first top pair of each group by a search among the top pairs
+            sel = np.zeros(0, dtype=np.int64)
+            if first.shape[0]:
+                best = np.maximum.reduceat(score, first)
+                top = np.flatnonzero(score == np.repeat(best, cnt))
+                sel = top[np.searchsorted(top, first)]
             ok = score[sel] >= -self.tolerance
             sel = sel[ok]
             q = pair_pt[sel]
             corners[q] = self.faces[pair_tri[sel]]
-            bb = np.stack([l0[sel], l12[sel, 0], l12[sel, 1]], axis=1)
+            bb = np.stack([l0[sel], l1[sel], l2[sel]], axis=1)
             bb = np.clip(bb, 0.0, None)
             bary[q] = bb / bb.sum(axis=1, keepdims=True)
             hit[q] = True
