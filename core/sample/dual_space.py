@@ -201,6 +201,7 @@ class DualSpace:
     _vector_areas: object = field(default=None, init=False, repr=False, compare=False)
     _vertex_tree: object = field(default=None, init=False, repr=False, compare=False)
     _edge_adjacency: object = field(default=None, init=False, repr=False, compare=False)
+    _vertex_faces: object = field(default=None, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -414,6 +415,15 @@ class DualSpace:
 
             self._edge_adjacency = vertex_adjacency(self.faces, self.n_vertices)
         return self._edge_adjacency
+
+    def vertex_faces(self):
+        """``exemplar.vertex_faces`` of the cleaned mesh (the faces around each vertex, CSR
+        arrays), built once: a region's faces are found around it, not among every face."""
+        if self._vertex_faces is None:
+            from .exemplar import vertex_faces
+
+            self._vertex_faces = vertex_faces(self.faces, self.n_vertices)
+        return self._vertex_faces
 
     # ------------------------------------------------------------------ dual distances
     def descriptor_sq_norms(self) -> np.ndarray:

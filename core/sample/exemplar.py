@@ -58,6 +58,13 @@ def vertex_adjacency(faces, n_vertices) -> sp.csr_matrix:
     return m
 
 
+def vertex_faces(faces, n_vertices):
+    """The faces around each vertex, as CSR arrays (indptr (n + 1,), face ids by vertex)."""
+    f = np.asarray(faces, dtype=np.int64).ravel()
+    order = np.argsort(f, kind="stable")
+    return np.searchsorted(f[order], np.arange(n_vertices + 1)), order // 3
+
+
 def _connected_part(adjacency, ball, centre) -> np.ndarray:
     """The vertices of ``ball`` in the same edge-connected component as ``centre`` (within ball)."""
     ball = np.asarray(ball, dtype=np.int64)
@@ -150,10 +157,18 @@ def _balls(points, centres, radius, block=16, candidates=None):
     return out
 
 
-def _faces_inside(faces, vertex_set, n_vertices) -> np.ndarray:
+def _faces_inside(faces, vertex_set, n_vertices, incidence=None) -> np.ndarray:
+    """The faces with all three corners in vertex_set, in mesh order; ``incidence``
+    (``vertex_faces``) limits the test to the faces around the set."""
     inside = np.zeros(n_vertices, dtype=bool)
     inside[vertex_set] = True
     f = np.asarray(faces, dtype=np.int64)
+    if incidence is not None:
+        indptr, face_ids = incidence
+        vs = np.asarray(vertex_set, dtype=np.int64)
+        start, count = indptr[vs], indptr[vs + 1] - indptr[vs]
+        shift = np.repeat(start - (np.cumsum(count) - count), count)
+        f = f[np.unique(face_ids[np.arange(shift.shape[0]) + shift])]
     return f[inside[f].all(axis=1)]
 
 
@@ -171,11 +186,15 @@ def exemplar_vertex(positions, selection, active: int = -1, fallback: int = -1) 
     return int(chosen[np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1))])
 
 
-def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None) -> ExemplarRegion:
+def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None,
+                    candidates=None) -> ExemplarRegion:
     """Build the exemplar region: the vertices within ``radius`` (Euclidean, absolute units; default
     the heightmap radius eps) of ``centre`` that are edge-connected to it inside that ball, or
     exactly ``vertex_set`` when given (then the radius, unless given, is the largest distance of the
-    set from the centre; when centre is None the set vertex nearest the set's centroid is used)."""
+    set from the centre; when centre is None the set vertex nearest the set's centroid is used).
+    ``candidates``: a superset of the ball's vertices (for example from a k-d tree), tested by the
+    same distance; the space's ``vertex_faces`` (when it offers them) find the region's faces
+    around it instead of among every face."""
     V = np.asarray(space.vertices, dtype=np.float64)
     n = V.shape[0]
     F = np.asarray(space.faces, dtype=np.int64)
@@ -204,12 +223,18 @@ def exemplar_region(space, centre, radius=None, vertex_set=None, adjacency=None)
     radius = float(space.eps) if radius is None else float(radius)
     if not np.isfinite(radius) or radius <= 0:
         raise PropagationError(f"exemplar radius must be positive, got {radius!r}")
-    ball = np.flatnonzero(np.einsum("ij,ij->i", V - V[centre], V - V[centre]) <= radius * radius)
+    if candidates is None:
+        ball = np.flatnonzero(np.einsum("ij,ij->i", V - V[centre], V - V[centre]) <= radius * radius)
+    else:
+        cand = np.unique(np.asarray(candidates, dtype=np.int64))
+        d = V[cand] - V[centre]
+        ball = cand[np.einsum("ij,ij->i", d, d) <= radius * radius]
     if adjacency is None:
         vs = _region_parts(F, n, [ball], [centre])[0]
     else:
         vs = np.sort(_connected_part(adjacency, ball, centre))
-    faces = _faces_inside(F, vs, n)
+    cached = getattr(space, "vertex_faces", None)
+    faces = _faces_inside(F, vs, n, incidence=cached() if callable(cached) else None)
     if faces.shape[0] == 0:
         raise PropagationError(
             f"exemplar region around vertex {centre} (radius {radius:g}) has no whole triangle: the "

@@ -99,6 +99,11 @@ class _Local:
     vertices: np.ndarray
     faces: np.ndarray
     eps: float
+    vertex_faces: object = None  # the space's, when it keeps them
+
+
+_RASTER_CELLS = 96  # raster cells across the exemplar region (2 R)
+_SEARCH_POINTS = 64  # points per target in the multi-start stage of the fine search
 
 
 def _local_unit(radius) -> float:
@@ -146,7 +151,8 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     world_vertices = V
     unit = _local_unit(exemplar.radius)
     V = (V - V[exemplar.centre]) / unit
-    local_space = _Local(V, F, float(space.eps) / unit)
+    cached_faces = getattr(space, "vertex_faces", None)
+    local_space = _Local(V, F, float(space.eps) / unit, cached_faces if callable(cached_faces) else None)
     R = exemplar.radius / unit
     e_origin, e_axes = V[exemplar.centre], local_frame(space, exemplar.centre)[1]
     if frame == "region":
@@ -228,8 +234,15 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     # translation still find exemplar surface under them (values are still read from the region)
     plane = _plane_fit(e_uvw[:, 0], e_uvw[:, 1], e_uvw[:, 2])
     if align_margin > 0:
+        wide_candidates = None
+        if callable(cached_tree):  # the wide ball's candidates from the k-d tree, as for the targets
+            tree, t_origin, t_scale = cached_tree()
+            wide_candidates = tree.query_ball_point(
+                (world_vertices[exemplar.centre] - t_origin) / t_scale,
+                (1.0 + align_margin) * exemplar.radius / t_scale * (1 + 1e-6) + 1e-12)
         wide = exemplar_region(local_space, exemplar.centre, radius=(1.0 + align_margin) * R,
-                               adjacency=adjacency if adjacency is not None else graph)
+                               adjacency=adjacency if adjacency is not None else graph,
+                               candidates=wide_candidates)
         w_uvw = local_coordinates(V[wide.vertices], e_origin, e_axes)
         wide_id = -np.ones(n, dtype=np.int64)
         wide_id[wide.vertices] = np.arange(wide.vertices.shape[0])
@@ -242,12 +255,12 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     else:
         w_heights = w_uvw[:, 2] - (plane[0] + plane[1] * w_uvw[:, 0] + plane[2] * w_uvw[:, 1])
     raster = _HeightRaster(w_locator, w_heights, (1.0 + align_margin) * R,
-                           resolution=int(round(96 * (1.0 + align_margin))),
+                           resolution=int(round(_RASTER_CELLS * (1.0 + align_margin))),
                            limit=max(0.5, align_margin) * R)
     timings["raster_s"] = time.perf_counter() - t_raster
     t_fine = time.perf_counter()
     # stage 1: every target x every start at once (rows t * M + m) on a sparse point subsample
-    few, fvalid = _target_samples(uvw, owner, T, min(64, max_points))
+    few, fvalid = _target_samples(uvw, owner, T, min(_SEARCH_POINTS, max_points))
     fheights = (np.where(fvalid, few[:, :, 2], np.nan) if offset
                 else _plane_residual(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid))
     pts_m, valid_m, heights_m = (np.repeat(x, M, axis=0) for x in (few, fvalid, fheights))
