@@ -68,6 +68,19 @@ def default_region_radius(space) -> float:
     return float(eps)
 
 
+def _squared_distances(space, v) -> np.ndarray:
+    """s(v, v_j)^2 for every vertex j, float32, clamped at 0 (``dual_distances`` without the square
+    root: the same order, since the float64 square root of distinct float32 values stays
+    distinct).  NaN where a descriptor is NaN."""
+    d = np.asarray(space.descriptors)
+    sq_norms = getattr(space, "descriptor_sq_norms", None)
+    norms = sq_norms() if callable(sq_norms) else np.einsum("ij,ij->i", d, d)
+    q = d[v]
+    d2 = norms - 2.0 * (d @ q)
+    d2 += np.dot(q, q)
+    return np.maximum(d2, 0.0, out=d2)
+
+
 def dual_distances(space, vertex) -> np.ndarray:
     """s(vertex, v_j) for every vertex j (thesis eq 4.5): Euclidean distance of the descriptors.
 
@@ -78,13 +91,7 @@ def dual_distances(space, vertex) -> np.ndarray:
     containing NaN give NaN distances (they are never selected).
     """
     v = _check_vertex(space, vertex)
-    d = np.asarray(space.descriptors)
-    sq_norms = getattr(space, "descriptor_sq_norms", None)
-    norms = sq_norms() if callable(sq_norms) else np.einsum("ij,ij->i", d, d)
-    q = d[v]
-    d2 = norms - 2.0 * (d @ q) + np.dot(q, q)
-    out = np.sqrt(np.maximum(d2, 0.0), dtype=np.float64)
-    out[np.isnan(d2)] = np.nan
+    out = np.sqrt(_squared_distances(space, v), dtype=np.float64)
     out[v] = 0.0
     return out
 
@@ -167,6 +174,42 @@ def non_overlapping_centres(positions, order, region_radius, exclude=(), limit=N
     return order[np.asarray(accepted, dtype=np.int64)]
 
 
+def _sorted_chunks(key, first):
+    """The indices of the finite entries of ``key`` in increasing key order, as successive sorted
+    chunks.  The first holds about ``first`` of them: those at most the first-th smallest of a
+    strided sample of 4,096 keys (one comparison pass instead of a partition of every key);
+    the rest follow in chunks four times larger each, each from one argpartition of what is
+    left."""
+    n = key.shape[0]
+    step = max(1, n // 4096)
+    sample = key[::step]
+    r = min(sample.shape[0] - 1, -(-int(first) // step))
+    t = np.partition(sample, r)[r]
+    head = np.flatnonzero(key <= t)
+    if head.shape[0] > 4 * first:  # many equal keys (flat parts): partition instead
+        head = np.argpartition(key, first - 1)[:first] if n > first else np.arange(n)
+        rest = None if n <= first else np.setdiff1d(np.arange(n), head, assume_unique=True)
+    else:
+        rest = False  # everything above t, found when needed
+    size = 4 * max(int(first), head.shape[0])
+    while True:
+        head = head[np.argsort(key[head])]
+        finite = np.count_nonzero(np.isfinite(key[head]))
+        yield head[:finite]
+        if finite < head.shape[0]:
+            return
+        if rest is False:
+            rest = np.flatnonzero(key > t)
+        if rest is None or not rest.shape[0]:
+            return
+        if rest.shape[0] > size:
+            part = np.argpartition(key[rest], size - 1)
+            head, rest = rest[part[:size]], rest[part[size:]]
+        else:
+            head, rest = rest, None
+        size *= 4
+
+
 def similar_regions(space, vertex, threshold=None, k=None, region_radius=None) -> SimilarRegions:
     """Dual neighbours of ``vertex`` whose primal regions do not overlap (thesis 4.1, 5.2).
 
@@ -184,50 +227,39 @@ def similar_regions(space, vertex, threshold=None, k=None, region_radius=None) -
     if not np.isfinite(radius) or radius <= 0:
         raise QueryError(f"region radius must be positive, got {region_radius!r}")
     positions = np.asarray(space.vertices)
-    dist = dual_distances(space, v)
-    dist[v] = np.inf
     if threshold is not None:
         tau = float(threshold)
         if not np.isfinite(tau) or tau < 0:
             raise QueryError(f"threshold must be a non-negative number, got {threshold!r}")
+        dist = dual_distances(space, v)
+        dist[v] = np.inf
         cand = np.flatnonzero(dist < tau)
         cand = cand[np.argsort(dist[cand], kind="stable")]
         centres = non_overlapping_centres(positions, cand, radius, exclude=[v])
+        distances = dist[centres]
     else:
         k = int(k)
         if k < 1:
             raise QueryError(f"k must be at least 1, got {k}")
-        # walk the candidates in sorted, geometrically growing chunks, carrying the accepted
-        # centres: only the prefix that is needed gets sorted (argpartition); the first two
-        # chunks come from one partition with two pivots (the second is needed in most queries)
+        # the candidates in increasing dual distance (squared: the same order, no square root
+        # over every vertex), as sorted chunks (only the prefix that is needed gets sorted),
+        # walked in short blocks that carry the accepted centres: each acceptance then passes
+        # over one block, not over a whole chunk
+        d2 = _squared_distances(space, v)
+        d2[v] = np.inf
+        d2[np.isnan(d2)] = np.inf
         centres = np.zeros(0, dtype=np.int64)
-        chunk = max(4096, 64 * k)
-        remaining = np.flatnonzero(np.isfinite(dist))
-        heads, split = [], 5 * chunk
-        if remaining.shape[0] > split:
-            part = np.argpartition(dist[remaining], [chunk - 1, split - 1])
-            heads = [remaining[part[:chunk]], remaining[part[chunk:split]]]
-            rest, remaining = remaining, None
-            chunk *= 16
-        while centres.shape[0] < k and (heads or remaining is None or remaining.shape[0]):
-            if heads:
-                head = heads.pop(0)
-            else:
-                if remaining is None:  # the rest of the two-pivot partition, when needed
-                    remaining = rest[part[split:]]
-                    if not remaining.shape[0]:
-                        break
-                take = min(chunk, remaining.shape[0])
-                if take < remaining.shape[0]:
-                    part_r = np.argpartition(dist[remaining], take - 1)
-                    head, remaining = remaining[part_r[:take]], remaining[part_r[take:]]
-                else:
-                    head, remaining = remaining, remaining[:0]
-                chunk *= 4
-            head = head[np.argsort(dist[head], kind="stable")]
-            more = non_overlapping_centres(positions, head, radius,
-                                           exclude=np.concatenate([[v], centres]),
-                                           limit=k - centres.shape[0])
-            centres = np.concatenate([centres, more])
+        block = max(2048, 32 * k)
+        for head in _sorted_chunks(d2, 5 * max(4096, 64 * k)):
+            for b0 in range(0, head.shape[0], block):
+                more = non_overlapping_centres(positions, head[b0:b0 + block], radius,
+                                               exclude=np.concatenate([[v], centres]),
+                                               limit=k - centres.shape[0])
+                centres = np.concatenate([centres, more])
+                if centres.shape[0] >= k:
+                    break
+            if centres.shape[0] >= k:
+                break
+        distances = np.sqrt(d2[centres], dtype=np.float64)  # = dual_distances(space, v)[centres]
     return SimilarRegions(exemplar=v, centres=centres.astype(np.int64),
-                          distances=dist[centres].astype(np.float64), region_radius=radius)
+                          distances=distances.astype(np.float64), region_radius=radius)

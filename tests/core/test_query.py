@@ -62,6 +62,38 @@ def test_k_larger_than_the_prefix_chunk():
     assert np.array_equal(res.centres, ref)
 
 
+def test_k_query_walks_past_the_first_chunk():
+    # descriptors that follow the position: the most similar vertices crowd around the exemplar
+    # and suppress each other, so the greedy has to read far past the first sorted chunk
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(0, 10, (60000, 3))
+    desc = np.concatenate([pos, 0.05 * rng.normal(size=(60000, 5))], axis=1).astype(np.float32)
+    s = types.SimpleNamespace(vertices=pos, descriptors=desc, eps=1.0)
+    res = similar_regions(s, 0, k=80)
+    d = dual_distances(s, 0)
+    order = np.argsort(np.where(np.arange(len(d)) == 0, np.inf, d), kind="stable")
+    acc = [0]
+    for i in order:
+        if np.min(np.linalg.norm(pos[acc] - pos[i], axis=1)) >= 2.0:
+            acc.append(int(i))
+            if len(acc) == 81:
+                break
+    assert np.array_equal(res.centres, acc[1:])
+    assert np.max(np.searchsorted(np.sort(d), res.distances)) > 5 * 64 * 80  # past the first chunk
+
+
+def test_k_query_with_many_equal_descriptors():
+    # a flat sheet's vertices share one descriptor: the ties take the partition path
+    s = fake_space(n=30000)
+    s.descriptors[:25000] = 0.0
+    res = similar_regions(s, 10, k=30, region_radius=0.3)
+    assert len(res) == 30 and np.all(np.diff(res.distances) >= 0)
+    allc = np.concatenate([[10], res.centres])
+    pd = np.linalg.norm(s.vertices[allc][:, None] - s.vertices[allc][None], axis=2)
+    assert np.all(pd[np.triu_indices(len(allc), 1)] >= 2 * 0.3)
+    assert np.all(res.distances == 0.0)  # the equal ones come first
+
+
 def test_colours_blue_to_red():
     d = np.array([0.0, 1.0, 2.0, 3.0, np.nan, 4.0])
     c = distance_colours(d)
