@@ -99,7 +99,7 @@ class _HeightRaster:
         c = (np.arange(resolution) + 0.5) / resolution * 2 - 1
         uu, vv = np.meshgrid(c * radius, c * radius)
         pts = np.stack([uu.ravel(), vv.ravel()], axis=1)
-        w, hit = locator.interpolate(heights, pts)
+        w, hit = locator.interpolate(heights, pts, nearest=False)  # misses are NaN here
         w = np.where(hit, w, np.nan)
         self.grid = w.reshape(resolution, resolution)
         # the bilinear patch of every cell, (c0, c1, c2, c3) with value c0 + c1 fx + c2 fy

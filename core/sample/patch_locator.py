@@ -66,7 +66,9 @@ class PatchLocator:
         self.bin_start = np.searchsorted(b[order], np.arange(self.nbins * self.nbins + 1))
         self._tree = None
 
-    def weights(self, points):
+    def weights(self, points, nearest=True):
+        """(corners, barycentric, hit) of every point; ``nearest`` False leaves the points
+        outside every triangle without the nearest-vertex fallback (corners 0, weights 0)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         m = p.shape[0]
         corners = np.zeros((m, 3), dtype=np.int64)
@@ -107,7 +109,7 @@ class PatchLocator:
             bb = np.clip(bb, 0.0, None)
             bary[q] = bb / bb.sum(axis=1, keepdims=True)
             hit[q] = True
-        miss = np.flatnonzero(~hit)
+        miss = np.flatnonzero(~hit) if nearest else np.zeros(0, dtype=np.int64)
         if miss.shape[0]:
             if self._tree is None:
                 used = np.unique(self.faces)
@@ -118,8 +120,10 @@ class PatchLocator:
             bary[miss] = [1.0, 0.0, 0.0]
         return corners, bary, hit
 
-    def interpolate(self, values, points):
-        corners, bary, hit = self.weights(points)
+    def interpolate(self, values, points, nearest=True):
+        """The values interpolated at the points, and hit; ``nearest`` False: 0 outside every
+        triangle instead of the nearest vertex's value."""
+        corners, bary, hit = self.weights(points, nearest=nearest)
         vals = np.asarray(values, dtype=np.float64)
         out = np.einsum("mk,mk...->m...", bary, vals[corners])
         return out, hit
