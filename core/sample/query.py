@@ -76,7 +76,9 @@ def _squared_distances(space, v) -> np.ndarray:
     sq_norms = getattr(space, "descriptor_sq_norms", None)
     norms = sq_norms() if callable(sq_norms) else np.einsum("ij,ij->i", d, d)
     q = d[v]
-    d2 = norms - 2.0 * (d @ q)
+    d2 = d @ q  # one (N,) temporary, the rest in place
+    d2 *= -2.0
+    d2 += norms
     d2 += np.dot(q, q)
     return np.maximum(d2, 0.0, out=d2)
 
@@ -243,21 +245,21 @@ def similar_regions(space, vertex, threshold=None, k=None, region_radius=None) -
             raise QueryError(f"k must be at least 1, got {k}")
         # the candidates in increasing dual distance (squared: the same order, no square root
         # over every vertex), as sorted chunks (only the prefix that is needed gets sorted),
-        # walked in short blocks that carry the accepted centres: each acceptance then passes
-        # over one block, not over a whole chunk
+        # walked in blocks that carry the accepted centres: each acceptance then passes over one
+        # block, not over a whole chunk
         d2 = _squared_distances(space, v)
         d2[v] = np.inf
         d2[np.isnan(d2)] = np.inf
         centres = np.zeros(0, dtype=np.int64)
-        block = max(2048, 32 * k)
+        block = max(1024, 16 * k)  # doubled after each block: most acceptances come early
         for head in _sorted_chunks(d2, 5 * max(4096, 64 * k)):
-            for b0 in range(0, head.shape[0], block):
+            b0 = 0
+            while b0 < head.shape[0] and centres.shape[0] < k:
                 more = non_overlapping_centres(positions, head[b0:b0 + block], radius,
                                                exclude=np.concatenate([[v], centres]),
                                                limit=k - centres.shape[0])
                 centres = np.concatenate([centres, more])
-                if centres.shape[0] >= k:
-                    break
+                b0, block = b0 + block, 2 * block
             if centres.shape[0] >= k:
                 break
         distances = np.sqrt(d2[centres], dtype=np.float64)  # = dual_distances(space, v)[centres]
