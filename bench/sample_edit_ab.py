@@ -7,8 +7,8 @@ The other checkout (``--baseline DIR``: any directory holding a ``core/`` packag
 Each mesh's dual space is built once (by this checkout) and saved; each side loads it with its own
 ``DualSpace.load``.  The exemplar, targets and repetitions are those of
 ``bench/sample_edit_speed.py``; the two sides alternate (A B, then B A, ...).  Medians of wall and
-process CPU time, plan stage timings, the 1-minute load average at the start and end, and whether
-the two sides returned the same centres and plans.  Prints one JSON line.
+process CPU time, plan stage timings, the 1-minute load average at the start and after each
+mesh, whether the two sides returned the same centres, and how far apart their plans are.  Prints one JSON line.
 
     python bench/sample_edit_ab.py --baseline ../main-snapshot [--meshes scan,cube] [--queries 40]
         [--propagations 10]
@@ -110,12 +110,20 @@ def measure(sides, name, v, f, queries, propagations, tmp):
             rec[t]["uv_cpu"].append(time.process_time() - c)
             rec[t]["parts"].append(plan.timings)
     a, b = plans["baseline"], plans["this"]
-    same_plan = bool(np.array_equal(a.vertices, b.vertices) and np.array_equal(a.corners, b.corners)
-                     and np.allclose(a.alphas, b.alphas, rtol=0, atol=1e-9)
-                     and np.allclose(a.bary, b.bary, rtol=0, atol=1e-9))
+    same_regions = bool(np.array_equal(a.vertices, b.vertices) and np.array_equal(a.owner, b.owner))
+    plan_diff = {"same_target_vertices": same_regions}
+    if same_regions:
+        turn = np.angle(np.exp(1j * (a.alphas - b.alphas)))  # alpha and alpha + 2 pi are one rotation
+        plan_diff.update({
+            "alpha_max_deg": float(np.rad2deg(np.abs(turn).max(initial=0))),
+            "translation_max_over_radius": float(np.abs(a.translations - b.translations).max(initial=0)
+                                                 / a.exemplar.radius),
+            "corner_rows_differing": int(np.count_nonzero(np.any(a.corners != b.corners, axis=1))),
+            "hits_differing": int(np.count_nonzero(a.hit != b.hit)),
+            "bary_max": float(np.abs(a.bary - b.bary).max(initial=0))})
     out = {"mesh": name, "vertices": space.n_vertices, "exemplar": ex,
            "same_centres": bool(np.array_equal(found["baseline"].centres, found["this"].centres)),
-           "same_plan": same_plan}
+           "plan_difference": plan_diff}
     for t in sides:
         r = rec[t]
         parts = r["parts"]
