@@ -102,10 +102,19 @@ def _region_parts(faces, n_vertices, balls, centres, adjacency=None):
     label[flat] = np.repeat(np.arange(len(balls)), sizes)
     local = -np.ones(n_vertices, dtype=np.int64)
     local[flat] = np.arange(flat.shape[0])
+    m = flat.shape[0]
     if adjacency is not None:
-        sub = adjacency[flat][:, flat].tocoo()
-        same = label[flat[sub.row]] == label[flat[sub.col]]  # both ends in one ball
-        a, b = sub.row[same], sub.col[same]
+        # the balls' rows of the adjacency, kept where both ends lie in one ball: already a CSR
+        # graph on the local ids (no sub-matrix slicing, no COO conversion)
+        if getattr(adjacency, "format", None) != "csr":
+            adjacency = sp.csr_matrix(adjacency)
+        indptr, indices = adjacency.indptr, adjacency.indices
+        start, count = indptr[flat], indptr[flat + 1] - indptr[flat]
+        ends = np.cumsum(count)
+        col = indices[np.arange(ends[-1]) + np.repeat(start - (ends - count), count)]
+        same = label[col] == np.repeat(label[flat], count)
+        row_ptr = np.concatenate([[0], np.cumsum(same)])[np.concatenate([[0], ends])]
+        graph = sp.csr_matrix((np.ones(row_ptr[-1]), local[col[same]], row_ptr), shape=(m, m))
     else:
         lf = label[F]
         ends = []
@@ -114,8 +123,7 @@ def _region_parts(faces, n_vertices, balls, centres, adjacency=None):
             ends.append((local[F[inside, i]], local[F[inside, j]]))
         a = np.concatenate([e[0] for e in ends])
         b = np.concatenate([e[1] for e in ends])
-    m = flat.shape[0]
-    graph = sp.csr_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(m, m))
+        graph = sp.csr_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(m, m))
     _, comp = connected_components(graph, directed=False)
     centres = np.asarray(centres, dtype=np.int64)
     keep = comp == np.repeat(comp[local[centres]], sizes)
