@@ -41,6 +41,9 @@ uniform sampler2D psi_texture;
 uniform float tf_size;
 uniform float psi_size;
 out vec4 frag_colour;
+#ifdef PSI_SERIES
+#include "psi_series.glsl"
+#endif
 
 // tf_texture: the TF finely resampled and unfiltered (core.render.common.fine_tf_texture), or
 // the table itself, linearly filtered; the same lookup serves both
@@ -57,8 +60,12 @@ vec4 integrate(vec4 F, vec4 B, float l) {
     return vec4(0.5 * (F.rgb + B.rgb) * alpha, alpha);
 #else
     float zeta = exp(-0.5 * (tf + tb));
+#ifdef PSI_SERIES
+    float psi = psi_series(tf, tb);  // every segment of the frame has tf + tb <= PSI_SERIES_MAX
+#else
     vec2 gamma = vec2(tf / (1.0 + tf), tb / (1.0 + tb));
     float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
+#endif
     return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
 #endif
 }

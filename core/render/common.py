@@ -29,6 +29,10 @@ TF_SIZE = 256
 #: samples of the finely resampled transfer function HAPT looks up without filtering
 #: (:func:`fine_tf_texture`; GL 4.1 guarantees textures this wide)
 TF_FINE_SAMPLES = 16384
+#: optical depth D_f + D_b of a segment up to which psi may come from its Taylor series
+#: (gpu_shaders/psi_series.glsl: error below 2.2e-5 there; the nearest entry of the 1024^2 table
+#: is off by up to ~2e-4) instead of the table (RPTINT, HAPT)
+PSI_SERIES_MAX = 1.0
 
 
 def transfer_table(tf) -> np.ndarray:

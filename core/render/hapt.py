@@ -65,7 +65,7 @@ from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import COLLINEAR_PX, glsl_table
-from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
+from .common import (PSI_SERIES_MAX, TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
                      set_viewport_uniform, sized_target, stage_timings, transfer_table)
 from .errors import HaptError
 from .hapt_sort import SORTS, centroid_order_fast, depth_order, sort_cells
@@ -143,6 +143,12 @@ class HaptRenderer:
         # well as the filtered 512^2 table (docs/benchmarks.md, "Making HAPT faster")
         self._psi_tex = psi_texture(self.ctx, psi_resolution, nearest=True)
         self.psi_resolution = psi_resolution
+        #: psi from its Taylor series instead of the table (gpu_shaders/psi_series.glsl: closer
+        #: to the exact psi than the table's nearest entry, and cheaper) in the frames where every
+        #: segment's optical depth D_f + D_b is at most this (twice the TF's largest attenuation
+        #: times the longest cell edge in view space); 0: always the table
+        self.psi_series = PSI_SERIES_MAX
+        self._longest_edge = None
         self._allocated = {"psi_texture": psi_resolution * psi_resolution * 4}
         self._order_key = None
         self._order = None
@@ -198,10 +204,29 @@ class HaptRenderer:
         held = sum(v for k, v in self._allocated.items() if k not in ("tf_texture", "render_target"))
         return self.budget_bytes - held - TF_FINE_SAMPLES * 16 - self._target_reserve
 
+    def _psi_by_series(self, table: np.ndarray, camera) -> bool:
+        """Whether every segment of this frame has an optical depth D_f + D_b <= psi_series: a
+        segment lies inside one cell (or a near-plane piece of it), so it is no longer than the
+        cell's longest edge, times the view's largest scale; D_f, D_b <= the TF's largest
+        attenuation times that length."""
+        if self.psi_series <= 0:
+            return False
+        if self._longest_edge is None:  # once per mesh, in chunks of cells (bounded memory)
+            longest = 0.0
+            tets, pos = self.volume.tets, self.volume.positions
+            for start in range(0, len(tets), 1 << 20):
+                p = pos[tets[start:start + (1 << 20)]]
+                for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
+                    longest = max(longest, float(np.max(np.sum((p[:, i] - p[:, j]) ** 2, axis=1))))
+            self._longest_edge = float(np.sqrt(longest))
+        scale = float(np.linalg.norm(np.asarray(camera.view, dtype=np.float64)[:3, :3], 2))
+        return 2.0 * float(np.max(table[:, 3])) * self._longest_edge * scale <= self.psi_series
+
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
-                 n_iso: int = MAX_ISO, vertex_stage: bool = False):
+                 n_iso: int = MAX_ISO, vertex_stage: bool = False, series: bool = False):
         silhouette = self.silhouette and mode == "dvr" and not perspective and not null
-        key = (mode, integration, null, perspective, silhouette, vertex_stage) + (
+        series = bool(series) and integration == "psi" and mode != "iso" and not null
+        key = (mode, integration, null, perspective, silhouette, vertex_stage, series) + (
             (n_iso,) if mode != "dvr" and not null else ())
         if key in self._programs:
             return self._programs[key], key
@@ -213,6 +238,8 @@ class HaptRenderer:
             defines.update(FETCH_SSBO=1, GLSL_VERSION=GL_REQUIRES["ssbo"].version)
         if integration == "average":
             defines["INTEGRATION_AVERAGE"] = 1
+        if series:
+            defines["PSI_SERIES"] = 1
         if mode == "dvr+iso" and not null:
             # the fragment stage visits the iso-values in an unrolled loop of N_ISO steps
             defines["ISO_IN_DVR"] = 1
@@ -325,7 +352,8 @@ class HaptRenderer:
         t2 = time.perf_counter()
 
         ctx = self.ctx
-        prog, key = self._program(mode, integration, null, persp, len(iso_values), vertex_stage)
+        prog, key = self._program(mode, integration, null, persp, len(iso_values), vertex_stage,
+                                  self._psi_by_series(table, camera))
         if vertex_stage:
             vao = self._textures.vertex_array(key, prog)
             self._textures.bind(prog)

@@ -63,7 +63,7 @@ from ..gpu import get_context, load_program
 from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .errors import RenderError
-from .common import (TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
+from .common import (PSI_SERIES_MAX, TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
                      sized_target, stage_timings, tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
@@ -78,9 +78,6 @@ INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
 #: how orthographic DVR draws a cell (``RptintRenderer.ortho_dvr``)
 ORTHO_DVR = ("cell", "silhouette", "fan")
-#: optical depth D_f + D_b up to which psi may come from its series (rptint.frag psi_series:
-#: error below 2.2e-5 there)
-PSI_SERIES_MAX = 1.0
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -152,7 +149,7 @@ class RptintRenderer:
         #: TF_FINE_SAMPLES points and psi (1024^2) looked up NEAREST; False: both filtered
         self.fine_tables = bool(fine_tables)
         self._psi_tex = psi_texture(self.ctx, self.psi_resolution, nearest=self.fine_tables)
-        #: psi from its Taylor series instead of the table (rptint.frag psi_series: more exact than
+        #: psi from its Taylor series instead of the table (psi_series.glsl: more exact than
         #: the table's nearest entry, and cheaper) in the frames where every segment's optical
         #: depth D_f + D_b is at most this (twice the TF's largest attenuation times the cells'
         #: longest diagonal); 0: always the table

@@ -169,6 +169,36 @@ def test_single_tet_random_views_match_quadrature(integration, fov):
     assert worst < 1e-3, worst
 
 
+def test_psi_series_where_segments_are_thin_enough():
+    """psi from its Taylor series (gpu_shaders/psi_series.glsl) in the frames where every
+    segment's optical depth D_f + D_b is at most PSI_SERIES_MAX: closer to the exact segment
+    integral (brute-force quadrature) than the nearest entry of the psi table; a frame whose
+    TF or cells are too thick for the bound keeps the table."""
+    from core.render.common import PSI_SERIES_MAX, transfer_table
+
+    rng = np.random.default_rng(5)
+    thin = linear_tf(tau0=0.02, tau1=0.14)  # 2 x 0.14 x the longest edge (< 2 sqrt 3) < 1
+    worst = {"series": 0.0, "table": 0.0}
+    for k in range(4):
+        v = random_tet(rng)
+        vol = TetVolume.from_arrays(v, [[0, 1, 2, 3]], rng.uniform(0, 1, 4), scalar_range=(0.0, 1.0))
+        cam = random_view(rng, size=64, fov=60.0 if k % 2 else None)
+        ref, cov = brute_force(vol, cam, thin, "psi")
+        inner = interior(cov)
+        r = HaptRenderer(vol)
+        assert r.psi_series == PSI_SERIES_MAX
+        assert r._psi_by_series(transfer_table(thin), cam)
+        for name, bound in (("series", PSI_SERIES_MAX), ("table", 0.0)):
+            r.psi_series = bound
+            img, _ = r.render(cam, thin)
+            worst[name] = max(worst[name], float(np.abs(img - ref)[inner].max()))
+        assert any(key[6] for key in r._programs) and any(not key[6] for key in r._programs)
+        assert not r._psi_by_series(transfer_table(linear_tf()), cam)  # tau up to 3: too thick
+        r.release()
+    assert worst["series"] < 1e-5, worst  # measured 1.6-2.6e-6; the table 2.5e-6-1.1e-4
+    assert worst["series"] <= worst["table"], worst
+
+
 def test_cube_of_five_tets_constant_scalar_is_analytic():
     grid = RegularVolume(dims=(2, 2, 2), spacing=(1.6, 1.6, 1.6), origin=(-0.8, -0.8, -0.8),
                          scalars=np.full(8, 0.5), scalar_range=(0.0, 1.0))
