@@ -30,9 +30,11 @@ class BuildJob:
     progress report; ``space`` the result when done; ``error`` the message when failed.
     """
 
-    def __init__(self, vertices, triangles, radius, grid, order, name="mesh", threads=2):
+    def __init__(self, vertices, triangles, radius, grid, order, name="mesh", threads=2,
+                 sampling="auto"):
         self._args = (vertices, triangles)
-        self._kwargs = dict(radius=radius, grid=grid, order=order, name=name, threads=threads)
+        self._kwargs = dict(radius=radius, grid=grid, order=order, name=name, threads=threads,
+                            sampling=sampling)
         self._cancel = threading.Event()
         self.fraction = 0.0
         self.stage = "starting"
@@ -98,8 +100,10 @@ def _status_text(context, text):
 
 def _built_message(obj, space, seconds, reused=False) -> str:
     how = "reused (already built)" if reused else f"in {seconds:.1f} s"
+    sampling = "per vertex" if space.sampling == "vertex" else "surface samples"
     return (f"Similarity space of {obj.name!r}: {len(space.vertices)} vertices {how} (region "
-            f"{100 * space.radius:.2g}% of the diagonal, grid {space.grid}, order {space.order})")
+            f"{100 * space.radius:.2g}% of the diagonal, grid {space.grid}, order {space.order}, "
+            f"heightmaps {sampling})")
 
 
 def finish(obj, job, report) -> set:
@@ -138,6 +142,15 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
                                 default=16, min=4, max=64)
     order: bpy.props.IntProperty(name="Order", description="Highest Zernike order",
                                  default=8, min=1, max=16)
+    sampling: bpy.props.EnumProperty(
+        name="Sampling", description="Where the heightmaps are taken", default="AUTO",
+        items=(("AUTO", "Automatic", "Per vertex for meshes of up to 50,000 vertices whose "
+                "density allows it, surface samples otherwise"),
+               ("SURFACE", "Surface Samples", "Heightmaps on surface samples a quarter of the "
+                "region radius apart, interpolated to the vertices: the time follows the surface "
+                "area, not the vertex count"),
+               ("VERTEX", "Per Vertex", "One heightmap per vertex (the thesis, section 4.1): the "
+                "time grows with the vertex count")))
 
     _timer = None
     _job = None
@@ -157,14 +170,15 @@ class VOLSAMPLE_OT_similarity_build(bpy.types.Operator):
         obj = context.active_object
         state = cache.MeshState(obj)
         return BuildJob(state.vertices, state.triangles, self.radius_percent / 100.0, self.grid,
-                        self.order, name=obj.name)
+                        self.order, name=obj.name, sampling=self.sampling.lower())
 
     def _reuse(self, context) -> bool:
         """Record an existing space of this geometry and these settings (memory or disk) instead
         of rebuilding it (redo, undo then redo, a second object with the same mesh)."""
         obj = context.active_object
         state = cache.MeshState(obj)
-        space = cache.find(state.hash, self.radius_percent / 100.0, self.grid, self.order)
+        space = cache.find(state.hash, self.radius_percent / 100.0, self.grid, self.order,
+                           self.sampling.lower())
         if space is None:
             return False
         problem = cache.store(obj, space, obj.volsample_similarity.build_seconds)

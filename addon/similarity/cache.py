@@ -191,23 +191,25 @@ def lookup(obj, digest: str):
     return None
 
 
-def find(digest: str, radius: float, grid: int, order: int):
+def find(digest: str, radius: float, grid: int, order: int, sampling: str = "auto"):
     """A space already built for this geometry and these settings, in memory or in the cache
-    folder (unreadable files count as none), or None (Build Similarity Space then builds)."""
+    folder (unreadable files count as none), or None (Build Similarity Space then builds).
+    ``sampling`` "surface" or "vertex" asks for a space whose heightmaps were taken that way
+    (another one is rebuilt); "auto" takes either."""
     key = space_key(digest, radius, grid, order)
     space = _memory.get(key)
-    if space is not None:
-        return space
-    path = _cache_file(digest, radius, grid, order)
-    if os.path.isfile(path):
+    if space is None:
+        path = _cache_file(digest, radius, grid, order)
+        if not os.path.isfile(path):
+            return None
         try:
             space = _load_checked(path, key)
         except ValueError:
             return None
-        if space is not None:
-            _remember(space)
-        return space
-    return None
+        if space is None:
+            return None
+        _remember(space)
+    return space if sampling in ("auto", space.sampling) else None
 
 
 def _write(space, path, overwrite=False) -> str:

@@ -390,3 +390,35 @@ def test_cache_keeps_spaces_of_different_settings_apart(extension, tmp_path):
     del state
     bpy.data.objects.remove(obj)
     bpy.data.meshes.remove(mesh)
+
+
+def test_build_sampling_choice(extension):
+    """Build Similarity Space's Sampling: Surface Samples and Per Vertex build the space that way
+    (the report says which); asking for the other sampling rebuilds instead of reusing the
+    recorded space, Automatic reuses whichever is there."""
+    from bl_ext.user_default.volsample.addon import bridge
+    from bl_ext.user_default.volsample.addon.similarity import cache
+
+    import trimesh
+
+    _object_mode()
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    obj = bpy.data.objects.new("SamplingSphere", bridge.mesh_from_arrays("SamplingSphere", sphere.vertices,
+                                                                      sphere.faces))
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    try:
+        digest = cache.MeshState(obj).hash
+        for sampling in ("SURFACE", "VERTEX", "SURFACE"):
+            assert bpy.ops.volsample.similarity_build(radius_percent=8.0, sampling=sampling) == {"FINISHED"}
+            space = cache.lookup(obj, digest)
+            assert space.sampling == sampling.lower()
+        assert bpy.ops.volsample.similarity_build(radius_percent=8.0, sampling="AUTO") == {"FINISHED"}
+        assert cache.lookup(obj, digest) is space  # reused, not rebuilt
+        assert cache.find(digest, 0.08, 16, 8, "vertex") is None
+        assert cache.find(digest, 0.08, 16, 8, "surface") is space
+    finally:
+        cache.forget()
+        mesh = obj.data
+        bpy.data.objects.remove(obj)
+        bpy.data.meshes.remove(mesh)
