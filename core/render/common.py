@@ -35,6 +35,13 @@ TF_FINE_SAMPLES = 16384
 PSI_SERIES_MAX = 1.0
 
 
+def psi_series_applies(table: np.ndarray, longest_segment: float, bound: float) -> bool:
+    """Whether psi may come from its series in a frame (RPTINT, HAPT): every segment's optical
+    depth D_f + D_b is at most ``bound`` when twice the TF's largest attenuation (``table[:, 3]``)
+    times the longest segment a cell can hold (view-space units) is; ``bound`` <= 0: never."""
+    return bound > 0 and 2.0 * float(np.max(table[:, 3])) * float(longest_segment) <= bound
+
+
 def transfer_table(tf) -> np.ndarray:
     """(256, 4) float32 ``(r, g, b, tau)`` of a TransferFunction (``tf.table()``) or of an array."""
     table = tf.table() if hasattr(tf, "table") else tf

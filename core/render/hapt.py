@@ -66,7 +66,7 @@ from ..gpu import RenderTarget, get_context, load_program
 from ..volume.model import TetVolume
 from .classification import COLLINEAR_PX, glsl_table
 from .common import (PSI_SERIES_MAX, TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
-                     set_viewport_uniform, sized_target, stage_timings, transfer_table)
+                     psi_series_applies, set_viewport_uniform, sized_target, stage_timings, transfer_table)
 from .errors import HaptError
 from .hapt_sort import SORTS, centroid_order_fast, depth_order, sort_cells
 from .hapt_textures import TEXTURE_WIDTH_LOG2, CellTextures
@@ -220,7 +220,7 @@ class HaptRenderer:
                     longest = max(longest, float(np.max(np.sum((p[:, i] - p[:, j]) ** 2, axis=1))))
             self._longest_edge = float(np.sqrt(longest))
         scale = float(np.linalg.norm(np.asarray(camera.view, dtype=np.float64)[:3, :3], 2))
-        return 2.0 * float(np.max(table[:, 3])) * self._longest_edge * scale <= self.psi_series
+        return psi_series_applies(table, self._longest_edge * scale, self.psi_series)
 
     def _program(self, mode: str, integration: str, null: bool = False, perspective: bool = False,
                  n_iso: int = MAX_ISO, vertex_stage: bool = False, series: bool = False):

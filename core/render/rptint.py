@@ -64,7 +64,7 @@ from ..gpu.requirements import GLRequirementError, check_context, requires
 from ..volume.model import RegularVolume, TimeSeries
 from .errors import RenderError
 from .common import (PSI_SERIES_MAX, TF_FINE_SAMPLES, bind_tables, draw_back_to_front, fine_tf_texture, psi_texture,
-                     sized_target, stage_timings, tf_texture, transfer_table, transparent_tets)
+                     psi_series_applies, sized_target, stage_timings, tf_texture, transfer_table, transparent_tets)
 from .hapt import image_reserve, parse_iso  # noqa: F401  (image_reserve: the same rule as HAPT's)
 from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
@@ -483,8 +483,7 @@ class RptintRenderer:
             return False
         m = np.asarray(g2v, dtype=np.float64)[:3, :3]
         diagonals = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1], [1, 1, -1]], dtype=np.float64) @ m.T
-        longest = float(np.linalg.norm(diagonals, axis=1).max())
-        return 2.0 * float(np.max(table[:, 3])) * longest <= self.psi_series
+        return psi_series_applies(table, np.linalg.norm(diagonals, axis=1).max(), self.psi_series)
 
     def _check_eye(self, observer: Observer, clo, chi, plane_idx) -> None:
         """Refuse a perspective eye inside the drawn part of the grid (see the module docstring)."""

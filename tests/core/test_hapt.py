@@ -447,7 +447,7 @@ def test_cli_render_hapt(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    src = root / "sample_data" / "tetraMesh.vtk"  # byte-identical to ../shared's copy
+    src = root / "sample_data" / "tetraMesh.vtk"  # in the repository
     npy = tmp_path / "out.npy"
     cmd = [sys.executable, "-m", "core.volume", "render", str(src), "--algorithm", "hapt", "--size", "48",
            "--frames", "2", "--rotate", "36", "--mode", "dvr+iso", "--iso", "0.5:1,0,0,0.5",
