@@ -263,7 +263,10 @@ void integrate(inout Walk w, float xb, float l) {
         w.front = at;
         if (!split) break;
         done = f;
-        w.kinks = rising ? ivec2(k, kink_read(k)) : ivec2(kink_read(int(tf_size) + k), k);
+        // one read of the next breakpoint in the direction of travel (a masked gather: only
+        // the lanes that split load it; docs/benchmarks.md, VF-Ray: 12% less CPU on SPX)
+        int next = kink_read(rising ? k : int(tf_size) + k);
+        w.kinks = rising ? ivec2(k, next) : ivec2(next, k);
     }
     w.x = xb;
 }
