@@ -32,6 +32,9 @@ void main() {
 #else
         bool more = true;
 #endif
+#ifdef CAST_EMPTY  // bench probe (bench/vfray_bounds.py): the rays read and written, none walked
+        more = false;
+#endif
         while (more && w.steps < max_steps) more = walk_step(w, px);
         int p = px.index - band_row0 * image_size.x;  // in the band
         // the pixel's only run: the ray is its list's head and has no run before it
