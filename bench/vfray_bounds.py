@@ -122,12 +122,9 @@ def main(argv=None):
 
     from core.gpu import get_context
     from core.render.vfray import VFRayRenderer
-    from core.volume.camera import Camera
-    from core.volume.transfer_function import TransferFunction
-    from vfray_vs_vtk import load
+    from vfray_vs_vtk import load, rotation
 
-    tf = TransferFunction.preset("hapt")
-    cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
+    tf, cams = rotation(args.frames, args.size)
     ctx = get_context()
     monitor = LoadMonitor()
     out = {"bench": "vfray_bounds", "size": args.size, "frames": args.frames,

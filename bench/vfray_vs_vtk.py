@@ -99,6 +99,16 @@ def load(name):
     return vol.normalized()
 
 
+def rotation(frames: int, size: int):
+    """The bench's transfer function (HAPT's default) and its views: 512 x 512 (``size``)
+    orthographic, elevation 20, azimuth 30 + 36 k for k < ``frames``."""
+    from core.volume.camera import Camera
+    from core.volume.transfer_function import TransferFunction
+
+    return (TransferFunction.preset("hapt"),
+            [Camera.orbit(30.0 + 36.0 * k, 20.0, size=size) for k in range(frames)])
+
+
 def psnr(img_rgb, ref_rgb, mask):
     d = np.asarray(img_rgb, np.float64)[mask] - np.asarray(ref_rgb, np.float64)[mask]
     mse = float(np.mean(d ** 2))
@@ -222,10 +232,8 @@ def main(argv=None):
 
     from core.gpu import gl_info
     from core.volume.camera import Camera
-    from core.volume.transfer_function import TransferFunction
 
-    tf = TransferFunction.preset("hapt")
-    cams = [Camera.orbit(30.0 + 36.0 * k, 20.0, size=args.size) for k in range(args.frames)]
+    tf, cams = rotation(args.frames, args.size)
     warm_cam = Camera.orbit(12.0, 20.0, size=args.size)
     load = LoadMonitor()
     out = {"bench": "vfray_vs_vtk", "size": args.size, "frames": args.frames,
