@@ -15,13 +15,16 @@ Probes (``VFRayRenderer.extra_defines``; the images are wrong on purpose, only t
   to the neighbour across a face its last read picks (real connectivity, so real locality), the
   frame's rays and cell segments (the ``full`` probe's counts), 8-lane workgroups as the cast:
   what the walk's data access alone costs, with no arithmetic;
-* ``dispatch``: one empty 1-workgroup compute dispatch and glFinish (a frame makes 9-10).
+* ``dispatch``: one empty 1-workgroup compute dispatch and glFinish (a frame makes 9-10);
+* ``vtk_pt``: VTK's projected tetrahedra (``SetMultiSamples(0)``, ``bench/vtk_scene.py``, the
+  protocol of ``bench/vfray_vs_vtk.py``: each view once untimed, then timed) in the same loop,
+  so that every probe's frame-rate ratio to it is taken under the same load (``--no-vtk``: not).
 
 Views as ``bench/vfray_vs_vtk.py`` (512 x 512 orthographic, elevation 20, azimuth 30 + 36 k, HAPT's
 default TF); every view rendered once untimed, then timed; medians of wall and process CPU ms and
 of the profiled cast kernel (``render(profile=True)``, its own frame).
 
-    python bench/vfray_bounds.py [--datasets spx,blunt] [--frames 10]
+    python bench/vfray_bounds.py [--datasets spx,blunt] [--frames 10] [--no-vtk]
 
 Prints one JSON line.
 """
@@ -118,10 +121,12 @@ def main(argv=None):
     ap.add_argument("--datasets", default="spx,blunt")
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--no-vtk", action="store_true")
     args = ap.parse_args(argv)
 
     from core.gpu import get_context
     from core.render.vfray import VFRayRenderer
+    import vtk_scene
     from vfray_vs_vtk import load, rotation
 
     tf, cams = rotation(args.frames, args.size)
@@ -138,7 +143,9 @@ def main(argv=None):
             r.render(cams[0], tf)
             renderers[probe] = r
         mesh = renderers["full"].mesh
+        vtk = None if args.no_vtk else vtk_scene.VtkProcess(vol, tf, "pt", (args.size, args.size))
         rows = {p: {"wall": [], "cpu": [], "cast": []} for p in renderers}
+        vtk_rows = {"wall": [], "cpu": []}
         counts = {}
         try:
             for k, cam in enumerate(cams):
@@ -153,9 +160,17 @@ def main(argv=None):
                     if probe == "full":
                         counts.setdefault("cells", []).append(t["cells_visited"])
                         counts.setdefault("rays", []).append(t["rays"])
+                if vtk is not None:
+                    vtk.frame(cam)
+                    t, _ = vtk.frame(cam)
+                    vtk_rows["wall"].append(t["frame_ms"])
+                    vtk_rows["cpu"].append(t["cpu_ms"])
         finally:
             for r in renderers.values():
                 r.release()
+            if vtk is not None:
+                res_vtk = {"multisamples": vtk.multisamples, "version": vtk.version}
+                vtk.close()
         cells, rays = int(np.median(counts["cells"])), int(np.median(counts["rays"]))
         res = {"cell_segments": cells, "rays": rays}
         for probe, row in rows.items():
@@ -165,6 +180,12 @@ def main(argv=None):
         gw, gc = gathers_ms(ctx, mesh, rays, cells)
         res["gathers"] = {"ms": round(gw, 1), "cpu_ms": round(gc, 1),
                           "ns_per_segment": round(gw * 1e6 / max(cells, 1), 1)}
+        if vtk is not None:
+            vw, vc = (float(np.median(vtk_rows[k])) for k in ("wall", "cpu"))
+            res["vtk_pt"] = {"ms": round(vw, 1), "cpu_ms": round(vc, 1), **res_vtk}
+            for probe in rows:  # frame rate over VTK PT's, wall and CPU
+                res[probe]["frame_rate_over_vtk_pt"] = round(vw / res[probe]["ms"], 3)
+                res[probe]["cpu_ratio_vtk_pt_over"] = round(vc / res[probe]["cpu_ms"], 3)
         out[name] = res
     out.update(monitor.summary())
     print(json.dumps(out))
