@@ -5,13 +5,9 @@
 // other, reusing the faces it created through its computedFaces hash. A ray starts at its
 // visible face and walks through conTet until it leaves the mesh. A ray that leaves and enters
 // again (non-convex meshes) is continued by the visible face it enters through; the runs of a
-// pixel are composited in depth order by vfray_resolve.comp. With ``direct_write`` (no ray from
-// the eye: every entry of the list is a ray to cast) the pixels whose list holds this ray alone
-// -- every pixel of a convex mesh -- get their colour here, and their list is emptied, so the
-// resolve only visits the pixels with several runs.
+// pixel are composited in depth order by vfray_resolve.comp.
 layout(local_size_x = LOCAL_SIZE) in;
 #include "vfray_common.glsl"
-uniform int direct_write;
 
 void main() {
     uint n_rays = min(counters[C_RAYS], ray_capacity);
@@ -25,8 +21,7 @@ void main() {
     Pixel px;
     uint cells = 0u, lost = 0u, terminated = 0u;
     for (uint ray = first + gl_LocalInvocationID.x; ray < end; ray += uint(LOCAL_SIZE)) {
-        int previous;
-        if (!read_ray(ray, w, px, previous)) continue;  // a finished run (the eye's cell): nothing to cast
+        if (!read_ray(ray, w, px)) continue;  // a finished run (the eye's cell): nothing to cast
 #ifdef NEAR_CLIP
         bool more = walk_to_near(w, px);
 #else
@@ -36,15 +31,7 @@ void main() {
         more = false;
 #endif
         while (more && w.steps < max_steps) more = walk_step(w, px);
-        int p = px.index - band_row0 * image_size.x;  // in the band
-        // the pixel's only run: the ray is its list's head and has no run before it
-        bool sole = direct_write != 0 && previous < 0 && heads[p] == int(ray);
-        if (sole) {
-            image[p] = w.acc;
-            heads[p] = -1;
-        } else {
-            ray_rgba[ray] = w.acc;
-        }
+        ray_rgba[ray] = w.acc;
         cells += w.steps;
         lost += more ? 1u : 0u;
         terminated += w.acc.a >= max_opacity ? 1u : 0u;

@@ -456,11 +456,9 @@ int push_ray(int tet, ivec3 slots, ivec3 ids, float t, float s, int pixel) {
     return int(index);
 }
 
-// the ray at this index of the list: false for a finished run; ``previous``: the pixel's run
-// listed before it (-1: none)
-bool read_ray(uint index, out Walk w, out Pixel px, out int previous) {
+// the ray at this index of the list: false for a finished run
+bool read_ray(uint index, out Walk w, out Pixel px) {
     ivec4 head = rays[2u * index], tail = rays[2u * index + 1u];
-    previous = tail.w;
     bool walk = head.x != -1;
     ivec3 slots = ivec3(head.x >> 26, head.x >> 28, head.x >> 30) & 3;
     px = make_pixel(tail.z);

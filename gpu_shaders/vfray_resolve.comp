@@ -4,12 +4,10 @@
 // disjoint pieces of one ray, so this is the ray's exact integral for a non-convex mesh. The list
 // is short; it is scanned for the next smallest (depth, index) each time, so no count is too
 // large. Only the box of the pixels with rays (counters[C_BOX..]: the visible-set kernel's
-// tiles, the whole band with the eye inside) is visited, in 64-pixel pieces of its
-// rows (an indirect dispatch, vfray_dispatch.comp mode 2), and of it only the pixels whose list
-// the cast left (several runs, or a run from the eye; a pixel's only run is written by the cast
-// itself); the host clears the image before the frame, reads back the box's rows and keeps the
-// rest of the image transparent. Each pixel's list is emptied again here (heads = -1), so the
-// next frame finds it empty without a clear.
+// tiles, the whole band with the eye inside) is resolved, in 64-pixel pieces of its rows (an
+// indirect dispatch, vfray_dispatch.comp mode 2); the host reads back the box's rows and keeps
+// the rest of the image transparent. Each pixel's list is emptied again here (heads = -1), so
+// the next frame finds it empty without a clear.
 layout(local_size_x = 64) in;
 #include "vfray_common.glsl"
 
@@ -18,14 +16,11 @@ void main() {
     if (col > counters[C_BOX + 2]) return;
     uint p = (counters[C_BOX + 1] + gl_WorkGroupID.y - uint(band_row0)) * uint(image_size.x) + col;  // in the band
     int head = heads[p];
-    // no run left: no ray, or its only run was written by the cast (the image is cleared
-    // before the frame)
-    if (head < 0) return;
     heads[p] = -1;
     vec4 acc = vec4(0.0);
-    if (rays[2 * head + 1].w < 0) {
-        acc = ray_rgba[head];  // one run (with the eye inside: its own cell only)
-    } else {
+    if (head >= 0 && rays[2 * head + 1].w < 0) {
+        acc = ray_rgba[head];  // one run (every pixel of a convex mesh)
+    } else if (head >= 0) {
         float last_t = 0.0;
         int last = -1;
         while (true) {

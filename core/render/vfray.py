@@ -24,10 +24,8 @@ Per frame (one compute dispatch each, ``gpu_shaders/vfray_*.comp``):
    tetrahedron containing the eye.
 4. ``vfray_resolve``: the runs of each pixel (one per entry of its ray into the mesh: non-convex
    meshes enter several times) composited front to back by entry depth, over the box of the
-   pixels with rays only (the visible-set kernel's tiles bound it); a pixel whose list
-   holds one ray (every pixel of a convex mesh) gets its colour from the cast itself and is
-   skipped here. The host clears the image before the frame and reads back the box's rows, the
-   rest of the image is transparent.
+   pixels with rays only (the visible-set kernel's tiles bound it); the host reads back the
+   box's rows, the rest of the image is transparent.
 
 Degenerate hits (rays through vertices and edges) are decided by exact orientation predicates
 with Simulation of Simplicity instead of the thesis's ray perturbation: the decision for an edge
@@ -428,16 +426,13 @@ class VFRayRenderer:
                 counts[C_BOX:C_BOX + 4] = ((0, row0, w - 1, row0 + rows - 1) if eye_tet >= 0
                                            else (0xFFFFFFFF, 0xFFFFFFFF, 0, 0))
                 self._buffers["counters"].write(counts[1:].tobytes(), offset=4)
-                # the image transparent where no ray writes (the cast writes a pixel's only run,
-                # the resolve the pixels with several; 0.3 ms a 512^2 frame here)
-                self._buffers["image"].clear(size=16 * w * rows)
                 run("project", face_groups)        # second kernel
                 run("dispatch", 1, dispatch_mode=0)
                 run("visible", indirect=C_TILES)   # third kernel: the visible sets' rays ...
                 if eye_tet >= 0:                   # (and the rays from the eye)
                     run("eye", (w * rows + 63) // 64, perspective=True)
                 run("dispatch", 1, dispatch_mode=1)
-                run("cast", indirect=C_CAST, direct_write=int(eye_tet < 0))  # ... cast
+                run("cast", indirect=C_CAST)       # ... cast
                 run("dispatch", 1, dispatch_mode=2)
                 run("resolve", indirect=C_RESOLVE)
                 got = np.frombuffer(self._buffers["counters"].read(), dtype=np.uint32)
