@@ -172,6 +172,39 @@ def _plane_residual(u, v, w, valid):
     return np.where(valid, w - plane, np.nan)
 
 
+def feature_centroids(u, v, w, valid):
+    """The (u, v) centroid of each row's feature: its points weighted by the squared deviation of
+    their heights from the row's least-squares plane (batched over the first axis, valid entries
+    only; (R, 2), the origin for a row without deviation: a plane, up to rounding).  The fine
+    search's translation starts (``centroid_translations``)."""
+    d = _plane_residual(u, v, w, valid)
+    wt = np.where(valid, d * d, 0.0)
+    axes = tuple(range(1, u.ndim))
+    total = wt.sum(axis=axes)
+    wz = np.where(valid, w, 0.0)
+    count = np.maximum(valid.sum(axis=axes), 1)
+    spread = (wz * wz).sum(axis=axes) - wz.sum(axis=axes) ** 2 / count  # the heights' own variance
+    total = np.where(total > 1e-16 * spread, total, 0.0)
+    cu = np.where(valid, u, 0.0)
+    cv = np.where(valid, v, 0.0)
+    safe = np.where(total > 0, total, 1.0)
+    c = np.stack([(wt * cu).sum(axis=axes) / safe, (wt * cv).sum(axis=axes) / safe], axis=-1)
+    return np.where((total > 0)[:, None], c, 0.0)
+
+
+def centroid_translations(exemplar_centroid, target_centroids, alphas, limit):
+    """The translation t that takes each target feature's centroid onto the exemplar's under the
+    rotation alpha (f_t(p) ~ f_e(R(alpha) p + t), so t = c_e - R(alpha) c_t), shortened to at
+    most ``limit``: (..., 2) for alphas (...) and target_centroids (..., 2) broadcast together."""
+    ca, sa = np.cos(alphas), np.sin(alphas)
+    cu, cv = target_centroids[..., 0], target_centroids[..., 1]
+    tu = exemplar_centroid[0] - (ca * cu - sa * cv)
+    tv = exemplar_centroid[1] - (sa * cu + ca * cv)
+    norm = np.hypot(tu, tv)
+    scale = np.where(norm > limit, limit / np.maximum(norm, 1e-300), 1.0)
+    return np.stack([tu * scale, tv * scale], axis=-1)
+
+
 def _target_samples(uvw, owner, n_targets, max_points):
     """A deterministic subsample of up to max_points vertices per target, padded: (T, P, 3), (T, P)."""
     order = np.argsort(owner, kind="stable")
@@ -214,9 +247,13 @@ def _blocks(rows, points):
     return [slice(i, min(i + step, rows)) for i in range(0, rows, step)]
 
 
-def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False):
+def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False,
+                   centroids=None):
     """Brute-force rotation only, around centre_angles (vectorised over targets x angles x points,
-    in blocks of rows)."""
+    in blocks of rows).  ``centroids`` = (exemplar centroid (2,), row centroids (T, 2)): each
+    angle is tried with the translation that matches the centroids under it
+    (``centroid_translations``) instead of none; then the chosen angle's translation is returned
+    as a third value."""
     T, P = pts.shape[0], pts.shape[1]
     offsets = np.arange(-half_width, half_width + 0.5 * step, step)
     ang = centre_angles[:, None] + offsets[None, :]  # (T, A)
@@ -225,10 +262,14 @@ def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step,
     u = np.ascontiguousarray(pts[:, :, 0])
     v = np.ascontiguousarray(pts[:, :, 1])
     ca, sa = np.cos(ang), np.sin(ang)
+    if centroids is None:
+        moves = np.zeros((T, A, 2))
+    else:
+        moves = centroid_translations(centroids[0], centroids[1][:, None, :], ang, raster.limit)
     cost = np.empty((T, A))
     for b in _blocks(T, A * P):
-        val = raster.sample_moved(ca[b, :, None], sa[b, :, None], 0.0, 0.0, u[b, None, :],
-                                  v[b, None, :], gradient=False)
+        val = raster.sample_moved(ca[b, :, None], sa[b, :, None], moves[b, :, 0, None],
+                                  moves[b, :, 1, None], u[b, None, :], v[b, None, :], gradient=False)
         val -= h[b, None, :]
         bad = np.isnan(val)
         cnt = P - np.count_nonzero(bad, axis=2)
@@ -239,8 +280,12 @@ def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step,
             ss -= sm * sm / np.maximum(cnt, 1)
         cost[b] = np.where(cnt > 0, ss / np.maximum(cnt, 1), np.inf)
     best = np.argmin(cost, axis=1)
-    found = np.isfinite(cost[np.arange(T), best])
-    return np.where(found, ang[np.arange(T), best], centre_angles), cost[np.arange(T), best]
+    rows = np.arange(T)
+    found = np.isfinite(cost[rows, best])
+    alphas = np.where(found, ang[rows, best], centre_angles)
+    if centroids is None:
+        return alphas, cost[rows, best]
+    return alphas, cost[rows, best], np.where(found[:, None], moves[rows, best], 0.0)
 
 
 def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3,

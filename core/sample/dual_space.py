@@ -24,7 +24,8 @@ heightmaps are taken (``sampling``):
   Measured (docs/benchmarks.md): the per-vertex descriptor locates the corresponding centres of
   re-triangulated copies more tightly (90th percentile 0.30 against 0.39 feature radii), and
   propagation, which starts from those centres, never fell into its half-turn trap with it (0 of
-  40 copies, 4 of 40 with surface samples); surface samples bound the cost and memory on large or
+  40 copies, 4 of 40 with surface samples before the fine search had translation starts, 0 of 120
+  since: ``propagate`` module docstring); surface samples bound the cost and memory on large or
   clustered meshes, give the better planted-copy precision (worst over eight sheets 0.99, per
   vertex 0.89) and keep a re-meshed region's descriptor.
 

@@ -39,6 +39,18 @@ area-weighted ones); over seeds 0-19 (60 copies) 4 (angle) and 6 (area) copies a
 0.2 eps.  Region frames + offset model + 0.75 margin: largest error 0.086 eps, none above 0.2,
 median 0.026, with either normal weighting (region frames with the plane model: 2-4 failures;
 the offset model with vertex frames: 34, the frame tilt then is not compensated at all).
+
+Translation starts: with surface-sampled descriptors the query's target centres lie farther from
+the points that correspond to the exemplar centre (90th percentile 0.39 feature radii, largest
+0.42), and a target that needs a translation of ~0.6 of the region radius was out of reach of the
+refinement started from zero translation: seeds 6 and 16 (either weighting) mapped one copy
+1.06 / 0.98 eps off, a half-turn fit whose cost was 1.9x / 4.9x that of the true motion refined
+from the planted one.  Every start is therefore also tried with the translation that takes the
+target feature's centroid (points weighted by their squared height above their least-squares
+plane, ``alignment.feature_centroids``) onto the exemplar's under the start's angle; the cheaper
+of the two is refined.  Seeds 0-19, both weightings (120 copies per sampling): surface samples
+largest error 0.115 eps (was 1.06), none above 0.2 (was 4); per vertex 0.091 (was 0.126); the
+plan for 50 targets on the 134K scan costs ~4 % more CPU.
 """
 from __future__ import annotations
 
@@ -47,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .alignment import (_HeightRaster, _coarse_candidates, _map_points, _plane_fit, _plane_residual,
-                        _rigid_refine, _rotation_scan, _target_samples, coarse_rotation,
+                        _rigid_refine, _rotation_scan, _target_samples, coarse_rotation, feature_centroids,
                         rotated_heightmaps)
 from .exemplar import (ExemplarRegion, PropagationError, _balls, _connected_part, _region_parts,
                        exemplar_region, falloff_weight, local_coordinates, local_frame,
@@ -116,7 +128,8 @@ def _local_unit(radius) -> float:
 
 def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, max_points=256,
                      refine=True, candidates=4, uniform_starts=8, adjacency=None,
-                     frame="region", align_margin=0.75, height_model="offset") -> PropagationPlan:
+                     frame="region", align_margin=0.75, height_model="offset",
+                     translation_starts=True) -> PropagationPlan:
     """Align every target region with the exemplar and locate its vertices on the exemplar patch.
 
     exemplar: an ExemplarRegion or a centre vertex id (radius eps); targets: centre vertex ids (for
@@ -127,8 +140,10 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     region the exemplar height field used by the fine alignment is (0: the region itself), also
     the largest translation accepted (at least half the radius); ``height_model``: "offset"
     (default, rigid motion plus a height offset) or "plane" (each side's least-squares plane
-    removed first).  ``frame="vertex", align_margin=0, height_model="plane"`` is the earlier
-    behaviour.
+    removed first); ``translation_starts``: also start the fine search from the translation that
+    matches the exemplar's and the target's feature centroids (module docstring; needs
+    ``refine``).  ``frame="vertex", align_margin=0, height_model="plane",
+    translation_starts=False`` is the earlier behaviour.
     """
     import time
 
@@ -264,12 +279,30 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     fheights = (np.where(fvalid, few[:, :, 2], np.nan) if offset
                 else _plane_residual(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid))
     pts_m, valid_m, heights_m = (np.repeat(x, M, axis=0) for x in (few, fvalid, fheights))
+    # every start is scanned without translation and tried at its own angle with the translation
+    # that matches the two features' centroids (``translation_starts``): a target centre a large
+    # fraction of the radius off the point that corresponds to the exemplar centre is out of the
+    # refinement's reach from zero translation, and a half-turn fit near it can win (module
+    # docstring); the cheaper of the two goes on to the refinement
     alphas, costs = _rotation_scan(raster, pts_m, heights_m, valid_m, starts.ravel(),
                                    np.deg2rad(3 * coarse_step), np.deg2rad(coarse_step), offset=offset)
     translations = np.zeros((T * M, 2))
+    if translation_starts and refine:  # (the scan-only search keeps zero translation)
+        gc = (np.arange(raster.res) + 0.5) / raster.res * 2 - 1
+        gu, gv = np.meshgrid(gc * raster.radius, gc * raster.radius)
+        in_region = (np.hypot(gu, gv) <= R) & np.isfinite(raster.grid)
+        e_centroid = feature_centroids(gu[None], gv[None], raster.grid[None], in_region[None])[0]
+        t_centroids = np.repeat(feature_centroids(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid), M, axis=0)
+        moved_alphas, moved_costs, moves = _rotation_scan(
+            raster, pts_m, heights_m, valid_m, starts.ravel(), 0.0, np.deg2rad(coarse_step),
+            offset=offset, centroids=(e_centroid, t_centroids))
+        moved = moved_costs < costs  # per start, the better of the two goes on to the refinement
+        alphas = np.where(moved, moved_alphas, alphas)
+        costs = np.where(moved, moved_costs, costs)
+        translations = np.where(moved[:, None], moves, translations)
     if refine:
         alphas, translations, costs = _rigid_refine(raster, pts_m, heights_m, valid_m, alphas, iterations=6,
-                                                    offset=offset)
+                                                    start_translation=translations, offset=offset)
     pick = np.arange(T) * M + np.argmin(costs.reshape(T, M), axis=1)
     alphas, translations, costs = alphas[pick], translations[pick], costs[pick]
     # stage 2: polish the winner of each target on up to max_points vertices

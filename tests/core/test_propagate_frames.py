@@ -14,9 +14,10 @@ from core.sample.query import similar_regions
 from sample_synthetic import planted_surface
 
 
-def _mapping_errors(seed, weighting, **options):
+def _mapping_errors(seed, weighting, sampling="auto", **options):
     ps = planted_surface(copies=4, distractors=2, seed=seed)
-    space = DualSpace.build(ps.vertices, ps.faces, radius=0.025, normal_weighting=weighting)
+    space = DualSpace.build(ps.vertices, ps.faces, radius=0.025, normal_weighting=weighting,
+                            sampling=sampling)
     assert space.report["normal_weighting"] == weighting
     ex = space.vertex_map[ps.centre_vertices[0]]
     targets = similar_regions(space, ex, k=3).centres
@@ -44,6 +45,45 @@ def test_region_frames_map_retriangulated_copies(seed, weighting):
     # measured over seeds 0-19, both weightings: largest 0.086 eps, median 0.026
     assert errs.max() < 0.15, errs
     assert np.median(errs) < 0.08, errs
+
+
+@pytest.mark.parametrize("seed,translation_starts", [(6, True), (16, True), (6, False)])
+def test_surface_sampled_copies_far_off_centre(seed, translation_starts):
+    """Surface-sampled descriptors put these seeds' target centres 0.39-0.42 feature radii off
+    the true copy centres; the motion that maps them needs a translation of ~0.6 region radii.
+    Started from zero translation only, the fine search settled on a half-turn fit (1.06 / 0.98
+    eps off, the planted truth below refines to a cost 1.9x / 4.9x lower); the centroid
+    translation starts find the true motion (propagate module docstring)."""
+    errs, *_ = _mapping_errors(seed, "angle", sampling="surface",
+                               translation_starts=translation_starts)
+    if translation_starts:
+        assert errs.max() < 0.15, errs
+        assert np.median(errs) < 0.08, errs
+    else:  # the failure the translation starts remove is still there without them
+        assert errs.max() > 0.5, errs
+
+
+def test_feature_centroids_and_translations():
+    from core.sample.alignment import centroid_translations, feature_centroids
+    g = np.linspace(-1.0, 1.0, 81)
+    u, v = np.meshgrid(g, g)
+    valid = np.hypot(u, v) <= 1.0
+    # a bump at (0.3, -0.2) on a tilted plane: the plane is removed, the bump's centre found
+    w = 0.4 * u - 0.7 * v + 2.0 + np.exp(-((u - 0.3) ** 2 + (v + 0.2) ** 2) / (2 * 0.08 ** 2))
+    c = feature_centroids(u[None], v[None], w[None], valid[None])[0]
+    assert np.allclose(c, [0.3, -0.2], atol=0.03), c
+    # a dent is found the same way; a flat row has no feature (the origin)
+    dent = feature_centroids(u[None], v[None], (w - 2 * (w - 0.4 * u + 0.7 * v - 2.0))[None],
+                             valid[None])[0]
+    assert np.allclose(dent, [0.3, -0.2], atol=0.03), dent
+    flat = feature_centroids(u[None], v[None], (0.4 * u)[None], valid[None])[0]
+    assert np.allclose(flat, 0.0, atol=1e-9), flat
+    # t = c_e - R(alpha) c_t, shortened to the limit
+    ce, ct, alpha = np.array([0.1, 0.2]), np.array([[0.3, -0.1]]), np.array([np.pi / 2])
+    t = centroid_translations(ce, ct, alpha, limit=10.0)
+    assert np.allclose(t, [[0.1 - 0.1, 0.2 - 0.3]]), t
+    t = centroid_translations(ce, ct, alpha, limit=0.05)
+    assert np.allclose(np.hypot(*t[0]), 0.05) and np.allclose(t[0] / np.hypot(*t[0]), [0.0, -1.0])
 
 
 def test_bad_frame_options():
