@@ -10,9 +10,12 @@ A variant's KEY=VALUE pairs are GLSL defines handed to the renderer's ``extra_de
 probes and switches of the shaders), except ``integration`` / ``null`` (render arguments) and
 ``silhouette=0|1`` (the renderer's attribute: orthographic DVR by silhouette or by the fan),
 ``silhouette_stage=vertex|geometry`` (where the silhouette triangles come from),
-``psi_resolution=N`` (a constructor argument) and ``blas_products=1`` (the per-frame dot products
+``psi_resolution=N`` (a constructor argument), ``blas_products=1`` (the per-frame dot products
 of the sort and the near plane as numpy matrix products, as before ``core.volume.camera.dot_rows``:
-OpenBLAS's worker thread then spins after each frame's sort; docs/benchmarks.md).
+OpenBLAS's worker thread then spins after each frame's sort; docs/benchmarks.md) and
+``shaders=REV`` (the variant's programs compiled from the ``gpu_shaders/hapt*`` files of git
+revision REV, the other files as in the working tree: a before/after of a shader change in one
+process).
 Environment variables (``LP_NUM_THREADS``) are per process: run the bench once per setting.
 ``--variant hapt`` (no pairs) is the renderer as shipped. Image error of each variant against
 ``core.volume.reference`` on the first view (footprint PSNR, RGB over black); ``--reference-cache
@@ -24,7 +27,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -39,6 +44,8 @@ from hapt_vs_vtk import psnr, scene  # noqa: E402
 RENDER_KEYS = ("integration", "null")
 #: bench switches handled here
 SWITCHES = ("blas_products",)
+#: bench switches that take a word
+WORD_SWITCHES = ("shaders",)
 #: renderer attributes a variant may set (0 / 1)
 ATTRIBUTES = ("silhouette",)
 #: renderer attributes a variant may set to a word
@@ -54,6 +61,8 @@ def parse_variant(text: str):
         key, _, value = pair.partition("=")
         if key in SWITCHES:
             render_kw[key] = bool(int(value))
+        elif key in WORD_SWITCHES:
+            render_kw[key] = value
         elif key in RENDER_KEYS:
             render_kw[key] = value
         elif key in ATTRIBUTES:
@@ -88,11 +97,26 @@ def _blas_products():
     return [(hapt, "centroid_order_fast", centroid_order_fast), (Camera, "near_distances", near_distances)]
 
 
-def _render(r, tf, kw):
+def _shaders_at(rev: str, into: Path):
+    """``core.render.hapt.load_program`` reading the HAPT shaders of git revision ``rev`` (written
+    into the folder ``into``): a (module, name, function) patch."""
+    import functools
+
+    import core.render.hapt as hapt
+    from hapt_iso_fragment import baseline_shaders
+
+    baseline_shaders(rev, into)
+    return [(hapt, "load_program", functools.partial(hapt.load_program, directory=into))]
+
+
+def _render(r, tf, kw, scratch: Path):
     """``render(cam)`` of one variant: ``r.render`` with the variant's render arguments, and the
-    ``blas_products`` switch patched in for the call."""
+    ``blas_products`` and ``shaders`` switches patched in for the call."""
     kw = dict(kw)
     patches = _blas_products() if kw.pop("blas_products", False) else []
+    if "shaders" in kw:
+        rev = kw.pop("shaders")
+        patches += _shaders_at(rev, scratch / f"shaders-{len(list(scratch.iterdir()))}")
 
     def render(cam):
         saved = [(obj, name, getattr(obj, name)) for obj, name, _ in patches]
@@ -132,7 +156,8 @@ def main(argv=None):
         for key, value in attributes.items():
             setattr(r, key, value)
         variants[name] = (r, render_kw)
-    renders = {name: _render(r, tf, kw) for name, (r, kw) in variants.items()}
+    scratch = Path(tempfile.mkdtemp(prefix="hapt_variants_"))
+    renders = {name: _render(r, tf, kw, scratch) for name, (r, kw) in variants.items()}
     samples, per_view, images = interleaved(renders, cams, warm_cam, vtk_proc, rounds=args.rounds, load=load)
     images.pop("vtk_pt", None)
     out.update(load.summary())
@@ -160,6 +185,7 @@ def main(argv=None):
         out[name]["psnr_footprint_db"] = psnr(img[..., :3], ref[..., :3], mask)
     for r, _ in variants.values():
         r.release()
+    shutil.rmtree(scratch, ignore_errors=True)
     print(json.dumps(out))
 
 
