@@ -130,34 +130,55 @@ def _render(r, tf, kw, scratch: Path):
     return render
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("path", nargs="?", default=None)
-    ap.add_argument("--q", default=None)
-    ap.add_argument("--field", default=None)
-    ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--variant", action="append", default=None)
-    ap.add_argument("--reference-cache", default=None)
-    ap.add_argument("--no-vtk", action="store_true")
-    args = ap.parse_args(argv)
-
-    from core.gpu import gl_info
+def build_variants(vol, tf, texts, scratch: Path):
+    """The renderers of the ``--variant`` texts: ``(variants, renders)``, name -> (HaptRenderer,
+    render arguments) and name -> ``render(cam)``; ``scratch``: a folder for ``shaders=REV``."""
     from core.render.hapt import HaptRenderer
 
-    vol, tf, cams, warm_cam, out, vtk_proc = scene("hapt_variants", args)
-    load = LoadMonitor()
     variants = {}
-    for text in args.variant or ["hapt"]:
+    for text in texts:
         name, defines, render_kw, attributes, constructor = parse_variant(text)
         r = HaptRenderer(vol, **constructor)
         r.extra_defines = defines
         for key, value in attributes.items():
             setattr(r, key, value)
         variants[name] = (r, render_kw)
+    return variants, {name: _render(r, tf, kw, scratch) for name, (r, kw) in variants.items()}
+
+
+def release_variants(variants: dict, scratch: Path) -> None:
+    """Release the renderers of :func:`build_variants` and remove its scratch folder."""
+    for r, _ in variants.values():
+        r.release()
+    shutil.rmtree(scratch, ignore_errors=True)
+
+
+def variant_parser(description: str, rounds: int) -> argparse.ArgumentParser:
+    """The command line the variant benches share: PATH, --q, --field, --size, --frames,
+    --rounds (default ``rounds``), --variant (repeated)."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("path", nargs="?", default=None)
+    ap.add_argument("--q", default=None)
+    ap.add_argument("--field", default=None)
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--rounds", type=int, default=rounds)
+    ap.add_argument("--variant", action="append", default=None)
+    return ap
+
+
+def main(argv=None):
+    ap = variant_parser(__doc__.splitlines()[0], rounds=1)
+    ap.add_argument("--reference-cache", default=None)
+    ap.add_argument("--no-vtk", action="store_true")
+    args = ap.parse_args(argv)
+
+    from core.gpu import gl_info
+
+    vol, tf, cams, warm_cam, out, vtk_proc = scene("hapt_variants", args)
+    load = LoadMonitor()
     scratch = Path(tempfile.mkdtemp(prefix="hapt_variants_"))
-    renders = {name: _render(r, tf, kw, scratch) for name, (r, kw) in variants.items()}
+    variants, renders = build_variants(vol, tf, args.variant or ["hapt"], scratch)
     samples, per_view, images = interleaved(renders, cams, warm_cam, vtk_proc, rounds=args.rounds, load=load)
     images.pop("vtk_pt", None)
     out.update(load.summary())
@@ -183,9 +204,7 @@ def main(argv=None):
         if "null" in variants[name][1] or "FRAGMENT_FLOOR" in variants[name][0].extra_defines:
             continue
         out[name]["psnr_footprint_db"] = psnr(img[..., :3], ref[..., :3], mask)
-    for r, _ in variants.values():
-        r.release()
-    shutil.rmtree(scratch, ignore_errors=True)
+    release_variants(variants, scratch)
     print(json.dumps(out))
 
 
