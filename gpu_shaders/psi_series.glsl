@@ -5,15 +5,15 @@
 // a rises from 0 to (D_f + D_b) / 2; the renderers (RPTINT, HAPT) compile this in only in the
 // frames where every segment has D_f + D_b <= 1 (core/render/common.py PSI_SERIES_MAX), so
 // a <= 1/2 and the remainder is below
-// a^6 / 6! <= 2.2e-5 (the nearest entry of the 1024^2 table is off by up to ~2e-4)
+// a^6 / 6! <= 2.2e-5 (the nearest entry of the 1024^2 table is off by up to ~2e-4).
+// The same polynomial in Horner form, sum_j q^j c_j(p) with c_j's coefficients
+// (-1)^n C(n, k) / (n! (2n - k + 1)), n = k + j: 20 multiply-adds instead of ~55 operations
 float psi_series(float df, float db) {
     float p = df, q = 0.5 * (db - df);
-    float p2 = p * p, q2 = q * q, pq = p * q, p3 = p2 * p, q3 = q2 * q;
-    float i1 = p / 2.0 + q / 3.0;
-    float i2 = p2 / 3.0 + pq / 2.0 + q2 / 5.0;
-    float i3 = p3 / 4.0 + 0.6 * p2 * q + 0.5 * p * q2 + q3 / 7.0;
-    float i4 = p2 * p2 / 5.0 + (2.0 / 3.0) * p2 * pq + (6.0 / 7.0) * p2 * q2 + 0.5 * pq * q2 + q2 * q2 / 9.0;
-    float i5 = p3 * p2 / 6.0 + (5.0 / 7.0) * p2 * p2 * q + 1.25 * p3 * q2 + (10.0 / 9.0) * p2 * q3
-             + 0.5 * p * q2 * q2 + q3 * q2 / 11.0;
-    return 1.0 - i1 + i2 / 2.0 - i3 / 6.0 + i4 / 24.0 - i5 / 120.0;
+    float c0 = 1.0 + p * (-0.5 + p * (1.0 / 6.0 + p * (-1.0 / 24.0 + p * (1.0 / 120.0 + p * (-1.0 / 720.0)))));
+    float c1 = -1.0 / 3.0 + p * (0.25 + p * (-0.1 + p * (1.0 / 36.0 + p * (-1.0 / 168.0))));
+    float c2 = 0.1 + p * (-1.0 / 12.0 + p * (1.0 / 28.0 + p * (-1.0 / 96.0)));
+    float c3 = -1.0 / 42.0 + p * (1.0 / 48.0 + p * (-1.0 / 108.0));
+    float c4 = 1.0 / 216.0 + p * (-1.0 / 240.0);
+    return c0 + q * (c1 + q * (c2 + q * (c3 + q * (c4 + q * (-1.0 / 1320.0)))));
 }
