@@ -19,15 +19,14 @@
 #define VARYING in
 #endif
 #ifdef CELL
-in vec3 f_local;         // orthographic DVR, one triangle per cell (rptint.vert, core/render/rptint_cell.py)
+in vec3 f_slab_lo;       // orthographic DVR, one triangle per cell (rptint.vert, core/render/rptint_cell.py)
+in vec3 f_slab_hi;
 in vec4 f_planes;
 in float f_central;
 flat in vec4 f_kink;
 flat in vec4 f_plane_rate;
 flat in vec4 f_plane_inv_rate;
 flat in float f_rate;
-uniform vec3 cell_inv_direction;  // 1 / D (capped)
-uniform vec3 cell_edge_on;        // 1: the axis's faces are edge-on (the triangles' sides bound them)
 #elif defined(SILHOUETTE)
 in vec4 f_planes;        // orthographic DVR, one triangle per tetrahedron (rptint.vert)
 in float f_scalar0;
@@ -116,8 +115,7 @@ vec4 lit_surface(vec3 gradient, vec3 to_eye, vec4 rgba) {
 void main() {
 #ifdef CELL
     // the cube's entry (front, zf) and exit (back, zb) depths: slab test per axis
-    vec3 z0 = -f_local * cell_inv_direction, z1 = (1.0 - f_local) * cell_inv_direction;
-    vec3 lo = mix(min(z0, z1), vec3(-1e30), cell_edge_on), hi = mix(max(z0, z1), vec3(1e30), cell_edge_on);
+    vec3 lo = f_slab_lo, hi = f_slab_hi;
     float zb = max(max(lo.x, lo.y), lo.z), zf = min(min(hi.x, hi.y), hi.z);
 #if N_CLIP > 0
     for (int k = 0; k < N_CLIP; ++k) {  // view space; the point at depth z is f_front + (0, 0, z)
@@ -141,12 +139,15 @@ void main() {
     vec4 lo4 = mix(vec4(-1e30), zc, lower), hi4 = mix(zc, vec4(1e30), lower);
     float cb = max(zb, max(max(lo4.x, lo4.y), max(lo4.z, lo4.w)));
     float cf = min(zf, min(min(hi4.x, hi4.y), min(hi4.z, hi4.w)));
-    vec4 F = tf_at(cell_field(zf)), B = tf_at(cell_field(zb));
-    // a ray that misses the central tetrahedron stays in one corner tetrahedron: the middle and
-    // back pieces get no length and add exactly nothing (psi = zeta = 1 at zero depth); no
-    // branch, whose two sides llvmpipe would both run
-    if (cf <= cb) { cf = zb; cb = zb; }
-    vec4 C1 = tf_at(cell_field(cf)), C2 = tf_at(cell_field(cb));
+    float sb = cell_field(zb);
+    vec4 F = tf_at(cell_field(zf)), B = tf_at(sb);
+    // inside the central tetrahedron every kink is off: its ends' scalars are f_c's. A ray that
+    // misses it stays in one corner tetrahedron: the middle and back pieces get no length and
+    // add exactly nothing (psi = zeta = 1 at zero depth), the front one ends at B; no branch,
+    // whose two sides llvmpipe would both run
+    bool miss = cf <= cb;
+    vec4 C1 = tf_at(miss ? sb : f_central + f_rate * cf), C2 = tf_at(miss ? sb : f_central + f_rate * cb);
+    if (miss) { cf = zb; cb = zb; }
     vec4 a = integrate(F, C1, zf - cf), b = integrate(C1, C2, cf - cb), c = integrate(C2, B, cb - zb);
     frag_colour = a + (1.0 - a.a) * (b + (1.0 - b.a) * c);
     } else discard;

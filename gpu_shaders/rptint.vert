@@ -54,13 +54,17 @@ const int FAN[20] = int[20](4, 4, 4, 4,  1, 2, 3, 1,  0, 2, 1, 3,  1, 3, 2, 4,  
 // per cell, its five tetrahedra integrated per fragment (core/render/rptint_cell.py)
 #define VERTS_PER_CELL CELL_VERTS
 uniform vec4 cell_offset[CELL_VERTS];   // xy: view offset from corner 0; w: the cube corner (6)
-uniform vec4 cell_local[CELL_VERTS];    // xyz: local coordinates at corner 0's depth
+uniform vec4 cell_slab_lo[CELL_VERTS];  // xyz: per axis, the depths (minus corner 0's) where the
+                                        // vertex's ray enters / leaves the cube's slab (edge-on: -+1e30)
+uniform vec4 cell_slab_hi[CELL_VERTS];
 uniform vec4 cell_plane_at[2 * CELL_VERTS];  // per parity and vertex: the central faces' planes
 uniform vec4 cell_plane_inv_rate[2];    // per parity: 1 / their change per unit depth (capped)
 uniform vec4 cell_plane_rate[2];
 uniform vec4 cell_weight_lo[2 * CELL_VERTS], cell_weight_hi[2 * CELL_VERTS];  // f_c at the vertex
 uniform vec4 cell_rate_lo[2], cell_rate_hi[2];  // d f_c / d depth
 uniform mat4 cell_kink_lo[2], cell_kink_hi[2];  // the kinks k_u
+uniform vec2 opaque_range;      // a cell whose 8 scalars all lie below x or all above y is fully
+                                // transparent (the thesis's discard, per cell): not drawn
 #elif defined(SILHOUETTE)
 #define VERTS_PER_CELL 15
 uniform ivec4 tet_corner[10];   // per parity, the 5 tetrahedra in drawing order: corners 0-7
@@ -87,7 +91,8 @@ uniform vec4 thick_offset[10];  // xyz: the front point in cell-local index spac
 #define VARYING out
 #endif
 #ifdef CELL
-out vec3 f_local;               // this pixel's ray in cell-local coordinates at corner 0's depth
+out vec3 f_slab_lo;             // the depths where this pixel's ray enters / leaves the slab of
+out vec3 f_slab_hi;             // each axis (relative to corner 0's; edge-on: -1e30 / 1e30)
 out vec4 f_planes;              // the central tetrahedron's face planes there
 out float f_central;            // the central tetrahedron's field there
 flat out vec4 f_kink;
@@ -257,6 +262,9 @@ void main() {
                     scalar_at(cell + ivec3(1, 1, 0)));
     vec4 shi = vec4(scalar_at(cell + ivec3(0, 0, 1)), scalar_at(cell + ivec3(1, 0, 1)),
                     scalar_at(cell + ivec3(0, 1, 1)), scalar_at(cell + ivec3(1, 1, 1)));
+    vec4 lo8 = min(slo, shi), hi8 = max(slo, shi);
+    if (max(max(hi8.x, hi8.y), max(hi8.z, hi8.w)) < opaque_range.x
+        || min(min(lo8.x, lo8.y), min(lo8.z, lo8.w)) > opaque_range.y) return;  // every vertex at one point
     vec4 v0 = grid_to_view * vec4(c, 1.0);
 #if CELL_VERTS == 6
     vec4 v = grid_to_view * vec4(vec3(cell + corner(int(cell_offset[role].w))), 1.0);  // shared bit for bit
@@ -265,7 +273,8 @@ void main() {
 #endif
     vec4 clip = proj * v;
     gl_Position = vec4(clip.xy, 0.0, clip.w);
-    f_local = cell_local[role].xyz;
+    f_slab_lo = cell_slab_lo[role].xyz;
+    f_slab_hi = cell_slab_hi[role].xyz;
     f_planes = cell_plane_at[u];
     f_central = dot(cell_weight_lo[u], slo) + dot(cell_weight_hi[u], shi);
     f_kink = cell_kink_lo[parity] * slo + cell_kink_hi[parity] * shi;

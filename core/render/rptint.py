@@ -70,7 +70,7 @@ from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
                            ortho_pattern, perspective_defines, perspective_pattern, silhouette_uniforms)
 from .rptint_cell import basis_cell, cell_uniforms
-from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks
+from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks, opaque_range
 from .rptint_order import Observer
 
 MODES = ("dvr", "iso", "dvr+iso")
@@ -427,6 +427,8 @@ class RptintRenderer:
         self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
                            iso_colours, lt, path, tables)
         bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
+        if "opaque_range" in prog:  # the cell path's per-cell discard
+            prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
 

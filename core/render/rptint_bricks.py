@@ -29,6 +29,23 @@ from .rptint_order import Box, Observer, axis_sequence, partition_split
 BRICK_CELLS = 8
 
 
+def opaque_range(table: np.ndarray, tf_samples: int) -> tuple[float, float]:
+    """``(lo, hi)``: normalised scalars outside which the transfer function ``table`` (N, 4) has
+    zero attenuation, looked up in a texture of ``tf_samples`` entries (linearly filtered or
+    nearest): a cell whose corner scalars all lie below ``lo`` or all above ``hi`` is fully
+    transparent (its five tetrahedra's field stays within its corners' range) and the vertex
+    stage does not draw it (the thesis's discard per cell, ``rptint.vert`` CELL). Conservative
+    by one texture entry beyond the last transparent table entry; no attenuation anywhere:
+    ``(2, -1)`` (every cell transparent)."""
+    tau = np.asarray(table)[:, 3]
+    n = len(tau)
+    opaque = np.flatnonzero(tau > 0)
+    if len(opaque) == 0:
+        return 2.0, -1.0
+    step = 1.0 / max(int(tf_samples) - 1, 1)
+    return float((opaque[0] - 1) / (n - 1) - step), float((opaque[-1] + 1) / (n - 1) + step)
+
+
 def _window_extremes(values: np.ndarray, axis: int, b: int) -> tuple[np.ndarray, np.ndarray]:
     """Min and max along ``axis`` over the point windows ``[m b, (m + 1) b]`` (inclusive: a
     brick of b cells has b + 1 points per axis; neighbouring windows share their end point)."""

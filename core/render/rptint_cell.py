@@ -214,18 +214,23 @@ def cell_uniforms(cell: BasisCell) -> dict:
     off[:, :2] = cell.offset
     if cell.corner is not None:
         off[:, 3] = cell.corner
-    local = np.zeros((n, 4))
-    local[:, :3] = cell.local
     rate = cell.plane_rate
     with np.errstate(divide="ignore"):
         inv = np.where(rate != 0, 1.0 / np.where(rate == 0, 1.0, rate), INV_CAP)
     weight = cell.central_weight.reshape(2 * n, 8)
+    # the slab test's per-axis depths (relative to corner 0's) where the ray at each vertex
+    # enters and leaves the cube's slab 0 <= q_a <= 1: affine in screen space, interpolated
+    z0 = -cell.local * cell.inv_direction
+    z1 = z0 + cell.inv_direction
+    slab_lo, slab_hi = np.zeros((n, 4)), np.zeros((n, 4))
+    slab_lo[:, :3] = np.where(cell.edge_on, -INV_CAP, np.minimum(z0, z1))
+    slab_hi[:, :3] = np.where(cell.edge_on, INV_CAP, np.maximum(z0, z1))
     return {
-        "cell_offset": off, "cell_local": local, "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
+        "cell_offset": off, "cell_slab_lo": slab_lo, "cell_slab_hi": slab_hi,
+        "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
         "cell_plane_inv_rate": np.clip(inv, -INV_CAP, INV_CAP), "cell_plane_rate": rate,
         "cell_weight_lo": weight[:, :4], "cell_weight_hi": weight[:, 4:],
         "cell_rate_lo": cell.central_rate[:, :4], "cell_rate_hi": cell.central_rate[:, 4:],
         # k = K s: the mat4 columns are K's columns
         "cell_kink_lo": np.transpose(cell.kink[:, :, :4], (0, 2, 1)),
-        "cell_kink_hi": np.transpose(cell.kink[:, :, 4:], (0, 2, 1)),
-        "cell_inv_direction": cell.inv_direction, "cell_edge_on": cell.edge_on.astype(np.float64)}
+        "cell_kink_hi": np.transpose(cell.kink[:, :, 4:], (0, 2, 1))}

@@ -169,3 +169,50 @@ def test_cell_path_on_random_data_matches_the_fans_and_clips_like_them():
     finally:
         cell.release()
         fan.release()
+
+
+def test_opaque_range_of_tables():
+    """The scalars outside which a table has no attenuation, one texture entry conservative."""
+    from core.render.rptint_bricks import opaque_range
+
+    table = np.ones((11, 4))
+    table[:4, 3] = 0.0  # entries 0-3 transparent: tau > 0 from s = 0.3 on (linear interpolation)
+    table[9:, 3] = 0.0  # and from entry 9 on: tau > 0 until s = 0.9
+    lo, hi = opaque_range(table, 101)
+    assert lo == pytest.approx(0.3 - 0.01) and hi == pytest.approx(0.9 + 0.01)
+    assert opaque_range(np.ones((5, 4)), 5)[0] < 0 and opaque_range(np.ones((5, 4)), 5)[1] > 1
+    assert opaque_range(np.zeros((5, 4)), 5) == (2.0, -1.0)
+
+
+@gl
+def test_transparent_cells_are_not_drawn_and_the_image_is_unchanged():
+    """A TF with no attenuation below 0.5 on a ramp plus noise (one brick: the brick discard
+    keeps everything): the cells wholly below are not drawn (fewer fragments reach blending),
+    and the image equals the one drawn with every cell (discard off) and the fan path's."""
+    from core.volume.transfer_function import TransferFunction
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(0.0, 1.0, 7)[None, None, :]
+    grid = RegularVolume(dims=(7, 6, 5), spacing=(0.3, 0.3, 0.3), origin=(-0.9, -0.75, -0.6),
+                         scalars=(x + 0.1 * rng.random((5, 6, 7))).reshape(-1))
+    rgba = TransferFunction.preset("hapt").rgba.copy()
+    rgba[:128, 3] = 0.0
+    tf = TransferFunction(rgba, unit_distance=0.5)
+    r, fan = RptintRenderer(grid), RptintRenderer(grid)
+    fan.ortho_dvr = "fan"
+    try:
+        for az, el in ((30, 20), (200, -35)):
+            cam = Camera.orbit(az, el, size=64)
+            counts, images = {}, {}
+            for discard in (True, False):
+                query = r.ctx.query(samples=True)
+                with query:
+                    images[discard] = r.render(cam, tf, discard=discard)[0]
+                counts[discard] = int(query.samples)
+            assert counts[True] < 0.8 * counts[False], counts
+            assert images[True][..., 3].max() > 0.1
+            assert np.abs(images[True] - images[False]).max() < 1e-6
+            assert np.abs(images[True] - fan.render(cam, tf)[0]).max() < 2e-3
+    finally:
+        r.release()
+        fan.release()
