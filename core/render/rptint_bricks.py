@@ -7,7 +7,10 @@ opacity ... are discarded, that is, they are not sent down the algorithm's pipel
   whole range has zero attenuation and holds no iso-value (``core.render.common.transparent_tets``)
   is not drawn; visible bricks that follow each other along x are drawn as one box
   (:func:`draw_boxes`). The thesis discards per tetrahedron; per brick the test costs
-  nothing per frame on the GPU and a few microseconds per brick on the CPU.
+  nothing per frame on the GPU and a few microseconds per brick on the CPU. Inside the
+  visible bricks the orthographic cell path also drops each cell whose 8 corner scalars lie
+  outside the TF's attenuation range (:func:`opaque_range`, tested in the vertex stage: its
+  triangle collapses to a point, no fragment).
 * **Memory bricks** (:func:`memory_bricks`): when the scalars do not fit the budget (or a
   dimension exceeds the largest 3-D texture), the grid is cut into boxes of whole bricks, each
   uploaded in turn into one texture (with a one-point apron for the gradients) and drawn.

@@ -20,8 +20,11 @@ and along a pixel's ray everything the ray integral needs is affine in screen sp
 A ray meets at most three pieces (a corner tetrahedron, the central one, another corner one:
 corner tetrahedra share only edges), so a fragment integrates up to three segments, front to
 back, and blends once. The triangle encloses the cube's projection (:func:`enclosing_triangle`:
-at most about 1.5x the hexagon's area); fragments outside the cube find an empty slab and are
-discarded. Where a cube face is edge-on (``D_a = 0``: views along an axis or a face diagonal)
+1.59-2.08x the hexagon's area in the bench's views, within 0-12 % of the smallest enclosing
+triangle; a quadrilateral of two triangles, 1.03-1.19x, and the exact hexagon, four, were
+measured slower on llvmpipe: docs/benchmarks.md); fragments outside the cube find an empty
+slab and are discarded. The slab test's per-axis entry and exit depths are affine in screen
+space: the vertices carry them (:func:`cell_uniforms`), the fragment takes a max and a min. Where a cube face is edge-on (``D_a = 0``: views along an axis or a face diagonal)
 the projection is a parallelogram whose sides are those faces: it is drawn exactly, as two
 triangles through grid points (shared bit for bit with the neighbouring cells, so the
 rasteriser's edge rule decides the pixels on them, no slab rounding), and the slab test skips
