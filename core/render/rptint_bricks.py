@@ -7,7 +7,10 @@ opacity ... are discarded, that is, they are not sent down the algorithm's pipel
   whole range has zero attenuation and holds no iso-value (``core.render.common.transparent_tets``)
   is not drawn; visible bricks that follow each other along x are drawn as one box
   (:func:`draw_boxes`). The thesis discards per tetrahedron; per brick the test costs
-  nothing per frame on the GPU and a few microseconds per brick on the CPU.
+  nothing per frame on the GPU and a few microseconds per brick on the CPU. Inside the
+  visible bricks the orthographic cell path also drops each cell whose 8 corner scalars lie
+  outside the TF's attenuation range (:func:`opaque_range`, tested in the vertex stage: its
+  triangle collapses to a point, no fragment).
 * **Memory bricks** (:func:`memory_bricks`): when the scalars do not fit the budget (or a
   dimension exceeds the largest 3-D texture), the grid is cut into boxes of whole bricks, each
   uploaded in turn into one texture (with a one-point apron for the gradients) and drawn.
@@ -27,6 +30,23 @@ from .rptint_order import Box, Observer, axis_sequence, partition_split
 
 #: Cells per brick edge (early discard granularity).
 BRICK_CELLS = 8
+
+
+def opaque_range(table: np.ndarray, tf_samples: int) -> tuple[float, float]:
+    """``(lo, hi)``: normalised scalars outside which the transfer function ``table`` (N, 4) has
+    zero attenuation, looked up in a texture of ``tf_samples`` entries (linearly filtered or
+    nearest): a cell whose corner scalars all lie below ``lo`` or all above ``hi`` is fully
+    transparent (its five tetrahedra's field stays within its corners' range) and the vertex
+    stage does not draw it (the thesis's discard per cell, ``rptint.vert`` CELL). Conservative
+    by one texture entry beyond the last transparent table entry; no attenuation anywhere:
+    ``(2, -1)`` (every cell transparent)."""
+    tau = np.asarray(table)[:, 3]
+    n = len(tau)
+    opaque = np.flatnonzero(tau > 0)
+    if len(opaque) == 0:
+        return 2.0, -1.0
+    step = 1.0 / max(int(tf_samples) - 1, 1)
+    return float((opaque[0] - 1) / (n - 1) - step), float((opaque[-1] + 1) / (n - 1) + step)
 
 
 def _window_extremes(values: np.ndarray, axis: int, b: int) -> tuple[np.ndarray, np.ndarray]:

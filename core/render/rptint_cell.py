@@ -20,8 +20,11 @@ and along a pixel's ray everything the ray integral needs is affine in screen sp
 A ray meets at most three pieces (a corner tetrahedron, the central one, another corner one:
 corner tetrahedra share only edges), so a fragment integrates up to three segments, front to
 back, and blends once. The triangle encloses the cube's projection (:func:`enclosing_triangle`:
-at most about 1.5x the hexagon's area); fragments outside the cube find an empty slab and are
-discarded. Where a cube face is edge-on (``D_a = 0``: views along an axis or a face diagonal)
+1.59-2.08x the hexagon's area in the bench's views, within 0-12 % of the smallest enclosing
+triangle; a quadrilateral of two triangles, 1.03-1.19x, and the exact hexagon, four, were
+measured slower on llvmpipe: docs/benchmarks.md); fragments outside the cube find an empty
+slab and are discarded. The slab test's per-axis entry and exit depths are affine in screen
+space: the vertices carry them (:func:`cell_uniforms`), the fragment takes a max and a min. Where a cube face is edge-on (``D_a = 0``: views along an axis or a face diagonal)
 the projection is a parallelogram whose sides are those faces: it is drawn exactly, as two
 triangles through grid points (shared bit for bit with the neighbouring cells, so the
 rasteriser's edge rule decides the pixels on them, no slab rounding), and the slab test skips
@@ -214,18 +217,23 @@ def cell_uniforms(cell: BasisCell) -> dict:
     off[:, :2] = cell.offset
     if cell.corner is not None:
         off[:, 3] = cell.corner
-    local = np.zeros((n, 4))
-    local[:, :3] = cell.local
     rate = cell.plane_rate
     with np.errstate(divide="ignore"):
         inv = np.where(rate != 0, 1.0 / np.where(rate == 0, 1.0, rate), INV_CAP)
     weight = cell.central_weight.reshape(2 * n, 8)
+    # the slab test's per-axis depths (relative to corner 0's) where the ray at each vertex
+    # enters and leaves the cube's slab 0 <= q_a <= 1: affine in screen space, interpolated
+    z0 = -cell.local * cell.inv_direction
+    z1 = z0 + cell.inv_direction
+    slab_lo, slab_hi = np.zeros((n, 4)), np.zeros((n, 4))
+    slab_lo[:, :3] = np.where(cell.edge_on, -INV_CAP, np.minimum(z0, z1))
+    slab_hi[:, :3] = np.where(cell.edge_on, INV_CAP, np.maximum(z0, z1))
     return {
-        "cell_offset": off, "cell_local": local, "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
+        "cell_offset": off, "cell_slab_lo": slab_lo, "cell_slab_hi": slab_hi,
+        "cell_plane_at": cell.plane_at.reshape(2 * n, 4),
         "cell_plane_inv_rate": np.clip(inv, -INV_CAP, INV_CAP), "cell_plane_rate": rate,
         "cell_weight_lo": weight[:, :4], "cell_weight_hi": weight[:, 4:],
         "cell_rate_lo": cell.central_rate[:, :4], "cell_rate_hi": cell.central_rate[:, 4:],
         # k = K s: the mat4 columns are K's columns
         "cell_kink_lo": np.transpose(cell.kink[:, :, :4], (0, 2, 1)),
-        "cell_kink_hi": np.transpose(cell.kink[:, :, 4:], (0, 2, 1)),
-        "cell_inv_direction": cell.inv_direction, "cell_edge_on": cell.edge_on.astype(np.float64)}
+        "cell_kink_hi": np.transpose(cell.kink[:, :, 4:], (0, 2, 1))}
