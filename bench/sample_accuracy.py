@@ -160,32 +160,22 @@ def propagation_errors(sampling, seeds=range(20)):
     query returns (``test_propagate_frames._mapping_errors``), with spaces of the given
     sampling; and how far those target centres lie from the true copy centres."""
     import test_propagate_frames
-    from core.sample.query import similar_regions
-
-    build_default = DualSpace.build.__func__
-
-    def build(cls, *args, **kwargs):
-        kwargs.setdefault("sampling", sampling)
-        return build_default(cls, *args, **kwargs)
 
     errs, misses, offsets = [], 0, []
-    DualSpace.build = classmethod(build)
-    try:
-        for seed in seeds:
-            for weighting in ("angle", "area"):
-                try:
-                    e, space, _, targets = test_propagate_frames._mapping_errors(seed, weighting)
-                except AssertionError:  # the k = 3 query did not return the three other copies
-                    misses += 1
-                    continue
-                errs.append(e)
-                if weighting == "angle":
-                    ps = planted_surface(copies=4, distractors=2, seed=seed)
-                    xy = space.vertices[targets, :2]
-                    offsets.extend(np.min(np.linalg.norm(xy[:, None] - ps.centres[None, 1:, :2],
-                                                         axis=2), axis=1) / ps.feature_radius)
-    finally:
-        DualSpace.build = classmethod(build_default)
+    for seed in seeds:
+        for weighting in ("angle", "area"):
+            try:
+                e, space, _, targets = test_propagate_frames._mapping_errors(seed, weighting,
+                                                                             sampling=sampling)
+            except AssertionError:  # the k = 3 query did not return the three other copies
+                misses += 1
+                continue
+            errs.append(e)
+            if weighting == "angle":
+                ps = planted_surface(copies=4, distractors=2, seed=seed)
+                xy = space.vertices[targets, :2]
+                offsets.extend(np.min(np.linalg.norm(xy[:, None] - ps.centres[None, 1:, :2],
+                                                     axis=2), axis=1) / ps.feature_radius)
     errs = np.concatenate(errs)
     offsets = np.asarray(offsets)
     return {"copies": int(len(errs)), "query_misses": misses,

@@ -49,8 +49,10 @@ from the planted one.  Every start is therefore also tried with the translation 
 target feature's centroid (points weighted by their squared height above their least-squares
 plane, ``alignment.feature_centroids``) onto the exemplar's under the start's angle; the cheaper
 of the two is refined.  Seeds 0-19, both weightings (120 copies per sampling): surface samples
-largest error 0.115 eps (was 1.06), none above 0.2 (was 4); per vertex 0.091 (was 0.126); the
-plan for 50 targets on the 134K scan costs ~4 % more CPU.
+largest error 0.115 eps (was 1.06), none above 0.2 (was 4); per vertex 0.091 (was 0.126).  With
+the scan around each start narrowed from +-3 to +-1 coarse steps (``_SCAN_STEPS``: the same errors
+on those 240 copies) the plan for 50 targets on the 134K scan costs what it did without the
+translation starts.
 """
 from __future__ import annotations
 
@@ -116,6 +118,10 @@ class _Local:
 
 _RASTER_CELLS = 96  # raster cells across the exemplar region (2 R)
 _SEARCH_POINTS = 64  # points per target in the multi-start stage of the fine search
+# coarse steps scanned on either side of each start before its refinement: 1 (was 3 before the
+# translation starts; the same mapping errors over propagation seeds 0-19 with either sampling,
+# and the plan's cost back to what it was without the translation starts)
+_SCAN_STEPS = 1
 
 
 def _local_unit(radius) -> float:
@@ -285,7 +291,7 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     # refinement's reach from zero translation, and a half-turn fit near it can win (module
     # docstring); the cheaper of the two goes on to the refinement
     alphas, costs = _rotation_scan(raster, pts_m, heights_m, valid_m, starts.ravel(),
-                                   np.deg2rad(3 * coarse_step), np.deg2rad(coarse_step), offset=offset)
+                                   np.deg2rad(_SCAN_STEPS * coarse_step), np.deg2rad(coarse_step), offset=offset)
     translations = np.zeros((T * M, 2))
     if translation_starts and refine:  # (the scan-only search keeps zero translation)
         gc = (np.arange(raster.res) + 0.5) / raster.res * 2 - 1
