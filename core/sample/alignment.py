@@ -119,30 +119,52 @@ class _HeightRaster:
         g = np.full((resolution + 2, resolution + 2), np.nan)
         g[1:-1, 1:-1] = self.grid
         v00, v01, v10, v11 = g[:-1, :-1], g[:-1, 1:], g[1:, :-1], g[1:, 1:]
-        self.table = np.stack([v00, v01 - v00, v10 - v00, v11 - v10 - v01 + v00],
-                              axis=-1).reshape(-1, 4)
+        table = np.stack([v00, v01 - v00, v10 - v00, v11 - v10 - v01 + v00], axis=-1).reshape(-1, 4)
+        # a cell with a missing sample: NaN value, zero slopes (its value is NaN either way, and
+        # its gradient comes out 0 instead of NaN, so the Jacobian needs no masking)
+        table[np.isnan(table).any(axis=1)] = [np.nan, 0.0, 0.0, 0.0]
+        self.table = table
+        # the same in single precision, for lookups at float32 points (the multi-start stage)
+        self.table32 = self.table.astype(np.float32)
+        self._rows32 = self.table32.view(np.complex128).ravel()
 
     def sample_moved(self, ca, sa, tu, tv, u, v, gradient=True):
         """The raster at the points (u, v) moved by the rotation (cos, sin) = (ca, sa) and the
         translation (tu, tv) (per-row parameters broadcast against the points): value, and with
         ``gradient`` its (u, v) derivatives and the rotated points (ru, rv) (what the Jacobian of
         the rigid motion needs).  Bilinear on the cell's four samples, NaN where one of them is
-        missing or the point is off the raster (the samples are the cell centres)."""
-        table = self.table
+        missing or the point is off the raster (the samples are the cell centres; the gradient is
+        0 there).  Float32
+        inputs (all of them) are sampled in float32 on ``table32``."""
+        table = self.table32 if u.dtype == np.float32 else self.table
         n = self.res
         s = n / (2 * self.radius)
-        ru = ca * u - sa * v
-        rv = sa * u + ca * v
+        ru = ca * u
+        ru -= sa * v
+        rv = sa * u
+        rv += ca * v
         # continuous index on the padded grid (+1 cell); fmax / fmin send NaN to a padding cell
-        x = np.fmin(np.fmax(ru * s + ((tu + self.radius) * s + 0.5), 0.0), n + 0.5)
-        y = np.fmin(np.fmax(rv * s + ((tv + self.radius) * s + 0.5), 0.0), n + 0.5)
-        x0 = x.astype(np.intp)
-        y0 = y.astype(np.intp)
-        fx = x - x0
-        fy = y - y0
+        x = ru * s
+        x += (tu + self.radius) * s + 0.5
+        np.fmax(x, 0.0, out=x)
+        np.fmin(x, n + 0.5, out=x)
+        y = rv * s
+        y += (tv + self.radius) * s + 0.5
+        np.fmax(y, 0.0, out=y)
+        np.fmin(y, n + 0.5, out=y)
+        # x, y >= 0: the integer parts are the cells, kept in floating point (exact in float32
+        # too: below 2^24) so that no pass mixes integers and floats
+        x0 = np.trunc(x)
+        fx = np.subtract(x, x0, out=x)
+        y0 = np.trunc(y)
+        fy = np.subtract(y, y0, out=y)
         y0 *= n + 1
         y0 += x0
-        c = np.take(table, y0, axis=0)
+        cell = y0.astype(np.intp)
+        if table is self.table32:  # a row of four float32 is one complex128: a 1-D gather
+            c = self._rows32[cell].view(np.float32).reshape(cell.shape + (4,))
+        else:
+            c = np.take(table, cell, axis=0)
         c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
         dy = c3 * fx
         dy += c2
@@ -259,32 +281,35 @@ def _blocks(rows, points):
 
 
 def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step, offset=False,
-                   centroids=None):
+                   centroids=None, dtype=np.float64):
     """Brute-force rotation only, around centre_angles (vectorised over targets x angles x points,
     in blocks of rows).  ``centroids`` = (exemplar centroid (2,), row centroids (T, 2)): each
     angle is tried with the translation that matches the centroids under it
     (``centroid_translations``) instead of none; then the chosen angle's translation is returned
-    as a third value."""
+    as a third value.  ``dtype`` float32 samples the raster and sums the residuals in single
+    precision (a start search: the winner is polished in float64)."""
     T, P = pts.shape[0], pts.shape[1]
     offsets = np.arange(-half_width, half_width + 0.5 * step, step)
     ang = centre_angles[:, None] + offsets[None, :]  # (T, A)
     A = ang.shape[1]
-    h = np.where(valid, heights, np.nan)
-    u = np.ascontiguousarray(pts[:, :, 0])
-    v = np.ascontiguousarray(pts[:, :, 1])
-    ca, sa = np.cos(ang), np.sin(ang)
+    h = np.where(valid, heights, np.nan).astype(dtype)
+    u = np.ascontiguousarray(pts[:, :, 0], dtype=dtype)
+    v = np.ascontiguousarray(pts[:, :, 1], dtype=dtype)
+    ca, sa = np.cos(ang).astype(dtype), np.sin(ang).astype(dtype)
     if centroids is None:
         moves = np.zeros((T, A, 2))
     else:
         moves = centroid_translations(centroids[0], centroids[1][:, None, :], ang, raster.limit)
+    mu = np.ascontiguousarray(moves[:, :, 0], dtype=dtype)
+    mv = np.ascontiguousarray(moves[:, :, 1], dtype=dtype)
     cost = np.empty((T, A))
     for b in _blocks(T, A * P):
-        val = raster.sample_moved(ca[b, :, None], sa[b, :, None], moves[b, :, 0, None],
-                                  moves[b, :, 1, None], u[b, None, :], v[b, None, :], gradient=False)
+        val = raster.sample_moved(ca[b, :, None], sa[b, :, None], mu[b, :, None],
+                                  mv[b, :, None], u[b, None, :], v[b, None, :], gradient=False)
         val -= h[b, None, :]
         bad = np.isnan(val)
         cnt = P - np.count_nonzero(bad, axis=2)
-        val[bad] = 0.0
+        np.copyto(val, 0.0, where=bad)
         ss = np.einsum("tap,tap->ta", val, val)
         if offset:  # the best height offset between the two, in closed form (its mean)
             sm = val.sum(axis=2)
@@ -300,7 +325,7 @@ def _rotation_scan(raster, pts, heights, valid, centre_angles, half_width, step,
 
 
 def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e-3,
-                       start_translation=None, offset=False):
+                       start_translation=None, offset=False, dtype=np.float64):
     """Gauss-Newton (Levenberg damped) on (alpha, t_u, t_v) per target, all targets at once:
     minimise sum over points of (w_e(R(alpha) p + t) - h_t(p))^2.  The translation absorbs the
     offset between the target centre vertex and the point that corresponds to the exemplar centre
@@ -309,20 +334,28 @@ def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e
     A step is kept when it does not raise the cost and keeps the translation within
     ``raster.limit``.  A target whose step was refused would compute the same step again (nothing
     changed), so it leaves the loop; the others are evaluated in blocks of rows, and the normal
-    equations of a block come from one batched product of (J, r) with itself."""
+    equations of a block come from one batched product of (J, r) with itself.  ``dtype``
+    float32 samples the raster and forms (J, r) and their products in single precision (a start
+    search: the parameters, the steps and the cost comparisons stay float64; the winner is
+    polished in float64)."""
     T, P = pts.shape[0], pts.shape[1]
     a = alphas.astype(np.float64).copy()
     tu = np.zeros(T) if start_translation is None else start_translation[:, 0].astype(np.float64).copy()
     tv = np.zeros(T) if start_translation is None else start_translation[:, 1].astype(np.float64).copy()
-    u = np.ascontiguousarray(pts[:, :, 0])
-    v = np.ascontiguousarray(pts[:, :, 1])
-    h = np.where(valid, heights, np.nan)
+    # a point without a target height is moved far off the raster (at least one of its rotated
+    # coordinates clamps to the NaN border): its raster value is NaN and its gradient 0, so its
+    # Jacobian entries need no masking
+    used = valid & np.isfinite(heights)
+    u = np.where(used, pts[:, :, 0], 1e3 * raster.radius).astype(dtype)
+    v = np.where(used, pts[:, :, 1], 0.0).astype(dtype)
+    h = np.where(used, heights, np.nan).astype(dtype)
 
     def evaluate(rows, a, tu, tv):
         """cost (R,), normal matrix (R, 3, 3) and gradient J^T r (R, 3) at the given parameters."""
         R = rows.shape[0]
         cost, JJ, Jr = np.empty(R), np.empty((R, 3, 3)), np.empty((R, 3))
-        ca, sa = np.cos(a), np.sin(a)
+        ca, sa = np.cos(a).astype(dtype), np.sin(a).astype(dtype)
+        tu, tv = tu.astype(dtype), tv.astype(dtype)
         for b in _blocks(R, P):
             r = rows[b]
             val, gx, gy, ru, rv = raster.sample_moved(ca[b, None], sa[b, None], tu[b, None],
@@ -331,18 +364,18 @@ def _rigid_refine(raster, pts, heights, valid, alphas, iterations=12, damping=1e
             bad = np.isnan(val)
             cnt = P - np.count_nonzero(bad, axis=1)
             den = np.maximum(cnt, 1)
-            val[bad] = 0.0
+            np.copyto(val, 0.0, where=bad)
             if offset:  # height offset eliminated in closed form (variable projection)
-                val -= (val.sum(axis=1) / den)[:, None]
-                val[bad] = 0.0
-            B = np.empty((val.shape[0], 4, P))
+                val -= (val.sum(axis=1) / den).astype(dtype)[:, None]
+                np.copyto(val, 0.0, where=bad)
+            B = np.empty((val.shape[0], 4, P), dtype=dtype)
             np.multiply(gy, ru, out=B[:, 0])
             rv *= gx
             B[:, 0] -= rv
             B[:, 1] = gx
             B[:, 2] = gy
             B[:, 3] = val
-            np.copyto(B[:, :3], 0.0, where=bad[:, None, :])
+            # (gx, gy are 0 where val is NaN, see ``used``: no Jacobian entry to mask)
             G = np.matmul(B, B.transpose(0, 2, 1))
             jj, jr = G[:, :3, :3], G[:, :3, 3]
             if offset:  # the offset's column projected out: J minus its mean over the used points

@@ -118,6 +118,9 @@ class _Local:
 
 _RASTER_CELLS = 96  # raster cells across the exemplar region (2 R)
 _SEARCH_POINTS = 64  # points per target in the multi-start stage of the fine search
+# its raster samples and residuals in single precision (it only picks each target's start; the
+# winner's polish on up to max_points points stays float64)
+_SEARCH_DTYPE = np.float32
 # coarse steps scanned on either side of each start before its refinement: 1 (was 3 before the
 # translation starts; the same mapping errors over propagation seeds 0-19 with either sampling,
 # and the plan's cost back to what it was without the translation starts)
@@ -291,7 +294,8 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
     # refinement's reach from zero translation, and a half-turn fit near it can win (module
     # docstring); the cheaper of the two goes on to the refinement
     alphas, costs = _rotation_scan(raster, pts_m, heights_m, valid_m, starts.ravel(),
-                                   np.deg2rad(_SCAN_STEPS * coarse_step), np.deg2rad(coarse_step), offset=offset)
+                                   np.deg2rad(_SCAN_STEPS * coarse_step), np.deg2rad(coarse_step), offset=offset,
+                                   dtype=_SEARCH_DTYPE)
     translations = np.zeros((T * M, 2))
     if translation_starts and refine:  # (the scan-only search keeps zero translation)
         gc = (np.arange(raster.res) + 0.5) / raster.res * 2 - 1
@@ -301,14 +305,15 @@ def plan_propagation(space, exemplar, targets, blend_band=0.2, coarse_step=1.0, 
         t_centroids = np.repeat(feature_centroids(few[:, :, 0], few[:, :, 1], few[:, :, 2], fvalid), M, axis=0)
         moved_alphas, moved_costs, moves = _rotation_scan(
             raster, pts_m, heights_m, valid_m, starts.ravel(), 0.0, np.deg2rad(coarse_step),
-            offset=offset, centroids=(e_centroid, t_centroids))
+            offset=offset, centroids=(e_centroid, t_centroids), dtype=_SEARCH_DTYPE)
         moved = moved_costs < costs  # per start, the better of the two goes on to the refinement
         alphas = np.where(moved, moved_alphas, alphas)
         costs = np.where(moved, moved_costs, costs)
         translations = np.where(moved[:, None], moves, translations)
     if refine:
         alphas, translations, costs = _rigid_refine(raster, pts_m, heights_m, valid_m, alphas, iterations=6,
-                                                    start_translation=translations, offset=offset)
+                                                    start_translation=translations, offset=offset,
+                                                    dtype=_SEARCH_DTYPE)
     pick = np.arange(T) * M + np.argmin(costs.reshape(T, M), axis=1)
     alphas, translations, costs = alphas[pick], translations[pick], costs[pick]
     # stage 2: polish the winner of each target on up to max_points vertices
