@@ -290,6 +290,38 @@ def gl_scope():
         _give_back(ctx, host)
 
 
+_FLUSH = None
+
+
+def gl_flush() -> None:
+    """``glFlush`` on the current context: queue the commands issued so far to the driver without
+    waiting for them (moderngl has ``finish`` only). The symbol comes from the window-system
+    library of the platform (``eglGetProcAddress`` on Linux, ``opengl32`` on Windows, the OpenGL
+    framework on macOS); where it cannot be found the call does nothing (a flush changes when the
+    driver starts the work, never the result)."""
+    global _FLUSH
+    if _FLUSH is None:
+        _FLUSH = _load_flush() or (lambda: None)
+    _FLUSH()
+
+
+def _load_flush():
+    try:
+        if sys.platform.startswith("win"):
+            gl = _lib("opengl32", "opengl32")
+            return None if gl is None else _fn(gl, "glFlush", None)
+        if sys.platform == "darwin":
+            gl = _lib("OpenGL", "/System/Library/Frameworks/OpenGL.framework/OpenGL")
+            return None if gl is None else _fn(gl, "glFlush", None)
+        egl = _lib("EGL", "libEGL.so.1")
+        if egl is None:
+            return None
+        address = _fn(egl, "eglGetProcAddress", ctypes.c_void_p, (ctypes.c_char_p,))(b"glFlush")
+        return ctypes.CFUNCTYPE(None)(address) if address else None
+    except (AttributeError, OSError):
+        return None
+
+
 def gl_info() -> dict:
     """Renderer, vendor and version strings of the context, and the backend."""
     caps = capabilities()

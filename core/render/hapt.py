@@ -137,6 +137,10 @@ class HaptRenderer:
         #: records, and a mesh whose textures do not fit the budget or the context's largest
         #: texture, are drawn through 'geometry'.
         self.silhouette_stage = "vertex"
+        #: draw calls of a vertex-stage frame, each over a consecutive range of the sorted cells
+        #: and flushed (llvmpipe rasterises one while the main thread bins the next); None: by
+        #: cell count (:func:`core.render.hapt_textures.draw_calls`), 1: one draw (benches)
+        self.draw_calls = None
         self._textures_fit = None
         # psi looked up unfiltered: its error is weighted by the colour change along the segment
         # (C = F (1 - zeta) + (B - F)(psi - zeta)), so the nearest of 1024^2 entries images as
@@ -386,7 +390,7 @@ class HaptRenderer:
                     prog[name].write(data[:prog[name].array_length].tobytes())
             prog["lighting"].value = tuple(float(x) for x in lighting)
         if vertex_stage:
-            draw = lambda: self._textures.draw(vao, ids)  # noqa: E731
+            draw = lambda: self._textures.draw(vao, ids, self.draw_calls)  # noqa: E731
         else:
             self.records.bind()
             draw = lambda: self.records.draw(vao, ids, records)  # noqa: E731

@@ -28,6 +28,23 @@ TEXTURE_WIDTH_LOG2 = 12
 TEXTURE_WIDTH = 1 << TEXTURE_WIDTH_LOG2
 #: texture units of the vertex and cell textures (the TF and psi tables are on 0 and 1)
 VERTEX_UNIT, CELL_UNIT = 2, 3
+#: cells per draw call of a frame, and the most draw calls (:func:`draw_calls`)
+CELLS_PER_DRAW, MAX_DRAWS = 12288, 16
+
+
+def draw_calls(n_cells: int) -> int:
+    """Draw calls for a frame of ``n_cells`` sorted cells: one per :data:`CELLS_PER_DRAW` cells
+    (rounded down), 1 to :data:`MAX_DRAWS`.
+
+    Each call draws a consecutive range of the back-to-front order and is followed by a
+    ``glFlush``, so that llvmpipe rasterises the binned scene of one range on its threads while
+    the main thread runs the vertex stage and bins the next (one draw: the rasteriser threads
+    wait for most of the binning). The compositing order is the same, so is the image (bit for
+    bit, tests/core/test_hapt.py). Measured on a quiet machine (blunt fin 187K and combustor 215K
+    cells, 512^2, one process, docs/benchmarks.md "Chunked draws"): wall per frame -5..-8 % (4
+    calls: -3..-5 %), CPU unchanged, nothing without the flush; on a machine whose cores are busy
+    anyway, no change."""
+    return int(min(MAX_DRAWS, max(1, int(n_cells) // CELLS_PER_DRAW)))
 
 
 def _rows(n: int) -> int:
@@ -132,21 +149,30 @@ class CellTextures:
         prog["vertex_texture"].value = VERTEX_UNIT
         prog["cell_texture"].value = CELL_UNIT
 
-    def draw(self, vao, ids: np.ndarray) -> int:
+    def draw(self, vao, ids: np.ndarray, calls: int | None = None) -> int:
         """Draw the cells ``ids`` (back to front; ids >= n_tets are near-plane pieces) as three
-        vertices each; returns the number of draw calls (1)."""
+        vertices each, in ``calls`` draw calls over consecutive ranges of ``ids`` (default
+        :func:`draw_calls`), each followed by a flush; returns the number of draw calls."""
         import moderngl
 
-        if len(ids):
-            corners = np.empty((len(ids), 3), dtype=np.int32)
-            base = 3 * np.asarray(ids, dtype=np.int32)
-            corners[:, 0] = base
-            corners[:, 1] = base + 1
-            corners[:, 2] = base + 2
-            self._corners.orphan()
-            self._corners.write(corners)
-            vao.render(moderngl.TRIANGLES, vertices=3 * len(ids))
-        return 1
+        from ..gpu import gl_flush
+
+        if not len(ids):
+            return 1
+        corners = np.empty((len(ids), 3), dtype=np.int32)
+        base = 3 * np.asarray(ids, dtype=np.int32)
+        corners[:, 0] = base
+        corners[:, 1] = base + 1
+        corners[:, 2] = base + 2
+        self._corners.orphan()
+        self._corners.write(corners)
+        calls = draw_calls(len(ids)) if calls is None else max(1, min(int(calls), len(ids)))
+        bounds = np.linspace(0, len(ids), calls + 1).astype(np.int64)
+        for first, end in zip(bounds[:-1], bounds[1:]):
+            vao.render(moderngl.TRIANGLES, vertices=3 * int(end - first), first=3 * int(first))
+            if calls > 1:
+                gl_flush()
+        return calls
 
     def release(self) -> None:
         """Release the textures, the index buffer and the vertex arrays (also before a

@@ -726,3 +726,47 @@ def test_vertex_stage_silhouette_draws_the_geometry_stage_s_triangles():
     finally:
         tight.release()
         roomy.release()
+
+
+def test_vertex_stage_draw_calls_composite_as_one_draw():
+    """A vertex-stage frame drawn in several flushed draw calls over consecutive ranges of the
+    back-to-front order (core/render/hapt_textures.py ``draw_calls``: one per 12288 cells, the
+    blunt fin's 187K cells in 15) composites exactly as one draw: the same image bit for bit, so
+    as close to the exact reference; also with the near plane inside the data (its pieces drawn
+    in their cells' places) and with more calls than cells."""
+    from core.render.hapt_textures import CELLS_PER_DRAW, MAX_DRAWS, draw_calls
+    from core.volume.reference import render_reference
+
+    assert draw_calls(100) == 1 and draw_calls(2 * CELLS_PER_DRAW) == 2 and draw_calls(10 ** 8) == MAX_DRAWS
+    vol = _bluntfin()
+    tf = TransferFunction.preset("hapt")
+    r = HaptRenderer(vol)
+    assert r.draw_calls is None  # the default: by cell count
+    try:
+        cam = Camera.orbit(30, 20, size=96)
+        many, tm = r.render(cam, tf)
+        assert tm["vertex_stage_silhouette"] and tm["chunks"] == draw_calls(tm["cells_drawn"]) > 1
+        r.draw_calls = 1
+        one, t1 = r.render(cam, tf)
+        assert t1["chunks"] == 1 and np.array_equal(one, many)
+        ref = render_reference(vol, cam, tf)
+        mask = ref[..., 3] > 0
+        assert 10 * np.log10(1.0 / np.mean((many[..., :3] - ref[..., :3])[mask] ** 2)) >= 69.0
+        r.draw_calls = 7
+        assert np.array_equal(r.render(cam, tf)[0], one)
+    finally:
+        r.release()
+
+    grid = _x_field_grid(6)
+    r = HaptRenderer(grid)
+    try:
+        cam = _near_cut(Camera.orbit(-40, 30, size=48), 5.2)
+        r.draw_calls = 1
+        one, t1 = r.render(cam, tf)
+        assert t1["near_cut_cells"] > 0 and one[..., 3].max() > 0.1
+        for calls in (5, 10 ** 6):
+            r.draw_calls = calls
+            img, t = r.render(cam, tf)
+            assert t["chunks"] == min(calls, t["cells_drawn"]) and np.array_equal(img, one)
+    finally:
+        r.release()
