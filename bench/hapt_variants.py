@@ -12,10 +12,12 @@ probes and switches of the shaders), except ``integration`` / ``null`` (render a
 ``silhouette_stage=vertex|geometry`` (where the silhouette triangles come from),
 ``psi_resolution=N`` (a constructor argument), ``blas_products=1`` (the per-frame dot products
 of the sort and the near plane as numpy matrix products, as before ``core.volume.camera.dot_rows``:
-OpenBLAS's worker thread then spins after each frame's sort; docs/benchmarks.md) and
-``shaders=REV`` (the variant's programs compiled from the ``gpu_shaders/hapt*`` files of git
-revision REV, the other files as in the working tree: a before/after of a shader change in one
-process).
+OpenBLAS's worker thread then spins after each frame's sort; docs/benchmarks.md),
+``draw_calls=K`` (the renderer's attribute: a vertex-stage frame in K flushed draw calls over
+consecutive ranges of the sorted cells; 1: one draw), ``no_flush=1`` (those calls without the
+``glFlush`` after each) and ``shaders=REV`` (the variant's programs compiled from the
+``gpu_shaders/hapt*`` files of git revision REV, the other files as in the working tree: a
+before/after of a shader change in one process).
 Environment variables (``LP_NUM_THREADS``) are per process: run the bench once per setting.
 ``--variant hapt`` (no pairs) is the renderer as shipped. Image error of each variant against
 ``core.volume.reference`` on the first view (footprint PSNR, RGB over black); ``--reference-cache
@@ -43,13 +45,15 @@ from hapt_vs_vtk import psnr, scene  # noqa: E402
 
 RENDER_KEYS = ("integration", "null")
 #: bench switches handled here
-SWITCHES = ("blas_products",)
+SWITCHES = ("blas_products", "no_flush")
 #: bench switches that take a word
 WORD_SWITCHES = ("shaders",)
 #: renderer attributes a variant may set (0 / 1)
 ATTRIBUTES = ("silhouette",)
 #: renderer attributes a variant may set to a word
 WORD_ATTRIBUTES = ("silhouette_stage",)
+#: renderer attributes a variant may set to an integer
+INT_ATTRIBUTES = ("draw_calls",)
 #: HaptRenderer constructor arguments a variant may set (integers)
 CONSTRUCTOR = ("psi_resolution",)
 
@@ -69,6 +73,8 @@ def parse_variant(text: str):
             attributes[key] = bool(int(value))
         elif key in WORD_ATTRIBUTES:
             attributes[key] = value
+        elif key in INT_ATTRIBUTES:
+            attributes[key] = int(value)
         elif key in CONSTRUCTOR:
             constructor[key] = int(value)
         else:
@@ -114,6 +120,10 @@ def _render(r, tf, kw, scratch: Path):
     ``blas_products`` and ``shaders`` switches patched in for the call."""
     kw = dict(kw)
     patches = _blas_products() if kw.pop("blas_products", False) else []
+    if kw.pop("no_flush", False):  # the draw calls of a frame without the flush after each
+        import core.gpu
+
+        patches.append((core.gpu, "gl_flush", lambda: None))
     if "shaders" in kw:
         rev = kw.pop("shaders")
         patches += _shaders_at(rev, scratch / f"shaders-{len(list(scratch.iterdir()))}")
