@@ -97,10 +97,11 @@ def table55_row(name, vol, timings) -> dict:
 #: ``--variants``: RPTINT configurations besides the default (constructor keywords, attributes):
 #: ``before`` -- the renderer before issue 14's speed work (the basis fans, the linearly filtered
 #: 256-entry TF and 512^2 psi table); ``fan``, ``silhouette`` -- those orthographic paths with
-#: today's tables (core/render/rptint.py ORTHO_DVR); ``psi_table`` -- the cell path with psi from
-#: the table instead of its series
+#: today's tables (core/render/rptint.py ORTHO_DVR); ``cell`` -- one triangle per cell (the default
+#: before brick casting); ``psi_table`` -- the default path with psi from the table instead of its series
 VARIANTS = {
     "before": ({"psi_resolution": 512, "fine_tables": False}, {"ortho_dvr": "fan", "psi_series": 0}),
+    "cell": ({}, {"ortho_dvr": "cell"}),
     "fan": ({}, {"ortho_dvr": "fan"}),
     "silhouette": ({}, {"ortho_dvr": "silhouette"}),
     "psi_table": ({}, {"psi_series": 0}),

@@ -44,10 +44,6 @@ VARYING vec3 f_back;     // scalar_back / w_back, 1 / w_back, 1 / w
 #if N_CLIP > 0
 uniform vec4 clip_plane[N_CLIP];
 #endif
-uniform sampler2D tf_texture;
-uniform sampler2D psi_texture;
-uniform float tf_size;
-uniform float psi_size;
 #ifdef GRADIENTS
 VARYING vec3 f_gradient_front;
 VARYING vec3 f_gradient_back;
@@ -59,29 +55,7 @@ uniform int head_light;          // 1: the light is at the eye
 #endif
 out vec4 frag_colour;
 
-vec4 tf_at(float s) {
-    return texture(tf_texture, vec2((clamp(s, 0.0, 1.0) * (tf_size - 1.0) + 0.5) / tf_size, 0.5));
-}
-
-#ifdef PSI_SERIES
-#include "psi_series.glsl"
-#endif
-
-// the integral over a length l between the TF samples F (front) and B (back)
-vec4 integrate(vec4 F, vec4 B, float l) {
-    vec2 depth = vec2(F.a, B.a) * l;
-    float zeta = exp(-0.5 * (depth.x + depth.y));
-#ifdef INTEGRATION_AVERAGE
-    return vec4(0.5 * (F.rgb + B.rgb) * (1.0 - zeta), 1.0 - zeta);
-#else
-#ifdef PSI_SERIES
-    float psi = psi_series(depth.x, depth.y);
-#else
-    float psi = texture(psi_texture, depth / (1.0 + depth) + 0.5 / psi_size).r;
-#endif
-    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
-#endif
-}
+#include "pt_integral.glsl"
 
 // one piece of the ray: scalar from s0 to s1 over the length l
 vec4 piece(float s0, float s1, float l) {

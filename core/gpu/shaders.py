@@ -33,19 +33,7 @@ def shader_source(name: str, defines: dict | None = None, directory: Path | None
     path = Path(directory or SHADER_DIR) / name
     if not path.is_file():
         raise ShaderError(f"shader file not found: {path}")
-    text = path.read_text()
-    if "#include" in text:  # '#include "file.glsl"' lines are replaced by that file's text
-        out = []
-        for number, line in enumerate(text.splitlines(), start=1):
-            m = re.match(r'^\s*#include\s+"([^"]+)"\s*$', line)
-            if m:
-                inc = Path(directory or SHADER_DIR) / m.group(1)
-                if not inc.is_file():
-                    raise ShaderError(f"{name}:{number}: included file not found: {inc}")
-                out += inc.read_text().splitlines() + [f"#line {number + 1}"]
-            else:
-                out.append(line)
-        text = "\n".join(out)
+    text = _expand_includes(path.read_text(), name, Path(directory or SHADER_DIR))
     lines = text.splitlines()
     head, body_start = "", 0
     if lines and lines[0].startswith("#version"):
@@ -57,6 +45,27 @@ def shader_source(name: str, defines: dict | None = None, directory: Path | None
         head = f"#version {int(version)}\n"
     extra = "".join(f"#define {k} {v}\n" for k, v in (defines or {}).items())
     return head + extra + f"#line {body_start + 1}\n" + "\n".join(lines[body_start:]) + "\n"
+
+
+def _expand_includes(text: str, name: str, directory: Path, depth: int = 0) -> str:
+    """``#include "file.glsl"`` lines replaced by that file's text (itself expanded, 8 levels at
+    most), each followed by a ``#line`` back to the including file's numbering."""
+    if "#include" not in text:
+        return text
+    if depth >= 8:
+        raise ShaderError(f"{name}: #include nested more than 8 levels")
+    out = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        m = re.match(r'^\s*#include\s+"([^"]+)"\s*$', line)
+        if m:
+            inc = directory / m.group(1)
+            if not inc.is_file():
+                raise ShaderError(f"{name}:{number}: included file not found: {inc}")
+            out += _expand_includes(inc.read_text(), m.group(1), directory, depth + 1).splitlines()
+            out.append(f"#line {number + 1}")
+        else:
+            out.append(line)
+    return "\n".join(out)
 
 
 _LINE_PATTERNS = (

@@ -19,7 +19,8 @@ line; this module imports them (never the reverse) and registers, through
   NX,NY,NZ,OFFSET`` (volume coordinates, normalised into [-1, 1]; the side ``n . p > offset`` is
   removed), ``--brick-cells N`` (early-discard granularity), ``--scalar-format auto|float32``;
   it reads ``--mode``, ``--iso``, ``--integration`` and ``--budget-mb`` too, and its JSON line
-  adds the effective M tets/s (the tetrahedra of the bricks drawn), bytes_per_voxel, resident.
+  adds the effective M tets/s (the tetrahedra of the bricks drawn), bytes_per_voxel (of GPU
+  texture: 4 scalars a voxel on the default brick path, 1 on the tetrahedra paths), resident.
 
 Shared flags: ``--iso V:R,G,B,A`` (repeatable, V in data units, up to 4), ``--frames N --rotate
 DEG`` (N frames, azimuth += DEG each, after one warm-up render; the image written is the first
@@ -212,7 +213,7 @@ def run_rptint(volume, camera, tf, args):
         brick_cells=args.brick_cells, scalar_format=args.scalar_format))
     kw = dict(mode=args.mode, iso=iso, integration=args.integration, clip_box=box, clip_plane=plane)
     first, extra = run_frames(volume, camera, tf, args, r, kw, ("plan_ms", "draw_ms", "frame_ms"),
-                              lambda r: {"bytes_per_voxel": r.bytes_per_voxel, "resident": r.resident})
+                              lambda r: {"bytes_per_voxel": r.texture_bytes_per_voxel, "resident": r.resident})
     drawn = 5 * extra["cells_drawn"]
     return first, {**extra, "effective_mtets_per_s": round(drawn / extra["frame_ms"] / 1e3, 3)}
 

@@ -70,6 +70,8 @@ from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
                            ortho_pattern, perspective_defines, perspective_pattern, silhouette_uniforms)
 from .rptint_cell import basis_cell, cell_uniforms
+from .rptint_cast import (CORNER_TEXELS, UNIT_CELLS, UNIT_VERTICES, cast_defines, corner_blocks, frame_uniforms,
+                          choose_unit, pool_visible, unit_layout)
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks, opaque_range
 from .rptint_order import Observer
 
@@ -77,7 +79,10 @@ MODES = ("dvr", "iso", "dvr+iso")
 INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
 #: how orthographic DVR draws a cell (``RptintRenderer.ortho_dvr``)
-ORTHO_DVR = ("cell", "silhouette", "fan")
+ORTHO_DVR = ("brick", "cell", "silhouette", "fan")
+#: how perspective DVR draws (``RptintRenderer.perspective_dvr``): 'brick' -- cast per unit of
+#: cells (:mod:`.rptint_cast`); 'tets' -- every cell's five tetrahedra classified in the vertex stage
+PERSPECTIVE_DVR = ("brick", "tets")
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -160,6 +165,11 @@ class RptintRenderer:
         self._target_reserve = int(max_image_pixels) * 16
         self._texture = None
         self._texture_key = None
+        self._corner_tex = None
+        self._corner_key = None
+        #: what each texture holds now: (scalar version, memory brick), None: nothing
+        self._held = {"scalars": None, "corners": None}
+        self._version = 0
         self._ortho_index = self._persp_index = None
         self._ortho_key = None
         #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
@@ -169,7 +179,12 @@ class RptintRenderer:
         #: 'silhouette' -- one enclosing triangle per tetrahedron (:func:`basis_silhouette`);
         #: 'fan' -- the basis fans (13 vertices, up to 18 triangles), also what 'iso' and
         #: 'dvr+iso' draw; the others are kept for comparisons (bench/rptint_bench.py)
-        self.ortho_dvr = "cell"
+        self.ortho_dvr = "brick"
+        #: how perspective DVR draws (:data:`PERSPECTIVE_DVR`); iso modes always draw tetrahedra
+        self.perspective_dvr = "brick"
+        #: the most cells per unit edge of the brick path (:mod:`.rptint_cast`; each frame takes
+        #: whole bricks up to this, :func:`.rptint_cast.choose_unit`)
+        self.unit_cells = UNIT_CELLS
         self.set_scalars(volume.scalars, volume.scalar_range)
 
     # ------------------------------------------------------------------ data
@@ -186,7 +201,10 @@ class RptintRenderer:
         self._data = data.reshape(nz, ny, nx)
         self._dtype = dtype
         self.scalar_map = mapping
+        #: bytes of one stored scalar (1, 2 or 4); the GPU holds 4 of them per voxel on the brick
+        #: path (its corner texture), 1 on the tetrahedra paths: ``texture_bytes_per_voxel``
         self.bytes_per_voxel = int(self._data.itemsize)
+        self.texture_bytes_per_voxel = CORNER_TEXELS * self.bytes_per_voxel
         lo, hi = brick_ranges(self._data, self.brick_cells)
         a, b = mapping
         levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
@@ -195,12 +213,12 @@ class RptintRenderer:
         room = self.budget_bytes - self.fixed_bytes(self._target_reserve // 16, self.psi_resolution,
                                                     TF_FINE_SAMPLES if self.fine_tables else 256)
         try:
-            self.bricks = memory_bricks(self.dims, self.bytes_per_voxel, room, self.max_3d, self.brick_cells)
+            self.bricks = memory_bricks(self.dims, CORNER_TEXELS * self.bytes_per_voxel, room, self.max_3d,
+                                        self.brick_cells)
         except ValueError as exc:
             raise RptintError(f"{self.volume.source or self.volume.name}: {exc} (raise the budget)") from None
         self.resident = len(self.bricks) == 1
-        if self.resident:
-            self._upload(self.bricks[0])
+        self._version += 1  # the textures are written when a frame needs them
 
     @staticmethod
     def fixed_bytes(image_pixels: int, psi_resolution: int = 1024, tf_samples: int = TF_FINE_SAMPLES) -> int:
@@ -209,11 +227,15 @@ class RptintRenderer:
         return (psi_resolution ** 2 * 4 + tf_samples * 16 + image_pixels * 16
                 + INSTANCE_CELLS * (PERSPECTIVE_INDICES + 2 * ORTHO_MAX_INDICES) * 4)
 
-    def _upload(self, brick):
-        """Write a memory brick's points into the scalar texture (allocated at the largest
-        brick's size, kept)."""
+    def _use_scalars(self, brick) -> bool:
+        """Make the scalar texture (one texel per grid point: the tetrahedra paths) hold a memory
+        brick's points; the corner texture is released (one of the two at a time). Returns whether
+        it was written."""
         import moderngl
 
+        if self._held["scalars"] == (self._version, brick):
+            return False
+        self._release_texture("corners")
         size = brick.points[::-1]  # (nz, ny, nx) -> texture (x, y, z) below
         key = (tuple(brick.points), self._dtype)
         if self._texture_key != key:
@@ -228,6 +250,44 @@ class RptintRenderer:
         assert block.shape == size
         self._texture.write(block.tobytes())
         self._texture_origin = brick.point_lo
+        self._held["scalars"] = (self._version, brick)
+        return True
+
+    def _use_corners(self, brick) -> bool:
+        """Make the corner texture (the brick path, :func:`.rptint_cast.corner_blocks`: per point
+        the scalars of the 2 x 2 points from it along x and y) hold a memory brick; the scalar
+        texture is released. Returns whether it was written."""
+        import moderngl
+
+        if self._held["corners"] == (self._version, brick):
+            return False
+        self._release_texture("scalars")
+        (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
+        blocks = corner_blocks(self._data[z0:z1, y0:y1, x0:x1])
+        size = (blocks.shape[2], blocks.shape[1], blocks.shape[0])
+        key = (size, self._dtype)
+        if self._corner_key != key:
+            if self._corner_tex is not None:
+                self._corner_tex.release()
+            self._corner_tex = self.ctx.texture3d(size, CORNER_TEXELS, dtype=self._dtype)
+            self._corner_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._corner_key = key
+            self._allocated["corner_texture"] = blocks.nbytes
+        self._corner_tex.write(blocks.tobytes())
+        self._corner_origin = brick.point_lo
+        self._held["corners"] = (self._version, brick)
+        return True
+
+    def _release_texture(self, kind: str) -> None:
+        if kind == "scalars" and self._texture is not None:
+            self._texture.release()
+            self._texture, self._texture_key = None, None
+            self._allocated.pop("scalar_texture", None)
+        if kind == "corners" and self._corner_tex is not None:
+            self._corner_tex.release()
+            self._corner_tex, self._corner_key = None, None
+            self._allocated.pop("corner_texture", None)
+        self._held[kind] = None
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
@@ -397,7 +457,12 @@ class RptintRenderer:
         plane_idx = self.clip_plane_index(clip_plane)
         cull = [] if plane_idx is None else [plane_idx]
         index_planes = list(box_planes) + cull
-        if persp:
+        path = ("perspective" if mode != "dvr" or self.perspective_dvr == "tets" else "brick") if persp \
+            else "fan" if mode != "dvr" else self.ortho_dvr
+        if path not in ("perspective",) + ORTHO_DVR or (persp and self.perspective_dvr not in PERSPECTIVE_DVR):
+            raise RptintError(f"ortho_dvr must be one of {ORTHO_DVR} and perspective_dvr one of "
+                              f"{PERSPECTIVE_DVR}, got {self.ortho_dvr!r}, {self.perspective_dvr!r}")
+        if persp and path != "brick":
             self._check_eye(observer, clo, chi, plane_idx)
         view_planes = [p @ np.linalg.inv(g2v) for p in index_planes] + self._depth_planes(camera, g2v, clo, chi)
         table = transfer_table(tf)
@@ -405,11 +470,13 @@ class RptintRenderer:
             visible = self.visible_bricks(table, iso_values, mode, cull)
         else:
             visible = np.ones(self._brick_min.shape, dtype=bool)
-        plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=not persp)
+        if path == "brick":  # the plan's boxes in units: a unit is drawn when one of its bricks is
+            unit = choose_unit(visible, self.brick_cells, self.unit_cells, clo, chi)
+            plan = draw_plan(self.bricks, pool_visible(visible, unit // self.brick_cells), clo, chi, observer, unit)
+            return self._render_cast(camera, table, g2v, observer, plan, unit, view_planes, integration, discard,
+                                     t0, background)
+        plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=path == "fan")
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
-        path = "perspective" if persp else "fan" if mode != "dvr" else self.ortho_dvr
-        if path not in ("perspective",) + ORTHO_DVR:
-            raise RptintError(f"ortho_dvr must be one of {ORTHO_DVR}, got {path!r}")
         tables = (basis_silhouette(g2v, camera.projection, basis) if path == "silhouette"
                   else basis_cell(g2v, camera.projection) if path == "cell" else None)
         verts_per_cell = SILHOUETTE_VERTS if path == "silhouette" else tables.n_vertices if path == "cell" else 0
@@ -431,14 +498,14 @@ class RptintRenderer:
             prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
+        self.texture_bytes_per_voxel = self.bytes_per_voxel
 
         def draw():
             import moderngl
 
             prog["scalars"].value = 2
             for brick, boxes in plan:
-                if not self.resident:
-                    self._upload(brick)
+                if self._use_scalars(brick) and not self.resident:
                     counts["uploads"] += 1
                 self._texture.use(2)
                 prog["tex_origin"].value = tuple(int(x) for x in self._texture_origin)
@@ -471,11 +538,103 @@ class RptintRenderer:
         timings.update({
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
             "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
-            "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.bytes_per_voxel,
+            "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.texture_bytes_per_voxel, "path": path,
             "triangles_per_cell": (None if persp else [verts_per_cell // 3] * 2 if path != "fan"
                                    else [int(x) for x in basis.n_triangles]),
         })
         return frame.image, timings
+
+    def _render_cast(self, camera, table, g2v, observer, plan, unit, view_planes, integration, discard, t0,
+                     background=None):
+        """The brick path (:mod:`.rptint_cast`): each drawn box as units of cells, one instance
+        per unit, its exit faces rasterised and the ray cast through its cells per fragment."""
+        import moderngl
+
+        ctx = self.ctx
+        persp = bool(camera.is_perspective)
+        series = self._psi_by_series(table, g2v)
+        key = ("brick", persp, integration, len(view_planes), series, unit,
+               tuple(sorted(self.extra_defines.items())))
+        if key not in self._programs:
+            defines = {"N_CLIP": len(view_planes), "CAST_SKIP": 1, **cast_defines(unit),
+                       **self.extra_defines}
+            if persp:
+                defines["PERSPECTIVE"] = 1
+            if series:
+                defines["PSI_SERIES"] = 1
+            if integration == "average":
+                defines["INTEGRATION_AVERAGE"] = 1
+            prog = load_program(ctx, vertex="rptint_cast.vert", fragment="rptint_cast.frag", defines=defines)
+            self._programs[key], self._vaos[key] = prog, ctx.vertex_array(prog, [])
+        prog, vao = self._programs[key], self._vaos[key]
+        self._tf_tex = (fine_tf_texture(ctx, table, self._tf_tex) if self.fine_tables
+                        else tf_texture(ctx, table, self._tf_tex))
+        tf_samples = self._tf_tex.size[0]
+        self._allocated["tf_texture"] = tf_samples * 16
+        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
+
+        def f32(m):
+            return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
+
+        prog["grid_to_view"].write(f32(g2v))
+        prog["proj"].write(f32(camera.projection))
+        prog["scalar_map"].value = tuple(float(x) for x in self.scalar_map)
+        frame = frame_uniforms(g2v, camera.projection, camera.width, camera.height, persp)
+        prog["near_index"].write(f32(frame["near_index"]))
+        if persp:
+            prog["near_view"].write(f32(frame["near_view"]))
+            for name in ("eye_index",):
+                if name in prog:
+                    prog[name].value = tuple(float(x) for x in frame[name])
+        else:
+            prog["ray_direction"].value = tuple(float(x) for x in frame["ray_direction"])
+            prog["exit_side"].value = tuple(int(x) for x in frame["exit_side"])
+        if "edge_on" in prog:
+            prog["edge_on"].value = tuple(float(x) for x in frame["edge_on"])
+        if view_planes:  # view space -> index space
+            planes = np.array([np.asarray(p, dtype=np.float64) @ g2v for p in view_planes])
+            prog["clip_plane"].write(planes.astype(np.float32).tobytes())
+        if "opaque_range" in prog:
+            prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
+        t1 = time.perf_counter()
+        counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0, "units": 0}
+        self.texture_bytes_per_voxel = CORNER_TEXELS * self.bytes_per_voxel
+
+        def draw():
+            if "scalars" in prog:  # (a bench probe may not sample it)
+                prog["scalars"].value = 2
+            for brick, boxes in plan:
+                if self._use_corners(brick) and not self.resident:
+                    counts["uploads"] += 1
+                self._corner_tex.use(2)
+                if "tex_origin" in prog:
+                    prog["tex_origin"].value = tuple(int(x) for x in self._corner_origin)
+                for box in boxes:
+                    layout = unit_layout(box, observer, unit)
+                    prog["box_lo"].value = box.lo
+                    prog["box_hi"].value = box.hi
+                    prog["unit_origin"].value = layout.origin
+                    prog["unit_count"].value = layout.count
+                    prog["unit_split"].value = layout.split
+                    vao.render(moderngl.TRIANGLES, vertices=UNIT_VERTICES, instances=layout.units)
+                    counts["cells"] += box.cells
+                    counts["units"] += layout.units
+                    counts["draws"] += 1
+                counts["boxes"] += len(boxes)
+
+        if camera.width * camera.height * 16 > self._target_reserve:
+            raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
+                              f"({self._target_reserve // 16} pixels); pass max_image_pixels")
+        self._target = sized_target(self._target, camera, ctx)
+        self._allocated["render_target"] = camera.width * camera.height * 16
+        frame_pass = draw_back_to_front(ctx, self._target, draw, background)
+        timings = stage_timings(("plan_ms", "draw_ms", "readback_ms"), (t0, t1, frame_pass.drawn, frame_pass.read))
+        timings.update({
+            "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
+            "units": counts["units"], "unit_cells": unit, "draws": counts["draws"], "uploads": counts["uploads"],
+            "resident": self.resident, "gpu_bytes": self.gpu_bytes,
+            "bytes_per_voxel": self.texture_bytes_per_voxel, "triangles_per_cell": None, "path": "brick"})
+        return frame_pass.image, timings
 
     def _psi_by_series(self, table, g2v) -> bool:
         """Whether every segment of this frame has an optical depth D_f + D_b <= psi_series: twice
@@ -564,7 +723,7 @@ class RptintRenderer:
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
 
     #: the renderer's own GL objects besides its programs and vertex arrays
-    GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_ortho_index", "_persp_index", "_target")
+    GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_corner_tex", "_ortho_index", "_persp_index", "_target")
 
     def release(self):
         """Free every GL object (the renderer cannot render afterwards)."""
@@ -577,6 +736,8 @@ class RptintRenderer:
         for name in self.GL_OBJECTS:
             setattr(self, name, None)
         self._texture_key = None
+        self._corner_key = None
+        self._held = {"scalars": None, "corners": None}
 
 
 def _write_uniforms(prog, values: dict) -> None:

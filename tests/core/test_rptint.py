@@ -279,7 +279,7 @@ def test_neghip_block_matches_the_reference():
     tf = TransferFunction.preset("hapt")
     cam = Camera.orbit(30, 20, size=64)
     img, t = render_rptint(block, cam, tf)
-    assert t["bytes_per_voxel"] == 1  # uint8 data stored as it is
+    assert t["bytes_per_voxel"] == 4  # uint8 data stored as it is, 4 points a texel (the brick path)
     ref = render_reference(block.to_tets(), cam, tf)
     assert footprint_psnr(img, ref) > 50
 
@@ -464,7 +464,8 @@ def test_memory_bricks_render_what_the_resident_texture_renders():
         for cam in cams:
             a, _ = r.render(cam, tf)
             b, t = small.render(cam, tf)
-            assert t["uploads"] == len(small.bricks)
+            # every memory brick written once (the one still in the texture from the last frame not again)
+            assert len(small.bricks) - 1 <= t["uploads"] <= len(small.bricks)
             assert small.gpu_bytes <= small.budget_bytes
             assert np.abs(a - b).max() < 1e-5
     finally:
@@ -480,6 +481,7 @@ def test_transparent_bricks_are_not_drawn():
     tf = TransferFunction(rgba)
     cam = Camera.orbit(30, 20, size=64)
     r = RptintRenderer(grid, brick_cells=4)
+    r.unit_cells = 4  # the brick path's units: one brick each (the default unit holds the whole grid)
     try:
         a, ta = r.render(cam, tf)
         b, tb = r.render(cam, tf, discard=False)
@@ -508,7 +510,7 @@ def test_scalar_types_are_stored_exactly(values, bpv):
         finally:
             r.release()
     (img, t), (ref, _) = images
-    assert t["bytes_per_voxel"] == bpv
+    assert t["bytes_per_voxel"] == 4 * bpv  # the brick path's corner texture: 4 points a texel
     assert np.abs(img - ref).max() < 2e-5
 
 
@@ -528,18 +530,27 @@ def test_time_series_on_one_grid():
 
 
 @gl
-def test_camera_inside_the_grid_is_refused_unless_clipped_away():
+def test_camera_inside_the_grid_is_refused_by_the_tetrahedra_path_unless_clipped_away():
+    """The perspective tetrahedra path (iso modes, ``perspective_dvr='tets'``) projects the cells
+    in front of the eye only; the brick path handles the eye inside (test_rptint_cast.py)."""
     grid = make_grid((6, 6, 6), (0.4,) * 3, (-1.0,) * 3, gaussians)
     tf = TransferFunction.preset("hapt")
     from core.volume.camera import look_at, perspective
 
     cam = Camera(look_at((0.1, 0.2, 0.3), (0.0, 0.0, -1.0)), perspective(60, 1, 0.05, 10), 32, 32)
-    with pytest.raises(RptintError, match="inside the grid"):
-        render_rptint(grid, cam, tf)
-    img, t = render_rptint(grid, cam, tf, clip_box=((0, 0, 0), (1, 1, 0.4)))  # z <= -0.2, ahead
-    assert img[..., 3].max() > 0.1 and t["cells_drawn"] < 125
-    img, _ = render_rptint(grid, cam, tf, clip_plane=((0, 0, 1), -0.2))
-    assert img[..., 3].max() > 0.1
+    r = RptintRenderer(grid)
+    r.perspective_dvr = "tets"
+    try:
+        with pytest.raises(RptintError, match="inside the grid"):
+            r.render(cam, tf)
+        with pytest.raises(RptintError, match="inside the grid"):
+            r.render(cam, tf, mode="iso", iso=[(0.5, (1.0, 0.5, 0.2, 1.0))])
+        img, t = r.render(cam, tf, clip_box=((0, 0, 0), (1, 1, 0.4)))  # z <= -0.2, ahead
+        assert img[..., 3].max() > 0.1 and t["cells_drawn"] < 125
+        img, _ = r.render(cam, tf, clip_plane=((0, 0, 1), -0.2))
+        assert img[..., 3].max() > 0.1
+    finally:
+        r.release()
 
 
 @gl
@@ -583,7 +594,7 @@ def test_command_line_renders_a_grid_without_tetrahedra(tmp_path):
                "--rotate", "30", "--clip-box", "0,0,0,1,1,0.8")
     assert res.returncode == 0, res.stderr
     line = json.loads(res.stdout.strip().splitlines()[-1])
-    assert line["algorithm"] == "rptint" and line["frames"] == 2 and line["bytes_per_voxel"] == 4
+    assert line["algorithm"] == "rptint" and line["frames"] == 2 and line["bytes_per_voxel"] == 16  # float32, 4 a texel
     assert line["cells_drawn"] < 8 * 7 * 9
     img = np.load(npy)
     ref, _ = render_rptint(grid.normalized(), Camera.orbit(30, 20, size=40), TransferFunction.preset("hapt"),

@@ -21,7 +21,7 @@ from test_rptint import HAVE_GL, _chord, constant_tf, footprint_psnr, gl, interi
 #: along y from above) and along the cube's diagonal
 OCTANTS = [(az, el) for az in (40, 130, 220, 310) for el in (35, -35)]
 EDGE_ON = [(0.0, 0.0), (45.0, 0.0), (90.0, 0.0), (30.0, 0.0), (45.0, 35.26438968)]
-PATHS = ("cell", "silhouette", "fan")
+PATHS = ("brick", "cell", "silhouette", "fan")
 
 
 def _five_tet_field(parity, s8, q):
@@ -199,7 +199,7 @@ def test_transparent_cells_are_not_drawn_and_the_image_is_unchanged():
     rgba[:128, 3] = 0.0
     tf = TransferFunction(rgba, unit_distance=0.5)
     r, fan = RptintRenderer(grid), RptintRenderer(grid)
-    fan.ortho_dvr = "fan"
+    r.ortho_dvr, fan.ortho_dvr = "cell", "fan"
     try:
         for az, el in ((30, 20), (200, -35)):
             cam = Camera.orbit(az, el, size=64)
