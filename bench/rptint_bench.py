@@ -28,7 +28,7 @@ clipped to the half box x <= 0.5 (the thesis's "tooth-"); Table 5.6's split as `
 CPU part: order, bricks, basis hexahedron, index pattern) vs ``draw_ms`` (GPU, finished).
 
     python bench/rptint_bench.py [--dataset neghip|synthetic] [--n 256] [--size 512] [--frames 10]
-        [--hapt-frames 10] [--no-hapt] [--no-vtk] [--no-reference] [--variants before,silhouette,...]
+        [--hapt-frames 10] [--budget-mb MB] [--no-hapt] [--no-vtk] [--no-reference] [--variants before,silhouette,...]
 
 Prints one JSON line.
 """
@@ -116,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--hapt-frames", type=int, default=None, help="views HAPT renders (default: all)")
     ap.add_argument("--table-frames", type=int, default=2, help="views per extra Table 5.5 row")
+    ap.add_argument("--budget-mb", type=float, default=None,
+                    help="RPTINT's GPU budget (default the renderer's, 256 MB): a grid over it is drawn by memory bricks")
     ap.add_argument("--no-hapt", action="store_true")
     ap.add_argument("--no-vtk", action="store_true")
     ap.add_argument("--no-reference", action="store_true")
@@ -146,14 +148,15 @@ def main(argv=None):
            "size": args.size, "frames": args.frames, "machine": f"{platform.machine()}, {os.cpu_count()} cpus",
            "utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "gl_renderer": gl_info()["gl_renderer"]}
 
-    r = RptintRenderer(grid, max_image_pixels=args.size * args.size)
+    budget = {} if args.budget_mb is None else {"budget_bytes": int(args.budget_mb * (1 << 20))}
+    r = RptintRenderer(grid, max_image_pixels=args.size * args.size, **budget)
     renders = {"rptint": lambda c: r.render(c, tf)}
     variants = {}
     for name in filter(None, args.variants.split(",")):
         if name not in VARIANTS:
             raise SystemExit(f"unknown variant {name!r}: one of {', '.join(VARIANTS)}")
         ctor, attrs = VARIANTS[name]
-        v = RptintRenderer(grid, max_image_pixels=args.size * args.size, **ctor)
+        v = RptintRenderer(grid, max_image_pixels=args.size * args.size, **{**budget, **ctor})
         for key, value in attrs.items():
             setattr(v, key, value)
         variants[f"rptint_{name}"] = v

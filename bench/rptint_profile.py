@@ -4,8 +4,10 @@ neghip (sample_data/neghip.nhdr), HAPT's default TF, orthographic views azimuth 
 elevation 20, interleaved view by view, CPU time of the process per frame (llvmpipe's threads
 included; wall time beside it):
 
-* ``full_512`` / ``full_64`` -- RPTINT at 512^2 and 64^2: the same geometry, 64x fewer pixels;
-* ``floor_512`` -- RPTINT's triangles through a fragment stage that does no shading
+* ``brick_512`` -- RPTINT's default DVR path (brick casting, core/render/rptint_cast.py);
+* ``full_512`` / ``full_64`` -- the cell path (one triangle per cell) at 512^2 and 64^2: the
+  same geometry, 64x fewer pixels;
+* ``floor_512`` -- the cell path's triangles through a fragment stage that does no shading
   (``FRAGMENT_FLOOR``): rasterisation and blending without the ray integral;
 * ``fragments`` -- fragments blended per frame (GL_SAMPLES_PASSED), RPTINT and HAPT on the grid
   tetrahedralized (the same mesh: they should agree), and the triangles per cell of the basis fans.
@@ -49,9 +51,10 @@ def main(argv=None):
         grid = load_volume(data_file("neghip.nhdr")).normalized()
     tf = TransferFunction.preset("hapt")
     load = LoadMonitor()
-    full, floor = RptintRenderer(grid), RptintRenderer(grid)
+    brick, full, floor = RptintRenderer(grid), RptintRenderer(grid), RptintRenderer(grid)
+    full.ortho_dvr = floor.ortho_dvr = "cell"
     floor.extra_defines = {"FRAGMENT_FLOOR": 1}
-    variants = {"full_512": (full, 512), "floor_512": (floor, 512), "full_64": (full, 64)}
+    variants = {"brick_512": (brick, 512), "full_512": (full, 512), "floor_512": (floor, 512), "full_64": (full, 64)}
     for r, size in variants.values():
         r.render(Camera.orbit(12, 20, size=size), tf)
     samples = {k: [] for k in variants}
@@ -73,7 +76,7 @@ def main(argv=None):
     f, g, s = out["full_512"]["cpu_ms"], out["floor_512"]["cpu_ms"], out["full_64"]["cpu_ms"]
     out["split_cpu_ms"] = {"geometry (64^2 frame)": s, "raster + blend (floor - 64^2)": round(g - s, 1),
                            "shading (full - floor)": round(f - g, 1)}
-    for r in (full, floor, hapt):
+    for r in (brick, full, floor, hapt):
         r.release()
     out.update(load.summary())
     print(json.dumps(out))

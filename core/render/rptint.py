@@ -4,7 +4,8 @@ Table 5.5-5.6).
 A regular grid (:class:`core.volume.model.RegularVolume`) is rendered as the projected
 tetrahedra of its cells, five per cell with alternating parity -- the same mesh as
 ``RegularVolume.to_tets()`` -- without building that mesh: the GPU holds the scalars (a 3-D
-texture, one texel per grid point, 1, 2 or 4 bytes: :func:`encode_scalars`) and small tables.
+texture, 1, 2 or 4 bytes a scalar, :func:`encode_scalars`; one grid point a texel, or four on the
+brick path, see Memory) and small tables.
 
 Per frame (the thesis's four steps):
 
@@ -23,30 +24,43 @@ Per frame (the thesis's four steps):
    to the clipping box, the clipping plane and the near plane, and lights iso-surfaces by the
    grid's gradients (IPTINT's per-fragment crossings of the five tetrahedra's linear fields).
 
-Orthographic DVR (``ortho_dvr``, docs/benchmarks.md "RPTINT"): by default each cell is ONE
-triangle enclosing its projection and the fragment integrates the ray through the cell's five
-tetrahedra itself (:mod:`.rptint_cell`: up to three pieces, exact for the same piecewise-linear
-field), one blended fragment per cell crossed instead of one per tetrahedron; 'silhouette' draws
-one enclosing triangle per tetrahedron (:func:`.rptint_basis.basis_silhouette`), 'fan' the basis
-fans (what perspective's per-cell classification and the iso modes use). The TF and psi are
-looked up unfiltered as in HAPT, and psi comes from its Taylor series when every segment's optical
-depth is small enough (``psi_series``).
+DVR, by default (``ortho_dvr`` / ``perspective_dvr`` = 'brick', :mod:`.rptint_cast`): the cells
+are drawn a UNIT at a time -- a box of up to ``unit_cells``^3 cells (whole bricks, sized per frame
+by :func:`.rptint_cast.choose_unit`), units in the grid's visibility order one level up -- as the
+unit's exit faces, and the fragment casts its ray through the unit's cells front to back, in
+each cell through its five tetrahedra (the central one's linear field plus a kink per face: up
+to three pieces, the same exact integral of the same piecewise-linear field as the per-cell
+paths), blending once per unit. On llvmpipe this is 2.6x the cell path's frame rate
+(docs/benchmarks.md, "RPTINT brick casting"): a cell of a 512^2 view covers ~20 pixels, which
+shades about twice as many (8-pixel blocks), blends per cell and pays a vertex stage per cell.
+The tetrahedra paths stay for comparisons and the iso modes: orthographic 'cell' (ONE triangle per
+cell enclosing its projection, the five tetrahedra integrated per fragment, :mod:`.rptint_cell`),
+'silhouette' (one enclosing triangle per tetrahedron, :func:`.rptint_basis.basis_silhouette`),
+'fan' (the thesis's basis fans, what 'iso' and 'dvr+iso' draw); perspective 'tets' (each cell's
+tetrahedra classified in the vertex stage, also the iso modes'). The TF and psi are looked up
+unfiltered as in HAPT, and psi comes from its Taylor series when every segment's optical depth
+is small enough (``psi_series``).
 
 Clipping (the thesis's clipping tool, extended): ``clip_box`` = per-axis fractions of the grid's
 extent (cells wholly outside are not drawn, cells across a face are cut exactly, per fragment);
 ``clip_plane`` = ``(normal, offset)`` in the volume's coordinates, removing ``normal . p >
 offset`` (ParaView's Clip default: the side the normal points to goes).
 
-Memory: scalars 1 byte per voxel (8-bit data), 2 (16-bit integers) or 4 (anything else), plus
-the psi table (4 MB), the transfer function (256 KB resampled), the index patterns of the fan
-and perspective paths (~250 KB each, when used) and the image. A grid
-over ``budget_bytes`` is drawn by memory bricks (whole bricks plus a one-point apron), each
-uploaded and drawn in visibility order.
+Memory: scalars 1 byte per voxel (8-bit data), 2 (16-bit integers) or 4 (anything else); the
+brick path holds them as a corner texture, four points a texel (:func:`.rptint_cast.corner_blocks`:
+a cell's 8 corners in two fetches, the cast's dominant cost otherwise), so 4, 8 or 16 bytes per
+voxel; the tetrahedra paths one point a texel (one texture at a time: switching paths re-uploads).
+Besides: the psi table (4 MB), the transfer function (256 KB resampled), the index patterns of the
+fan and perspective paths (~250 KB each, when used) and the image. A grid over ``budget_bytes``
+(counted at the corner texture's size) is drawn by memory bricks (whole bricks plus a one-point
+apron), each uploaded and drawn in visibility order.
 
-Cameras: orthographic (the thesis) and perspective. A perspective eye inside the drawn part of
-the grid is refused (:class:`RptintError` says how to get out: move the camera, or shrink the
-clipping box); cells with a corner behind the eye plane are not drawn (outside the view unless
-the near plane is closer than a cell to the eye), cells across the near plane are cut there.
+Cameras: orthographic (the thesis) and perspective. The brick path handles a perspective eye
+inside the grid (rays start at the near plane, the unit holding the eye is drawn last, its exit
+faces surround the eye). The tetrahedra paths refuse it (:class:`RptintError` says how to get
+out: move the camera, or shrink the clipping box); there, cells with a corner behind the eye
+plane are not drawn (outside the view unless the near plane is closer than a cell to the eye),
+cells across the near plane are cut there.
 
 Why one module of about 600 lines (issue 15's ~500): it is the renderer class alone -- GL
 objects, per-frame uniforms and the draw loop over bricks; the thesis's stages already live in
@@ -83,6 +97,9 @@ ORTHO_DVR = ("brick", "cell", "silhouette", "fan")
 #: how perspective DVR draws (``RptintRenderer.perspective_dvr``): 'brick' -- cast per unit of
 #: cells (:mod:`.rptint_cast`); 'tets' -- every cell's five tetrahedra classified in the vertex stage
 PERSPECTIVE_DVR = ("brick", "tets")
+#: Host bytes of memory bricks' corner textures kept between frames (a volume over the GPU budget
+#: is uploaded brick by brick every frame; its corner blocks are built once up to this).
+CORNER_CACHE_BYTES = 1 << 30
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -219,6 +236,7 @@ class RptintRenderer:
             raise RptintError(f"{self.volume.source or self.volume.name}: {exc} (raise the budget)") from None
         self.resident = len(self.bricks) == 1
         self._version += 1  # the textures are written when a frame needs them
+        self._corner_cache = {}
 
     @staticmethod
     def fixed_bytes(image_pixels: int, psi_resolution: int = 1024, tf_samples: int = TF_FINE_SAMPLES) -> int:
@@ -237,18 +255,19 @@ class RptintRenderer:
             return False
         self._release_texture("corners")
         size = brick.points[::-1]  # (nz, ny, nx) -> texture (x, y, z) below
-        key = (tuple(brick.points), self._dtype)
+        full = tuple(int(n) for n in np.max([b.points for b in self.bricks], axis=0))  # the largest brick's
+        key = (full, self._dtype)
         if self._texture_key != key:
             if self._texture is not None:
                 self._texture.release()
-            self._texture = self.ctx.texture3d(tuple(brick.points), 1, dtype=self._dtype)
+            self._texture = self.ctx.texture3d(full, 1, dtype=self._dtype)
             self._texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._texture_key = key
-            self._allocated["scalar_texture"] = brick.n_points * self.bytes_per_voxel
+            self._allocated["scalar_texture"] = int(np.prod(full)) * self.bytes_per_voxel
         (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
         block = np.ascontiguousarray(self._data[z0:z1, y0:y1, x0:x1])
         assert block.shape == size
-        self._texture.write(block.tobytes())
+        self._texture.write(block.tobytes(), viewport=(0, 0, 0) + tuple(brick.points))
         self._texture_origin = brick.point_lo
         self._held["scalars"] = (self._version, brick)
         return True
@@ -262,18 +281,26 @@ class RptintRenderer:
         if self._held["corners"] == (self._version, brick):
             return False
         self._release_texture("scalars")
-        (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
-        blocks = corner_blocks(self._data[z0:z1, y0:y1, x0:x1])
+        blocks = self._corner_cache.get(brick)
+        if blocks is None:
+            (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
+            blocks = corner_blocks(self._data[z0:z1, y0:y1, x0:x1])
+            held = sum(b.nbytes for b in self._corner_cache.values())
+            if not self.resident and held + blocks.nbytes <= CORNER_CACHE_BYTES:
+                self._corner_cache[brick] = blocks  # drawn again next frame: kept in host memory
         size = (blocks.shape[2], blocks.shape[1], blocks.shape[0])
-        key = (size, self._dtype)
+        # allocated once at the largest brick's size (bricks differ at the grid's ends)
+        full = tuple(int(n) for n in np.max([[max(b.points[0] - 1, 1), max(b.points[1] - 1, 1), b.points[2]]
+                                              for b in self.bricks], axis=0))
+        key = (full, self._dtype)
         if self._corner_key != key:
             if self._corner_tex is not None:
                 self._corner_tex.release()
-            self._corner_tex = self.ctx.texture3d(size, CORNER_TEXELS, dtype=self._dtype)
+            self._corner_tex = self.ctx.texture3d(full, CORNER_TEXELS, dtype=self._dtype)
             self._corner_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._corner_key = key
-            self._allocated["corner_texture"] = blocks.nbytes
-        self._corner_tex.write(blocks.tobytes())
+            self._allocated["corner_texture"] = int(np.prod(full)) * CORNER_TEXELS * self.bytes_per_voxel
+        self._corner_tex.write(blocks.tobytes(), viewport=(0, 0, 0) + size)
         self._corner_origin = brick.point_lo
         self._held["corners"] = (self._version, brick)
         return True
@@ -738,6 +765,7 @@ class RptintRenderer:
         self._texture_key = None
         self._corner_key = None
         self._held = {"scalars": None, "corners": None}
+        self._corner_cache = {}
 
 
 def _write_uniforms(prog, values: dict) -> None:
