@@ -508,19 +508,14 @@ class RptintRenderer:
                   else basis_cell(g2v, camera.projection) if path == "cell" else None)
         verts_per_cell = SILHOUETTE_VERTS if path == "silhouette" else tables.n_vertices if path == "cell" else 0
 
-        ctx = self.ctx
         prog, vao = self._program(persp, mode, integration, len(iso_values), len(view_planes), len(cull),
                                   path, verts_per_cell if path == "cell" else 0,
                                   self._psi_by_series(table, g2v))
         if path == "fan":
             half = self._write_ortho_pattern(basis)
-        self._tf_tex = (fine_tf_texture(ctx, table, self._tf_tex) if self.fine_tables
-                        else tf_texture(ctx, table, self._tf_tex))
-        tf_samples = self._tf_tex.size[0]
-        self._allocated["tf_texture"] = tf_samples * 16
         self._set_uniforms(prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
                            iso_colours, lt, path, tables)
-        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
+        tf_samples = self._bind_tf(prog, table)
         if "opaque_range" in prog:  # the cell path's per-cell discard
             prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
         t1 = time.perf_counter()
@@ -555,21 +550,37 @@ class RptintRenderer:
                     counts["draws"] += 1
                 counts["boxes"] += len(boxes)
 
+        image, timings = self._blended_frame(camera, draw, background, t0, t1, counts)
+        timings.update({"path": path, "triangles_per_cell": (None if persp else [verts_per_cell // 3] * 2 if path != "fan"
+                                                             else [int(x) for x in basis.n_triangles])})
+        return image, timings
+
+    def _blended_frame(self, camera, draw, background, t0, t1, counts):
+        """The frame's back-to-front pass (``draw()`` issues the draws and fills ``counts``) into
+        the target sized for ``camera``; ``(image, timings)`` with the stage times since ``t0``
+        (plan until ``t1``) and what was drawn."""
         if camera.width * camera.height * 16 > self._target_reserve:
             raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
                               f"({self._target_reserve // 16} pixels); pass max_image_pixels")
-        self._target = sized_target(self._target, camera, ctx)
+        self._target = sized_target(self._target, camera, self.ctx)
         self._allocated["render_target"] = camera.width * camera.height * 16
-        frame = draw_back_to_front(ctx, self._target, draw, background)
+        frame = draw_back_to_front(self.ctx, self._target, draw, background)
         timings = stage_timings(("plan_ms", "draw_ms", "readback_ms"), (t0, t1, frame.drawn, frame.read))
         timings.update({
             "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
             "draws": counts["draws"], "uploads": counts["uploads"], "resident": self.resident,
-            "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.texture_bytes_per_voxel, "path": path,
-            "triangles_per_cell": (None if persp else [verts_per_cell // 3] * 2 if path != "fan"
-                                   else [int(x) for x in basis.n_triangles]),
-        })
+            "gpu_bytes": self.gpu_bytes, "bytes_per_voxel": self.texture_bytes_per_voxel})
         return frame.image, timings
+
+    def _bind_tf(self, prog, table) -> int:
+        """Write the frame's transfer function into its texture and bind it and psi; returns the
+        TF's samples."""
+        self._tf_tex = (fine_tf_texture(self.ctx, table, self._tf_tex) if self.fine_tables
+                        else tf_texture(self.ctx, table, self._tf_tex))
+        tf_samples = self._tf_tex.size[0]
+        self._allocated["tf_texture"] = tf_samples * 16
+        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
+        return tf_samples
 
     def _render_cast(self, camera, table, g2v, observer, plan, unit, view_planes, integration, discard, t0,
                      background=None):
@@ -594,11 +605,7 @@ class RptintRenderer:
             prog = load_program(ctx, vertex="rptint_cast.vert", fragment="rptint_cast.frag", defines=defines)
             self._programs[key], self._vaos[key] = prog, ctx.vertex_array(prog, [])
         prog, vao = self._programs[key], self._vaos[key]
-        self._tf_tex = (fine_tf_texture(ctx, table, self._tf_tex) if self.fine_tables
-                        else tf_texture(ctx, table, self._tf_tex))
-        tf_samples = self._tf_tex.size[0]
-        self._allocated["tf_texture"] = tf_samples * 16
-        bind_tables(prog, self._tf_tex, tf_samples, self._psi_tex, self.psi_resolution)
+        tf_samples = self._bind_tf(prog, table)
 
         def f32(m):
             return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
@@ -649,19 +656,9 @@ class RptintRenderer:
                     counts["draws"] += 1
                 counts["boxes"] += len(boxes)
 
-        if camera.width * camera.height * 16 > self._target_reserve:
-            raise RptintError(f"a {camera.width}x{camera.height} image exceeds the render-target reserve "
-                              f"({self._target_reserve // 16} pixels); pass max_image_pixels")
-        self._target = sized_target(self._target, camera, ctx)
-        self._allocated["render_target"] = camera.width * camera.height * 16
-        frame_pass = draw_back_to_front(ctx, self._target, draw, background)
-        timings = stage_timings(("plan_ms", "draw_ms", "readback_ms"), (t0, t1, frame_pass.drawn, frame_pass.read))
-        timings.update({
-            "cells_drawn": counts["cells"], "tets_drawn": 5 * counts["cells"], "boxes": counts["boxes"],
-            "units": counts["units"], "unit_cells": unit, "draws": counts["draws"], "uploads": counts["uploads"],
-            "resident": self.resident, "gpu_bytes": self.gpu_bytes,
-            "bytes_per_voxel": self.texture_bytes_per_voxel, "triangles_per_cell": None, "path": "brick"})
-        return frame_pass.image, timings
+        image, timings = self._blended_frame(camera, draw, background, t0, t1, counts)
+        timings.update({"units": counts["units"], "unit_cells": unit, "path": "brick", "triangles_per_cell": None})
+        return image, timings
 
     def _psi_by_series(self, table, g2v) -> bool:
         """Whether every segment of this frame has an optical depth D_f + D_b <= psi_series: twice
