@@ -62,9 +62,10 @@ out: move the camera, or shrink the clipping box); there, cells with a corner be
 plane are not drawn (outside the view unless the near plane is closer than a cell to the eye),
 cells across the near plane are cut there.
 
-Why one module of about 600 lines (issue 15's ~500): it is the renderer class alone -- GL
-objects, per-frame uniforms and the draw loop over bricks; the thesis's stages already live in
-:mod:`.rptint_basis`, :mod:`.rptint_cell`, :mod:`.rptint_order` and the shaders, and splitting
+Why one module of about 700 lines (issue 15's ~500): it is the renderer class alone -- GL
+objects, per-frame uniforms and the draw loops of the brick and tetrahedra paths; the thesis's
+stages already live in :mod:`.rptint_basis`, :mod:`.rptint_cell`, :mod:`.rptint_cast`,
+:mod:`.rptint_order`, :mod:`.rptint_bricks`, the textures in :mod:`.rptint_textures`, and the shaders, and splitting
 the class would scatter the GL state it owns.
 """
 from __future__ import annotations
@@ -84,8 +85,9 @@ from .ptint import Light
 from .rptint_basis import (PERSPECTIVE_INDICES, SILHOUETTE_VERTS, basis_projection, basis_silhouette,
                            ortho_pattern, perspective_defines, perspective_pattern, silhouette_uniforms)
 from .rptint_cell import basis_cell, cell_uniforms
-from .rptint_cast import (CORNER_TEXELS, UNIT_CELLS, UNIT_VERTICES, cast_defines, corner_blocks, frame_uniforms,
-                          choose_unit, pool_visible, unit_layout)
+from .rptint_cast import (CORNER_TEXELS, UNIT_CELLS, UNIT_VERTICES, cast_defines, choose_unit, frame_uniforms,
+                          pool_visible, unit_layout)
+from .rptint_textures import GridTextures
 from .rptint_bricks import BRICK_CELLS, brick_ranges, draw_plan, memory_bricks, opaque_range
 from .rptint_order import Observer
 
@@ -97,9 +99,6 @@ ORTHO_DVR = ("brick", "cell", "silhouette", "fan")
 #: how perspective DVR draws (``RptintRenderer.perspective_dvr``): 'brick' -- cast per unit of
 #: cells (:mod:`.rptint_cast`); 'tets' -- every cell's five tetrahedra classified in the vertex stage
 PERSPECTIVE_DVR = ("brick", "tets")
-#: Host bytes of memory bricks' corner textures kept between frames (a volume over the GPU budget
-#: is uploaded brick by brick every frame; its corner blocks are built once up to this).
-CORNER_CACHE_BYTES = 1 << 30
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
 #: Indices per cell of the orthographic pattern at most (5 tetrahedra x 4 triangles x 3).
@@ -180,13 +179,7 @@ class RptintRenderer:
         self._tf_tex = None
         self._target = None
         self._target_reserve = int(max_image_pixels) * 16
-        self._texture = None
-        self._texture_key = None
-        self._corner_tex = None
-        self._corner_key = None
-        #: what each texture holds now: (scalar version, memory brick), None: nothing
-        self._held = {"scalars": None, "corners": None}
-        self._version = 0
+        self._textures = GridTextures(self.ctx, self._allocated)
         self._ortho_index = self._persp_index = None
         self._ortho_key = None
         #: extra #defines for every program (bench probes: FRAGMENT_FLOOR)
@@ -235,8 +228,7 @@ class RptintRenderer:
         except ValueError as exc:
             raise RptintError(f"{self.volume.source or self.volume.name}: {exc} (raise the budget)") from None
         self.resident = len(self.bricks) == 1
-        self._version += 1  # the textures are written when a frame needs them
-        self._corner_cache = {}
+        self._textures.set_data(self._data, self._dtype, self.bricks, self.resident)  # written when drawn
 
     @staticmethod
     def fixed_bytes(image_pixels: int, psi_resolution: int = 1024, tf_samples: int = TF_FINE_SAMPLES) -> int:
@@ -244,77 +236,6 @@ class RptintRenderer:
         the render target reserved for ``image_pixels``."""
         return (psi_resolution ** 2 * 4 + tf_samples * 16 + image_pixels * 16
                 + INSTANCE_CELLS * (PERSPECTIVE_INDICES + 2 * ORTHO_MAX_INDICES) * 4)
-
-    def _use_scalars(self, brick) -> bool:
-        """Make the scalar texture (one texel per grid point: the tetrahedra paths) hold a memory
-        brick's points; the corner texture is released (one of the two at a time). Returns whether
-        it was written."""
-        import moderngl
-
-        if self._held["scalars"] == (self._version, brick):
-            return False
-        self._release_texture("corners")
-        size = brick.points[::-1]  # (nz, ny, nx) -> texture (x, y, z) below
-        full = tuple(int(n) for n in np.max([b.points for b in self.bricks], axis=0))  # the largest brick's
-        key = (full, self._dtype)
-        if self._texture_key != key:
-            if self._texture is not None:
-                self._texture.release()
-            self._texture = self.ctx.texture3d(full, 1, dtype=self._dtype)
-            self._texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self._texture_key = key
-            self._allocated["scalar_texture"] = int(np.prod(full)) * self.bytes_per_voxel
-        (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
-        block = np.ascontiguousarray(self._data[z0:z1, y0:y1, x0:x1])
-        assert block.shape == size
-        self._texture.write(block.tobytes(), viewport=(0, 0, 0) + tuple(brick.points))
-        self._texture_origin = brick.point_lo
-        self._held["scalars"] = (self._version, brick)
-        return True
-
-    def _use_corners(self, brick) -> bool:
-        """Make the corner texture (the brick path, :func:`.rptint_cast.corner_blocks`: per point
-        the scalars of the 2 x 2 points from it along x and y) hold a memory brick; the scalar
-        texture is released. Returns whether it was written."""
-        import moderngl
-
-        if self._held["corners"] == (self._version, brick):
-            return False
-        self._release_texture("scalars")
-        blocks = self._corner_cache.get(brick)
-        if blocks is None:
-            (x0, y0, z0), (x1, y1, z1) = brick.point_lo, brick.point_hi
-            blocks = corner_blocks(self._data[z0:z1, y0:y1, x0:x1])
-            held = sum(b.nbytes for b in self._corner_cache.values())
-            if not self.resident and held + blocks.nbytes <= CORNER_CACHE_BYTES:
-                self._corner_cache[brick] = blocks  # drawn again next frame: kept in host memory
-        size = (blocks.shape[2], blocks.shape[1], blocks.shape[0])
-        # allocated once at the largest brick's size (bricks differ at the grid's ends)
-        full = tuple(int(n) for n in np.max([[max(b.points[0] - 1, 1), max(b.points[1] - 1, 1), b.points[2]]
-                                              for b in self.bricks], axis=0))
-        key = (full, self._dtype)
-        if self._corner_key != key:
-            if self._corner_tex is not None:
-                self._corner_tex.release()
-            self._corner_tex = self.ctx.texture3d(full, CORNER_TEXELS, dtype=self._dtype)
-            self._corner_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self._corner_key = key
-            self._allocated["corner_texture"] = int(np.prod(full)) * CORNER_TEXELS * self.bytes_per_voxel
-        self._corner_tex.write(blocks.tobytes(), viewport=(0, 0, 0) + size)
-        self._corner_origin = brick.point_lo
-        self._held["corners"] = (self._version, brick)
-        return True
-
-    def _release_texture(self, kind: str) -> None:
-        if kind == "scalars" and self._texture is not None:
-            self._texture.release()
-            self._texture, self._texture_key = None, None
-            self._allocated.pop("scalar_texture", None)
-        if kind == "corners" and self._corner_tex is not None:
-            self._corner_tex.release()
-            self._corner_tex, self._corner_key = None, None
-            self._allocated.pop("corner_texture", None)
-        self._held[kind] = None
 
     # ------------------------------------------------------------------ GL objects
     def _program(self, perspective: bool, mode: str, integration: str, n_iso: int, n_clip: int,
@@ -527,10 +448,9 @@ class RptintRenderer:
 
             prog["scalars"].value = 2
             for brick, boxes in plan:
-                if self._use_scalars(brick) and not self.resident:
+                if self._textures.use("scalars", brick, 2) and not self.resident:
                     counts["uploads"] += 1
-                self._texture.use(2)
-                prog["tex_origin"].value = tuple(int(x) for x in self._texture_origin)
+                prog["tex_origin"].value = tuple(int(x) for x in self._textures.origin)
                 for box in boxes:
                     prog["box_lo"].value = box.lo
                     prog["box_size"].value = box.size
@@ -638,11 +558,10 @@ class RptintRenderer:
             if "scalars" in prog:  # (a bench probe may not sample it)
                 prog["scalars"].value = 2
             for brick, boxes in plan:
-                if self._use_corners(brick) and not self.resident:
+                if self._textures.use("corners", brick, 2) and not self.resident:
                     counts["uploads"] += 1
-                self._corner_tex.use(2)
                 if "tex_origin" in prog:
-                    prog["tex_origin"].value = tuple(int(x) for x in self._corner_origin)
+                    prog["tex_origin"].value = tuple(int(x) for x in self._textures.origin)
                 for box in boxes:
                     layout = unit_layout(box, observer, unit)
                     prog["box_lo"].value = box.lo
@@ -747,7 +666,7 @@ class RptintRenderer:
             prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
 
     #: the renderer's own GL objects besides its programs and vertex arrays
-    GL_OBJECTS = ("_tf_tex", "_psi_tex", "_texture", "_corner_tex", "_ortho_index", "_persp_index", "_target")
+    GL_OBJECTS = ("_tf_tex", "_psi_tex", "_ortho_index", "_persp_index", "_target")
 
     def release(self):
         """Free every GL object (the renderer cannot render afterwards)."""
@@ -759,10 +678,7 @@ class RptintRenderer:
         self._programs.clear()
         for name in self.GL_OBJECTS:
             setattr(self, name, None)
-        self._texture_key = None
-        self._corner_key = None
-        self._held = {"scalars": None, "corners": None}
-        self._corner_cache = {}
+        self._textures.release()
 
 
 def _write_uniforms(prog, values: dict) -> None:
