@@ -24,20 +24,21 @@ Per frame (the thesis's four steps):
    to the clipping box, the clipping plane and the near plane, and lights iso-surfaces by the
    grid's gradients (IPTINT's per-fragment crossings of the five tetrahedra's linear fields).
 
-DVR, by default (``ortho_dvr`` / ``perspective_dvr`` = 'brick', :mod:`.rptint_cast`): the cells
+Every mode, by default (``ortho_dvr`` / ``perspective_dvr`` = 'brick', :mod:`.rptint_cast`): the cells
 are drawn a UNIT at a time -- a box of up to ``unit_cells``^3 cells (whole bricks, sized per frame
 by :func:`.rptint_cast.choose_unit`), units in the grid's visibility order one level up -- as the
 unit's exit faces, and the fragment casts its ray through the unit's cells front to back, in
 each cell through its five tetrahedra (the central one's linear field plus a kink per face: up
 to three pieces, the same exact integral of the same piecewise-linear field as the per-cell
-paths), blending once per unit. On llvmpipe this is 2.6x the cell path's frame rate
+paths; iso-surfaces met where a piece crosses them, lit by the grid's gradients interpolated in
+the tetrahedron), blending once per unit. On llvmpipe this is 2.6x the cell path's frame rate
 (docs/benchmarks.md, "RPTINT brick casting"): a cell of a 512^2 view covers ~20 pixels, which
 shades about twice as many (8-pixel blocks), blends per cell and pays a vertex stage per cell.
-The tetrahedra paths stay for comparisons and the iso modes: orthographic 'cell' (ONE triangle per
-cell enclosing its projection, the five tetrahedra integrated per fragment, :mod:`.rptint_cell`),
-'silhouette' (one enclosing triangle per tetrahedron, :func:`.rptint_basis.basis_silhouette`),
-'fan' (the thesis's basis fans, what 'iso' and 'dvr+iso' draw); perspective 'tets' (each cell's
-tetrahedra classified in the vertex stage, also the iso modes'). The TF and psi are looked up
+The tetrahedra paths stay for comparisons: orthographic 'cell' (ONE triangle per cell enclosing
+its projection, the five tetrahedra integrated per fragment, :mod:`.rptint_cell`), 'silhouette'
+(one enclosing triangle per tetrahedron, :func:`.rptint_basis.basis_silhouette`), 'fan' (the
+thesis's basis fans; with 'cell' or 'silhouette' set, what 'iso' and 'dvr+iso' draw); perspective
+'tets' (each cell's tetrahedra classified in the vertex stage, in every mode). The TF and psi are looked up
 unfiltered as in HAPT, and psi comes from its Taylor series when every segment's optical depth
 is small enough (``psi_series``).
 
@@ -96,8 +97,8 @@ INTEGRATIONS = ("psi", "average")
 FORMATS = ("auto", "float32")
 #: how orthographic DVR draws a cell (``RptintRenderer.ortho_dvr``)
 ORTHO_DVR = ("brick", "cell", "silhouette", "fan")
-#: how perspective DVR draws (``RptintRenderer.perspective_dvr``): 'brick' -- cast per unit of
-#: cells (:mod:`.rptint_cast`); 'tets' -- every cell's five tetrahedra classified in the vertex stage
+#: how perspective frames draw (``RptintRenderer.perspective_dvr``), every mode: 'brick' -- cast per
+#: unit of cells (:mod:`.rptint_cast`); 'tets' -- every cell's five tetrahedra classified in the vertex stage
 PERSPECTIVE_DVR = ("brick", "tets")
 #: Cells per instance of the index patterns.
 INSTANCE_CELLS = 1024
@@ -190,7 +191,7 @@ class RptintRenderer:
         #: 'fan' -- the basis fans (13 vertices, up to 18 triangles), also what 'iso' and
         #: 'dvr+iso' draw; the others are kept for comparisons (bench/rptint_bench.py)
         self.ortho_dvr = "brick"
-        #: how perspective DVR draws (:data:`PERSPECTIVE_DVR`); iso modes always draw tetrahedra
+        #: how perspective frames draw (:data:`PERSPECTIVE_DVR`)
         self.perspective_dvr = "brick"
         #: the most cells per unit edge of the brick path (:mod:`.rptint_cast`; each frame takes
         #: whole bricks up to this, :func:`.rptint_cast.choose_unit`)
@@ -405,8 +406,10 @@ class RptintRenderer:
         plane_idx = self.clip_plane_index(clip_plane)
         cull = [] if plane_idx is None else [plane_idx]
         index_planes = list(box_planes) + cull
-        path = ("perspective" if mode != "dvr" or self.perspective_dvr == "tets" else "brick") if persp \
-            else "fan" if mode != "dvr" else self.ortho_dvr
+        if (self.perspective_dvr if persp else self.ortho_dvr) == "brick":
+            path = "brick"  # every mode
+        else:
+            path = "perspective" if persp else "fan" if mode != "dvr" else self.ortho_dvr
         if path not in ("perspective",) + ORTHO_DVR or (persp and self.perspective_dvr not in PERSPECTIVE_DVR):
             raise RptintError(f"ortho_dvr must be one of {ORTHO_DVR} and perspective_dvr one of "
                               f"{PERSPECTIVE_DVR}, got {self.ortho_dvr!r}, {self.perspective_dvr!r}")
@@ -422,7 +425,7 @@ class RptintRenderer:
             unit = choose_unit(visible, self.brick_cells, self.unit_cells, clo, chi)
             plan = draw_plan(self.bricks, pool_visible(visible, unit // self.brick_cells), clo, chi, observer, unit)
             return self._render_cast(camera, table, g2v, observer, plan, unit, view_planes, integration, discard,
-                                     t0, background)
+                                     t0, background, mode, iso_values, iso_colours, lt)
         plan = draw_plan(self.bricks, visible, clo, chi, observer, self.brick_cells, odd=path == "fan")
         basis = None if persp else basis_projection(g2v, camera.projection, observer)
         tables = (basis_silhouette(g2v, camera.projection, basis) if path == "silhouette"
@@ -503,7 +506,7 @@ class RptintRenderer:
         return tf_samples
 
     def _render_cast(self, camera, table, g2v, observer, plan, unit, view_planes, integration, discard, t0,
-                     background=None):
+                     background=None, mode="dvr", iso_values=(), iso_colours=(), lt=None):
         """The brick path (:mod:`.rptint_cast`): each drawn box as units of cells, one instance
         per unit, its exit faces rasterised and the ray cast through its cells per fragment."""
         import moderngl
@@ -511,11 +514,15 @@ class RptintRenderer:
         ctx = self.ctx
         persp = bool(camera.is_perspective)
         series = self._psi_by_series(table, g2v)
-        key = ("brick", persp, integration, len(view_planes), series, unit,
+        key = ("brick", persp, integration, len(view_planes), series, unit, mode, len(iso_values),
                tuple(sorted(self.extra_defines.items())))
         if key not in self._programs:
             defines = {"N_CLIP": len(view_planes), "CAST_SKIP": 1, **cast_defines(unit),
                        **self.extra_defines}
+            if mode != "dvr":
+                defines.update(GRADIENTS=1, N_ISO=len(iso_values))
+                if mode == "iso":
+                    defines["ISO_ONLY"] = 1
             if persp:
                 defines["PERSPECTIVE"] = 1
             if series:
@@ -548,8 +555,11 @@ class RptintRenderer:
         if view_planes:  # view space -> index space
             planes = np.array([np.asarray(p, dtype=np.float64) @ g2v for p in view_planes])
             prog["clip_plane"].write(planes.astype(np.float32).tobytes())
-        if "opaque_range" in prog:
-            prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
+        if len(iso_values):
+            self._set_iso_uniforms(prog, camera, iso_values, iso_colours, lt)
+        if "opaque_range" in prog:  # 'iso': every cell without an iso-value skipped
+            prog["opaque_range"].value = ((2.0, -1.0) if mode == "iso" else opaque_range(table, tf_samples)
+                                          if discard else (-1.0, 2.0))
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0, "units": 0}
         self.texture_bytes_per_voxel = CORNER_TEXELS * self.bytes_per_voxel
@@ -654,16 +664,23 @@ class RptintRenderer:
             scale = float(np.abs(g2v[:3, :3]).max())
             prog["w_min"].value = 1e-6 * scale
         if len(iso_values):
-            rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
-            normal = np.linalg.inv(rot).T @ np.diag(1.0 / np.asarray(self.volume.spacing))
-            prog["gradient_to_view"].write(mat(normal))
-            head = lt.direction is None  # a head light, or a directional light turned into view space
-            towards = np.array([0.0, 0.0, 1.0]) if head else rot @ np.asarray(lt.direction, dtype=np.float64)
-            prog["light_direction"].value = tuple(float(x) for x in towards / np.linalg.norm(towards))
-            prog["head_light"].value = int(head)
-            prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
-            prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
-            prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
+            self._set_iso_uniforms(prog, camera, iso_values, iso_colours, lt)
+
+    def _set_iso_uniforms(self, prog, camera, iso_values, iso_colours, lt) -> None:
+        """The iso-surfaces' uniforms (``rptint_lighting.glsl``) and the map of the grid's index
+        differences to view-space gradients."""
+        rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
+        normal = np.linalg.inv(rot).T @ np.diag(1.0 / np.asarray(self.volume.spacing))
+        prog["gradient_to_view"].write(np.ascontiguousarray(normal.astype(np.float32).T).tobytes())
+        head = lt.direction is None  # a head light, or a directional light turned into view space
+        towards = np.array([0.0, 0.0, 1.0]) if head else rot @ np.asarray(lt.direction, dtype=np.float64)
+        prog["light_direction"].value = tuple(float(x) for x in towards / np.linalg.norm(towards))
+        prog["head_light"].value = int(head)
+        prog["lighting"].value = (lt.ambient, lt.diffuse, lt.specular, lt.shininess)
+        prog["iso_value"].write(np.asarray(iso_values, dtype=np.float32).tobytes())
+        prog["iso_rgba"].write(np.asarray(iso_colours, dtype=np.float32).tobytes())
+        if "grid_points" in prog:
+            prog["grid_points"].value = self.dims
 
     #: the renderer's own GL objects besides its programs and vertex arrays
     GL_OBJECTS = ("_tf_tex", "_psi_tex", "_ortho_index", "_persp_index", "_target")

@@ -13,6 +13,10 @@ to three pieces), composites in registers and blends once per unit. Units are dr
 grid's visibility order one level up (per axis ascending below the observer's unit, descending
 above: :func:`unit_layout`), so blending them back to front is exact.
 
+Iso-surfaces (``GRADIENTS``) as the tetrahedra paths draw them: where a piece's scalar crosses an
+iso-value, lit by the grid's central differences at the cell's corners interpolated in the
+tetrahedron (again the central part plus a kink per face, per component).
+
 Everything the fragment needs is per frame or per parity: the ray's origin on the near plane
 (affine in the pixel's window coordinates, both projections), its direction (orthographic: one;
 perspective: from the eye), the central field and kink weights of the two parities (constants,

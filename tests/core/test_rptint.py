@@ -411,9 +411,13 @@ def test_iso_surfaces_are_the_marching_tetrahedra_of_the_cells_lit_by_the_grid_g
     value = 0.45
     vol = grid.to_tets()
     tris, grads = _marching_tetrahedra(vol, grid_gradients(grid).astype(np.float64), value)
-    for cam in (Camera.orbit(30, 20, size=72), Camera.orbit(210, -35, size=72, fov=45)):
-        img, t = render_rptint(grid, cam, constant_tf(), mode="iso", iso=[(value, (1.0, 1.0, 1.0, 1.0))],
-                               light=(0.0, 1.0, 0.0, 1.0), brick_cells=2)
+    r = RptintRenderer(grid, brick_cells=2)
+    for cam, path in ((Camera.orbit(30, 20, size=72), "brick"), (Camera.orbit(210, -35, size=72, fov=45), "brick"),
+                      (Camera.orbit(30, 20, size=72), "fan"), (Camera.orbit(210, -35, size=72, fov=45), "tets")):
+        r.ortho_dvr = r.perspective_dvr = path
+        img, t = r.render(cam, constant_tf(), mode="iso", iso=[(value, (1.0, 1.0, 1.0, 1.0))],
+                          light=(0.0, 1.0, 0.0, 1.0))
+        assert t["path"] == ("perspective" if path == "tets" else path)
         hit, g = _ray_cast_triangles(cam, tris, grads)
         assert hit.sum() > 300
         drawn = img[..., 3] > 0.5
@@ -424,7 +428,15 @@ def test_iso_surfaces_are_the_marching_tetrahedra_of_the_cells_lit_by_the_grid_g
         expect = np.abs(np.einsum("hwc,hwc->hw", n, d))  # diffuse head light, two-sided
         inner = interior(hit, 2)
         assert np.abs(img[..., 0] - expect)[inner].max() < 5e-3
-        assert t["cells_drawn"] < 7 * 6 * 8  # bricks without the iso-value are left out
+    try:
+        r.unit_cells = 2  # the brick path's units: one brick each
+        for path in ("brick", "fan"):
+            r.ortho_dvr = path
+            _, t = r.render(Camera.orbit(30, 20, size=72), constant_tf(), mode="iso",
+                            iso=[(value, (1.0, 1.0, 1.0, 1.0))])
+            assert t["path"] == path and t["cells_drawn"] < 7 * 6 * 8  # bricks without the iso-value left out
+    finally:
+        r.release()
 
 
 @gl
@@ -439,11 +451,15 @@ def test_dvr_plus_iso_matches_iptint_given_the_grid_gradients():
     p = PtintRenderer(vol)
     try:
         p.set_scalars(vol.normalized_scalars, gradients=grid_gradients(grid))
+        r = RptintRenderer(grid)
         for cam in (Camera.orbit(50, 25, size=64), Camera.orbit(300, -20, size=64, fov=50)):
             ref, _ = p.render(cam, tf, variant="iptint", iso=iso, sort="exact")
-            img, _ = render_rptint(grid, cam, tf, mode="dvr+iso", iso=iso)
             assert ref[..., 3].max() > 0.5
-            assert np.abs(img - ref).max() < 3e-3
+            for path in ("brick", "tets" if cam.is_perspective else "fan"):
+                r.ortho_dvr = r.perspective_dvr = path
+                img, _ = r.render(cam, tf, mode="dvr+iso", iso=iso)
+                assert np.abs(img - ref).max() < 3e-3, path
+        r.release()
     finally:
         p.release()
 
@@ -531,7 +547,7 @@ def test_time_series_on_one_grid():
 
 @gl
 def test_camera_inside_the_grid_is_refused_by_the_tetrahedra_path_unless_clipped_away():
-    """The perspective tetrahedra path (iso modes, ``perspective_dvr='tets'``) projects the cells
+    """The perspective tetrahedra path (``perspective_dvr='tets'``, every mode) projects the cells
     in front of the eye only; the brick path handles the eye inside (test_rptint_cast.py)."""
     grid = make_grid((6, 6, 6), (0.4,) * 3, (-1.0,) * 3, gaussians)
     tf = TransferFunction.preset("hapt")

@@ -3,7 +3,8 @@ expectations: the five tetrahedra's field by barycentric interpolation, the corn
 layout, the units' order against the grid's face-by-face visibility relation (transitive, with
 units left out), and images against the exact reference (edge-on views, partial units, memory
 bricks, the camera inside the grid) and the cell path. The paths' shared image tests (octants,
-perspective, clipping, thickness) are in test_rptint.py and test_rptint_cell.py."""
+perspective, clipping, thickness, iso-surfaces against marching tetrahedra and IPTINT) are in
+test_rptint.py and test_rptint_cell.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -184,6 +185,10 @@ def test_perspective_camera_inside_the_grid_is_handled_by_the_brick_path():
         assert np.abs(img - ref).max() < 5e-3
     r = RptintRenderer(grid)
     try:
+        iso = [(0.5, (1.0, 0.7, 0.2, 1.0))]
+        dvr_iso, t = r.render(cam, tf, mode="dvr+iso", iso=iso)  # the iso modes too
+        iso_only, _ = r.render(cam, tf, mode="iso", iso=iso)
+        assert t["path"] == "brick" and iso_only[..., 3].max() > 0.5 and np.abs(dvr_iso - img).max() > 0.05
         r.perspective_dvr = "tets"
         with pytest.raises(RptintError, match="inside the grid"):
             r.render(cam, tf)
