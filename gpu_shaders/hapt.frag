@@ -36,41 +36,13 @@ flat in vec4 f_iso_colour[N_ISO];  // premultiplied, shaded (hapt_dvr.geom)
 uniform float iso_value[N_ISO];     // normalised, ascending
 uniform vec4 iso_transfer[N_ISO];   // the transfer function at each iso-value (CPU, exact)
 #endif
-uniform sampler2D tf_texture;
-uniform sampler2D psi_texture;
-uniform float tf_size;
-uniform float psi_size;
 out vec4 frag_colour;
-#ifdef PSI_SERIES
-#include "psi_series.glsl"
-#endif
 
 // tf_texture: the TF finely resampled and unfiltered (core.render.common.fine_tf_texture), or
-// the table itself, linearly filtered; the same lookup serves both
-vec4 transfer(float s) {
-    return texture(tf_texture, vec2(clamp(s, 0.0, 1.0) * (tf_size - 1.0) / tf_size + 0.5 / tf_size, 0.5));
-}
+// the table itself, linearly filtered; the same lookup (tf_at) serves both
+#include "pt_integral.glsl"
 
-// the segment integral from the TF samples F, B at its front and back
-vec4 integrate(vec4 F, vec4 B, float l) {
-    float tf = F.a * l;
-    float tb = B.a * l;
-#ifdef INTEGRATION_AVERAGE
-    float alpha = 1.0 - exp(-0.5 * (tf + tb));
-    return vec4(0.5 * (F.rgb + B.rgb) * alpha, alpha);
-#else
-    float zeta = exp(-0.5 * (tf + tb));
-#ifdef PSI_SERIES
-    float psi = psi_series(tf, tb);  // every segment of the frame has tf + tb <= PSI_SERIES_MAX
-#else
-    vec2 gamma = vec2(tf / (1.0 + tf), tb / (1.0 + tb));
-    float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
-#endif
-    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
-#endif
-}
-
-vec4 segment(float sf, float sb, float l) { return integrate(transfer(sf), transfer(sb), l); }
+vec4 segment(float sf, float sb, float l) { return integrate(tf_at(sf), tf_at(sb), l); }
 
 void main() {
 #ifdef SILHOUETTE
@@ -95,7 +67,7 @@ void main() {
     float lo = min(sf, sb), hi = max(sf, sb);
     bool crossed = false;
     for (int k = 0; k < N_ISO; ++k) crossed = crossed || (iso_value[k] > lo && iso_value[k] < hi);
-    vec4 F = transfer(sf), B = transfer(sb);
+    vec4 F = tf_at(sf), B = tf_at(sb);
     if (!crossed) {  // most fragments: one plain segment
         frag_colour = integrate(F, B, l);
         return;

@@ -1,4 +1,5 @@
-// the ray integral of one segment (included by rptint.frag and rptint_cast.frag): the transfer
+// the ray integral of one segment (included by hapt.frag, ptint_step2.frag, rptint.frag,
+// rptint_cast.frag): the transfer
 // function looked up at a normalised scalar, and partial pre-integration (Moreland & Angel;
 // thesis 2.1.1: zeta = exp(-(tau_f + tau_b) l / 2), alpha = 1 - zeta, C = Cb (psi - zeta) +
 // Cf (1 - psi)) or, with INTEGRATION_AVERAGE, PT's averaging (eqs 2.2-2.3). psi from the 2-D

@@ -18,59 +18,22 @@ in vec3 f_segment;
 in vec3 f_front;  // view-space front point
 in vec2 f_back;   // (scalar_back, 1) * w_front / w_back (ptint_step2.vert)
 #endif
-uniform sampler2D tf_texture;
-uniform sampler2D psi_texture;
-uniform float tf_size;
-uniform float psi_size;
 #ifdef GRADIENTS
 in vec3 f_gradient_front;
 in vec3 f_gradient_back;  // * w_front / w_back in perspective
-uniform float iso_value[N_ISO];     // normalised, ascending (N_ISO: compile-time count)
-uniform vec4 iso_rgba[N_ISO];       // straight RGB, alpha = surface opacity
-uniform vec4 lighting;          // ambient, diffuse, specular, shininess
-uniform vec3 light_direction;   // view space, unit, towards the light
-uniform int head_light;         // 1: the light sits at the eye (light_direction ignored)
+#include "iso_lighting.glsl"
 #endif
 out vec4 frag_colour;
 
-vec4 transfer(float s) {
-    return texture(tf_texture, vec2(clamp(s, 0.0, 1.0) * (tf_size - 1.0) / tf_size + 0.5 / tf_size, 0.5));
-}
+#include "pt_integral.glsl"
 
 vec4 segment(float sf, float sb, float l) {
 #ifdef ISO_ONLY
     return vec4(0.0);
 #else
-    vec4 F = transfer(sf);
-    vec4 B = transfer(sb);
-    float tf = F.a * l;
-    float tb = B.a * l;
-#ifdef INTEGRATION_AVERAGE
-    float alpha = 1.0 - exp(-0.5 * (tf + tb));
-    return vec4(0.5 * (F.rgb + B.rgb) * alpha, alpha);
-#else
-    float zeta = exp(-0.5 * (tf + tb));
-    vec2 gamma = vec2(tf / (1.0 + tf), tb / (1.0 + tb));
-    float psi = texture(psi_texture, gamma + 0.5 / psi_size).r;
-    return vec4(B.rgb * (psi - zeta) + F.rgb * (1.0 - psi), 1.0 - zeta);
-#endif
+    return integrate(tf_at(sf), tf_at(sb), l);
 #endif
 }
-
-#ifdef GRADIENTS
-// Phong (thesis 3.3: "the Phong illumination model [60] using the interpolated gradient as the
-// surface normal"), two-sided, directional light; premultiplied result.
-vec4 phong(vec3 gradient, vec3 to_eye, vec4 rgba) {
-    float gl = length(gradient);
-    vec3 n = gl > 0.0 ? gradient / gl : to_eye;
-    if (dot(n, to_eye) < 0.0) n = -n;
-    vec3 L = head_light != 0 ? to_eye : light_direction;
-    float diffuse = max(dot(n, L), 0.0);
-    float specular = diffuse > 0.0 ? pow(max(dot(reflect(-L, n), to_eye), 0.0), lighting.w) : 0.0;
-    vec3 colour = rgba.rgb * (lighting.x + lighting.y * diffuse) + vec3(lighting.z * specular);
-    return vec4(min(colour, vec3(1.0)) * rgba.a, rgba.a);
-}
-#endif
 
 void main() {
     float sf = f_segment.x, sb = f_segment.y, l = max(f_segment.z, 0.0);
@@ -114,7 +77,7 @@ void main() {
         if (t > 0.0 && t < 1.0) {
             vec4 piece = segment(mix(sf, sb, prev), value, (t - prev) * l);
             acc += (1.0 - acc.a) * piece;
-            vec4 surface = phong(mix(gf, gb, t), to_eye, rising ? iso_rgba[kk] : iso_rgba[N_ISO - 1 - kk]);
+            vec4 surface = lit_surface(mix(gf, gb, t), to_eye, rising ? iso_rgba[kk] : iso_rgba[N_ISO - 1 - kk]);
             acc += (1.0 - acc.a) * surface;
             prev = t;
         }

@@ -70,7 +70,7 @@ float cell_field(float z) {
 #endif
 
 #ifdef GRADIENTS
-#include "rptint_lighting.glsl"
+#include "iso_lighting.glsl"
 #endif
 
 void main() {

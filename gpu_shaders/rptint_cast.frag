@@ -43,7 +43,7 @@ uniform vec4 clip_plane[N_CLIP];
 #ifdef GRADIENTS
 uniform ivec3 grid_points;      // nx, ny, nz of the whole grid (its border: one-sided differences)
 uniform mat3 gradient_to_view;  // index-space differences -> view-space gradient
-#include "rptint_lighting.glsl"
+#include "iso_lighting.glsl"
 #endif
 out vec4 frag_colour;
 

@@ -215,7 +215,6 @@ class RptintRenderer:
         #: bytes of one stored scalar (1, 2 or 4); the GPU holds 4 of them per voxel on the brick
         #: path (its corner texture), 1 on the tetrahedra paths: ``texture_bytes_per_voxel``
         self.bytes_per_voxel = int(self._data.itemsize)
-        self.texture_bytes_per_voxel = CORNER_TEXELS * self.bytes_per_voxel
         lo, hi = brick_ranges(self._data, self.brick_cells)
         a, b = mapping
         levels = 1.0 if dtype == "f4" else (255.0 if dtype == "f1" else 65535.0)
@@ -293,6 +292,13 @@ class RptintRenderer:
             self._ortho_index.write(data.tobytes())
             self._ortho_key = key
         return half
+
+    @property
+    def texture_bytes_per_voxel(self) -> int:
+        """GPU bytes per voxel of the scalars as the last frame held them (before any frame: as
+        the orthographic path will): 4 scalars a texel on the brick path, 1 otherwise."""
+        kind = self._textures.held_kind or ("corners" if self.ortho_dvr == "brick" else "scalars")
+        return (CORNER_TEXELS if kind == "corners" else 1) * self.bytes_per_voxel
 
     @property
     def gpu_bytes(self) -> int:
@@ -444,7 +450,6 @@ class RptintRenderer:
             prog["opaque_range"].value = opaque_range(table, tf_samples) if discard else (-1.0, 2.0)
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0}
-        self.texture_bytes_per_voxel = self.bytes_per_voxel
 
         def draw():
             import moderngl
@@ -534,19 +539,14 @@ class RptintRenderer:
         prog, vao = self._programs[key], self._vaos[key]
         tf_samples = self._bind_tf(prog, table)
 
-        def f32(m):
-            return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
-
-        prog["grid_to_view"].write(f32(g2v))
-        prog["proj"].write(f32(camera.projection))
+        prog["grid_to_view"].write(_matrix_bytes(g2v))
+        prog["proj"].write(_matrix_bytes(camera.projection))
         prog["scalar_map"].value = tuple(float(x) for x in self.scalar_map)
         frame = frame_uniforms(g2v, camera.projection, camera.width, camera.height, persp)
-        prog["near_index"].write(f32(frame["near_index"]))
+        prog["near_index"].write(_matrix_bytes(frame["near_index"]))
         if persp:
-            prog["near_view"].write(f32(frame["near_view"]))
-            for name in ("eye_index",):
-                if name in prog:
-                    prog[name].value = tuple(float(x) for x in frame[name])
+            prog["near_view"].write(_matrix_bytes(frame["near_view"]))
+            prog["eye_index"].value = tuple(float(x) for x in frame["eye_index"])
         else:
             prog["ray_direction"].value = tuple(float(x) for x in frame["ray_direction"])
             prog["exit_side"].value = tuple(int(x) for x in frame["exit_side"])
@@ -562,7 +562,6 @@ class RptintRenderer:
                                           if discard else (-1.0, 2.0))
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0, "units": 0}
-        self.texture_bytes_per_voxel = CORNER_TEXELS * self.bytes_per_voxel
 
         def draw():
             if "scalars" in prog:  # (a bench probe may not sample it)
@@ -633,11 +632,8 @@ class RptintRenderer:
 
     def _set_uniforms(self, prog, camera, g2v, observer, basis, view_planes, cull, iso_values,
                       iso_colours, lt, path="fan", tables=None):
-        def mat(m):
-            return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
-
-        prog["grid_to_view"].write(mat(g2v))
-        prog["proj"].write(mat(camera.projection))
+        prog["grid_to_view"].write(_matrix_bytes(g2v))
+        prog["proj"].write(_matrix_bytes(camera.projection))
         prog["scalar_map"].value = tuple(float(x) for x in self.scalar_map)
         if "grid_points" in prog:
             prog["grid_points"].value = self.dims
@@ -667,11 +663,11 @@ class RptintRenderer:
             self._set_iso_uniforms(prog, camera, iso_values, iso_colours, lt)
 
     def _set_iso_uniforms(self, prog, camera, iso_values, iso_colours, lt) -> None:
-        """The iso-surfaces' uniforms (``rptint_lighting.glsl``) and the map of the grid's index
+        """The iso-surfaces' uniforms (``iso_lighting.glsl``) and the map of the grid's index
         differences to view-space gradients."""
         rot = np.asarray(camera.view, dtype=np.float64)[:3, :3]
         normal = np.linalg.inv(rot).T @ np.diag(1.0 / np.asarray(self.volume.spacing))
-        prog["gradient_to_view"].write(np.ascontiguousarray(normal.astype(np.float32).T).tobytes())
+        prog["gradient_to_view"].write(_matrix_bytes(normal))
         head = lt.direction is None  # a head light, or a directional light turned into view space
         towards = np.array([0.0, 0.0, 1.0]) if head else rot @ np.asarray(lt.direction, dtype=np.float64)
         prog["light_direction"].value = tuple(float(x) for x in towards / np.linalg.norm(towards))
@@ -696,6 +692,11 @@ class RptintRenderer:
         for name in self.GL_OBJECTS:
             setattr(self, name, None)
         self._textures.release()
+
+
+def _matrix_bytes(m) -> bytes:
+    """A matrix as GLSL reads a mat uniform: float32, column by column."""
+    return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
 
 
 def _write_uniforms(prog, values: dict) -> None:

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..volume.tetrahedralize import _CORNERS, FIVE_TET_TEMPLATES
-from .rptint_cell import EDGE_ON_REL
-from .rptint_order import Box, Observer, partition_split
+from .rptint_cell import EDGE_ON_REL, central_weights
+from .rptint_order import FACE_NORMALS, FACE_OFFSETS, Box, Observer, partition_split
 
 #: Cells per unit edge (rounded to whole early-discard bricks, ``rptint_bricks.BRICK_CELLS``):
 #: larger units shade fewer pixels twice and blend less, smaller ones skip transparent space
@@ -69,18 +69,15 @@ def parity_tables() -> dict:
     :data:`GATHER`); ``kink`` (4, 4) with ``k = kink @ central - tips``; ``sigma`` (4, 3) and
     ``offset`` (4,) of the central faces' planes ``plane_u(q) = offset_u - sigma_u . q``, u in
     the order of the tips."""
-    out = {"field": [], "kink": [], "sigma": [], "offset": []}
+    field, kink = [], []
     for p in range(2):
         central, tips = GATHER[p], GATHER[1 - p]
-        assert set(central) == set(FIVE_TET_TEMPLATES[p, 0])
-        m = np.concatenate([_CORNERS[central], np.ones((4, 1))], axis=1).astype(np.float64)
-        field = np.linalg.inv(m)  # rows: g_x, g_y, g_z, h as weights of the central scalars
-        t = np.concatenate([_CORNERS[tips], np.ones((4, 1))], axis=1).astype(np.float64)
-        out["field"].append(field)
-        out["kink"].append(t @ field)
-        out["sigma"].append(np.where(_CORNERS[tips] == 1, 1.0, -1.0))
-        out["offset"].append(_CORNERS[tips].sum(axis=1).astype(np.float64) - 1.0)
-    return {k: np.stack(v) for k, v in out.items()}
+        assert set(central) == set(FIVE_TET_TEMPLATES[p, 0]) and list(tips) == list(FIVE_TET_TEMPLATES[p, 1:, 0])
+        w = central_weights(p, np.vstack([np.eye(3), np.zeros((1, 3))]))  # f_c at e_x, e_y, e_z, 0
+        field.append(np.vstack([w[:3] - w[3], w[3:]])[:, central])       # rows g_x, g_y, g_z, h
+        kink.append(central_weights(p, _CORNERS[tips].astype(np.float64))[:, central])  # f_c at the tips
+    # the central faces' planes, in the order of the tips (the templates'): rptint_order's tables
+    return {"field": np.stack(field), "kink": np.stack(kink), "sigma": FACE_NORMALS, "offset": FACE_OFFSETS}
 
 
 def _glsl(kind: str, columns: np.ndarray) -> str:

@@ -145,7 +145,7 @@ def enclosing_triangle(points: np.ndarray) -> np.ndarray:
     return centre + (best - centre) * (1 + 1e-6)
 
 
-def _central_weights(parity: int, q: np.ndarray) -> np.ndarray:
+def central_weights(parity: int, q: np.ndarray) -> np.ndarray:
     """(..., 8) weights of the corner scalars giving the central tetrahedron's linear field at
     local points ``q`` (..., 3) (extrapolated outside it)."""
     central = FIVE_TET_TEMPLATES[parity, 0]
@@ -180,13 +180,13 @@ def basis_cell(grid_to_view: np.ndarray, projection: np.ndarray) -> BasisCell:
     sigma = FACE_NORMALS  # (2, 4, 3)
     plane_at = FACE_OFFSETS[:, None, :] - np.einsum("pua,va->pvu", sigma, local)
     plane_rate = -np.einsum("pua,a->pu", sigma, direction)
-    central_weight = np.stack([_central_weights(p, local) for p in range(2)])
-    central_rate = np.stack([_central_weights(p, direction[None]) - _central_weights(p, np.zeros((1, 3)))
+    central_weight = np.stack([central_weights(p, local) for p in range(2)])
+    central_rate = np.stack([central_weights(p, direction[None]) - central_weights(p, np.zeros((1, 3)))
                              for p in range(2)])[:, 0]
     kink = np.zeros((2, 4, 8))
     for p in range(2):
         tips = FIVE_TET_TEMPLATES[p, 1:, 0]
-        kink[p] = _central_weights(p, _CORNERS[tips].astype(np.float64))
+        kink[p] = central_weights(p, _CORNERS[tips].astype(np.float64))
         kink[p, np.arange(4), tips] -= 1.0
     return BasisCell(corner, offset, local, inv, edge_on, plane_at, plane_rate, central_weight,
                      central_rate, kink)

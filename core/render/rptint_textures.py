@@ -83,6 +83,11 @@ class GridTextures:
                 self._cache[brick] = blocks  # drawn again next frame
         return blocks
 
+    @property
+    def held_kind(self):
+        """'scalars' or 'corners': the texture that exists now; None before the first frame."""
+        return next((k for k in self.KINDS if self._tex[k] is not None), None)
+
     def release_kind(self, kind: str) -> None:
         if self._tex[kind] is not None:
             self._tex[kind].release()

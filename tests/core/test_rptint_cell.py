@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core.render.rptint_cell import _central_weights, basis_cell, enclosing_triangle
+from core.render.rptint_cell import central_weights, basis_cell, enclosing_triangle
 from core.render.rptint_order import FACE_NORMALS, FACE_OFFSETS
 from core.volume.camera import Camera
 from core.volume.model import RegularVolume
@@ -47,7 +47,7 @@ def test_central_field_plus_kinks_is_the_five_tetrahedra_field(parity):
         s8 = rng.normal(size=8)
         plane = FACE_OFFSETS[parity][None, :] - q @ FACE_NORMALS[parity].T  # (N, 4): 0 on the faces
         kinks = cell.kink[parity] @ s8
-        field = _central_weights(parity, q) @ s8 + np.minimum(plane, 0.0) @ kinks
+        field = central_weights(parity, q) @ s8 + np.minimum(plane, 0.0) @ kinks
         assert np.allclose(field, _five_tet_field(parity, s8, q), atol=1e-12)
 
 

@@ -1,6 +1,6 @@
-// RPTINT's iso-surfaces (included by rptint.frag and rptint_cast.frag under GRADIENTS): the
-// iso-values and their colours, and Phong lighting, two-sided, of a surface whose normal is the
-// grid's gradient (central differences interpolated in the tetrahedron; thesis 3.3, IPTINT).
+// Lit iso-surfaces (included under GRADIENTS by ptint_step2.frag, rptint.frag, rptint_cast.frag):
+// the iso-values and their colours, and Phong lighting (thesis 3.3: "the Phong illumination model
+// using the interpolated gradient as the surface normal"), two-sided; premultiplied result.
 uniform float iso_value[N_ISO];  // normalised, ascending
 uniform vec4 iso_rgba[N_ISO];    // straight RGB, alpha = opacity of the surface
 uniform vec4 lighting;           // ambient, diffuse, specular, shininess
