@@ -550,27 +550,24 @@ class RptintRenderer:
         else:
             prog["ray_direction"].value = tuple(float(x) for x in frame["ray_direction"])
             prog["exit_side"].value = tuple(int(x) for x in frame["exit_side"])
-        if "edge_on" in prog:
-            prog["edge_on"].value = tuple(float(x) for x in frame["edge_on"])
+        prog["edge_on"].value = tuple(float(x) for x in frame["edge_on"])
         if view_planes:  # view space -> index space
             planes = np.array([np.asarray(p, dtype=np.float64) @ g2v for p in view_planes])
             prog["clip_plane"].write(planes.astype(np.float32).tobytes())
         if len(iso_values):
             self._set_iso_uniforms(prog, camera, iso_values, iso_colours, lt)
-        if "opaque_range" in prog:  # 'iso': every cell without an iso-value skipped
-            prog["opaque_range"].value = ((2.0, -1.0) if mode == "iso" else opaque_range(table, tf_samples)
-                                          if discard else (-1.0, 2.0))
+        # 'iso': every cell without an iso-value skipped
+        prog["opaque_range"].value = ((2.0, -1.0) if mode == "iso" else opaque_range(table, tf_samples)
+                                      if discard else (-1.0, 2.0))
         t1 = time.perf_counter()
         counts = {"cells": 0, "draws": 0, "uploads": 0, "boxes": 0, "units": 0}
 
         def draw():
-            if "scalars" in prog:  # (a bench probe may not sample it)
-                prog["scalars"].value = 2
+            prog["scalars"].value = 2
             for brick, boxes in plan:
                 if self._textures.use("corners", brick, 2) and not self.resident:
                     counts["uploads"] += 1
-                if "tex_origin" in prog:
-                    prog["tex_origin"].value = tuple(int(x) for x in self._textures.origin)
+                prog["tex_origin"].value = tuple(int(x) for x in self._textures.origin)
                 for box in boxes:
                     layout = unit_layout(box, observer, unit)
                     prog["box_lo"].value = box.lo
